@@ -1,0 +1,243 @@
+"""Load a mission file: YAML text -> validated Mission, or every problem at once.
+
+Each problem reads "<field.path>: <message>" with dotted paths and list indices
+(`vehicles.1.spawn_ned_m: ...`), plus the YAML line when it can be found, so a user fixes a
+whole file in one pass. Nothing downstream ever sees an unvalidated mission.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import functools
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+from yaml.nodes import MappingNode, Node, SequenceNode
+
+from gcs.mission.schema import CROSS_FIELD_ERROR, GRAPH_TAGS, Loc, Mission, cross_field_problems
+
+FILE = "(file)"
+TOP_LEVEL = "(top level)"
+
+
+class MissionError(Exception):
+    """An invalid mission file; `problems` holds one "<field.path>: <message>" per problem."""
+
+    def __init__(self, problems: list[str], source: str = ""):
+        self.problems = list(problems)
+        self.source = source
+        where = f" in {source}" if source else ""
+        super().__init__(f"{len(self.problems)} problem(s){where}:\n" + "\n".join(self.problems))
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys (PyYAML silently keeps the last one)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+            except TypeError:  # unhashable key: SafeLoader reports it below
+                continue
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping",
+                    node.start_mark,
+                    f"duplicate key {key!r}",
+                    key_node.start_mark,
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
+def load_mission(path: str | os.PathLike) -> Mission:
+    """Read and validate a mission file; raise MissionError listing every problem."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionError([f"{FILE}: no such file: {path}"], str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise MissionError([f"{FILE}: not UTF-8 text (byte {exc.start})"], str(path)) from None
+    except OSError as exc:
+        raise MissionError([f"{FILE}: cannot read {path}: {exc.strerror}"], str(path)) from None
+    return parse_mission(text, source=str(path))
+
+
+def parse_mission(text: str, source: str = "") -> Mission:
+    """Validate mission YAML given as text (what load_mission does after reading the file)."""
+    loader = _UniqueKeyLoader(text)
+    try:
+        root = loader.get_single_node()
+        data = None if root is None else loader.construct_document(root)
+    except yaml.MarkedYAMLError as exc:
+        raise MissionError([_yaml_problem(exc)], source) from None
+    except yaml.YAMLError as exc:
+        raise MissionError([f"{FILE}: YAML error: {exc}"], source) from None
+    finally:
+        loader.dispose()
+    if data is None:
+        raise MissionError([f"{FILE}: the file is empty (no YAML document)"], source)
+    if not isinstance(data, Mapping):
+        kind = "a list" if isinstance(data, list) else f"a {type(data).__name__}"
+        raise MissionError(
+            [f"{TOP_LEVEL}: a mission must be a mapping of fields (name: ...), got {kind}"], source
+        )
+    try:
+        return Mission.model_validate(data)
+    except ValidationError as exc:
+        raise MissionError(_problems(exc, data, root), source) from None
+
+
+def mission_json_schema() -> dict:
+    """JSON Schema of a mission file, for editors (e.g. yaml-language-server)."""
+    return copy.deepcopy(_schema())
+
+
+@functools.cache
+def _schema() -> dict:
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **Mission.model_json_schema()}
+
+
+def _yaml_problem(exc: yaml.MarkedYAMLError) -> str:
+    mark = exc.problem_mark or exc.context_mark
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+    context = f" ({exc.context})" if exc.context else ""
+    # A constructor error (duplicate key, forbidden tag) is valid syntax but unusable YAML.
+    kind = "YAML error" if isinstance(exc, yaml.constructor.ConstructorError) else "YAML syntax error"
+    return f"{FILE}: {kind}{where}: {exc.problem}{context}"
+
+
+def _problems(exc: ValidationError, data: Mapping, root: Node) -> list[str]:
+    found: list[tuple[Loc, str]] = []
+    cross: list[tuple[Loc, str]] | None = None
+    for err in exc.errors():
+        if err["type"] == CROSS_FIELD_ERROR:
+            cross = err["ctx"]["problems"]
+        else:
+            found.append(_field_problem(err, data))
+    # With field errors the model-level checks never ran; run them on the raw data instead.
+    found.extend(cross if cross is not None else cross_field_problems(data))
+    lines = [_line_of(root, loc) for loc, _ in found]
+    order = sorted(range(len(found)), key=lambda k: (lines[k] is None, lines[k] or 0, k))
+    problems: list[str] = []
+    for k in order:
+        loc, message = found[k]
+        text = f"{'.'.join(map(str, loc)) or TOP_LEVEL}: {message}"
+        text += f" (line {lines[k]})" if lines[k] else ""
+        if text not in problems:
+            problems.append(text)
+    return problems
+
+
+def _field_problem(err: dict, data: Mapping) -> tuple[Loc, str]:
+    loc = _data_path(err["loc"], data)
+    kind, ctx = err["type"], err.get("ctx") or {}
+    if kind == "extra_forbidden":
+        return loc, _unknown_field(loc, data)
+    if kind == "missing":
+        return loc, "missing required field"
+    if kind == "union_tag_invalid":
+        return (*loc, "type"), f"unknown type {ctx.get('tag')!r}; available: {ctx.get('expected_tags')}"
+    if kind == "union_tag_not_found":
+        return (*loc, "type"), "missing required field"
+    if kind in ("model_type", "model_attributes_type", "dict_type"):
+        return loc, f"expected a mapping (key: value), got {_kind(err.get('input'))}"
+    return loc, err["msg"].removeprefix("Value error, ")
+
+
+def _kind(value: Any) -> str:
+    return {list: "a list", str: "a string", type(None): "nothing"}.get(type(value), type(value).__name__)
+
+
+def _data_path(loc: tuple, data: Any) -> Loc:
+    """Pydantic's loc minus what is not in the file: union tags and the "[key]" marker.
+
+    A discriminated union inserts the input's `type` right after the union's own path; walking
+    the raw data tells such a tag from a real key. The graph union uses its own tag names.
+    """
+    path: list[str | int] = []
+    node: Any = data
+    absent = object()  # below a missing field
+    for k, part in enumerate(loc):
+        if part == "[key]" or part in GRAPH_TAGS:
+            continue
+        if node is absent:
+            path.append(part)
+        elif isinstance(node, Mapping):
+            if k < len(loc) - 1 and node.get("type") == part:
+                continue
+            path.append(part)
+            node = node[part] if part in node else absent
+        elif isinstance(node, (list, tuple)) and isinstance(part, int):
+            path.append(part)
+            node = node[part] if 0 <= part < len(node) else absent
+        elif not isinstance(node, (list, tuple)):
+            break  # below a scalar only union tags remain
+    return tuple(path)
+
+
+def _unknown_field(loc: Loc, data: Mapping) -> str:
+    allowed = _allowed_keys(loc[:-1], data)
+    close = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
+    if close:
+        return f"unknown field (did you mean {close[0]!r}?)"
+    return f"unknown field; allowed here: {', '.join(allowed)}" if allowed else "unknown field"
+
+
+def _allowed_keys(loc: Loc, data: Any) -> list[str]:
+    """Field names the schema allows at `loc` (for typo suggestions)."""
+    schema = _schema()
+    node, raw = schema, data
+    for part in loc:
+        node = _resolve(node, raw, schema["$defs"])
+        if isinstance(part, str) and part in node.get("properties", {}):
+            node = node["properties"][part]
+        elif isinstance(part, str) and isinstance(node.get("additionalProperties"), dict):
+            node = node["additionalProperties"]
+        elif isinstance(part, int) and isinstance(node.get("items"), dict):
+            node = node["items"]
+        else:
+            return []
+        raw = raw.get(part) if isinstance(raw, Mapping) else None
+    return list(_resolve(node, raw, schema["$defs"]).get("properties", {}))
+
+
+def _resolve(node: dict, raw: Any, defs: dict) -> dict:
+    """Follow $ref and pick the union member matching the data's `type`."""
+    for _ in range(8):
+        if "$ref" in node:
+            node = defs[node["$ref"].rsplit("/", 1)[-1]]
+            continue
+        options = [o for o in node.get("oneOf", node.get("anyOf", [])) if "$ref" in o or "properties" in o]
+        if not options:
+            break
+        members = [_resolve(o, raw, defs) for o in options]
+        tag = raw.get("type") if isinstance(raw, Mapping) else None
+        matching = [m for m in members if m.get("properties", {}).get("type", {}).get("const") == tag]
+        node = (matching or members)[0]
+    return node
+
+
+def _line_of(root: Node | None, loc: Loc) -> int | None:
+    """1-based line of the deepest YAML node on `loc` (None if not even the first key exists)."""
+    node, line = root, None
+    for part in loc:
+        if isinstance(node, MappingNode):
+            match = next(((k, v) for k, v in node.value if k.value == str(part)), None)
+            if match is None:
+                break
+            line, node = match[0].start_mark.line + 1, match[1]
+        elif isinstance(node, SequenceNode) and isinstance(part, int) and 0 <= part < len(node.value):
+            node = node.value[part]
+            line = node.start_mark.line + 1
+        else:
+            break
+    return line

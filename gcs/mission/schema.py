@@ -1,0 +1,481 @@
+"""Schema of a mission file (YAML), as pydantic v2 models.
+
+Every model forbids unknown keys, so a typo is an error instead of a silently ignored field.
+Checks that need several sections at once (vehicle ids used in formations, event names, spacing)
+live in `cross_field_problems`, which works on plain data so the loader can run it even when
+other fields are broken and still report every problem, each with its own field path.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    StringConstraints,
+    Tag,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
+
+from vehicles.frames import GeoPoint
+
+AVAILABLE_CONTROLLERS = ("pid",)
+MAX_VEHICLES = 250  # sysids 1..250; 255 is the GCS
+MIN_SPACING_M = 1.0  # closer spawns/slots are certainly a typo (and a collision)
+CROSS_FIELD_ERROR = "mission_cross_field"
+
+Loc = tuple[str | int, ...]
+
+
+def _fixed_length(n: int, what: str):
+    """Turn pydantic's 'Field required' at index k of a short tuple into one clear message."""
+
+    def check(value: Any) -> Any:
+        if isinstance(value, (list, tuple)) and len(value) != n:
+            raise PydanticCustomError(
+                "wrong_length", "expected {what}, got {count} item(s)", {"what": what, "count": len(value)}
+            )
+        return value
+
+    return BeforeValidator(check)
+
+
+Vec3 = Annotated[tuple[float, float, float], _fixed_length(3, "a list of 3 numbers [x, y, z]")]
+Edge = Annotated[tuple[str, str], _fixed_length(2, "a pair of vehicle ids [id, id]")]
+VEHICLE_ID_PATTERN = r"^[a-z][a-z0-9_]*$"
+VehicleId = Annotated[str, StringConstraints(pattern=VEHICLE_ID_PATTERN)]
+# Names appear in dotted field paths, so no dots or spaces.
+FormationName = Annotated[str, StringConstraints(pattern=r"^[A-Za-z][A-Za-z0-9_-]*$")]
+Positive = Annotated[float, Field(gt=0)]
+Negative = Annotated[float, Field(lt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+class Origin(_Strict):
+    """Geodetic origin of the shared NED frame."""
+
+    lat_deg: float = Field(ge=-90, le=90)
+    lon_deg: float = Field(ge=-180, le=180)
+    alt_m: float
+
+    def geo_point(self) -> GeoPoint:
+        return GeoPoint(self.lat_deg, self.lon_deg, self.alt_m)
+
+
+class VehicleLimits(_Strict):
+    """Per-vehicle dynamic limits; None means the vehicle model's default."""
+
+    max_speed_mps: Positive | None = None
+    max_tilt_rad: float | None = Field(None, gt=0, le=1.2)
+    max_tilt_rate_radps: Positive | None = None
+    max_yaw_rate_radps: Positive | None = None
+
+
+class Vehicle(_Strict):
+    id: VehicleId
+    type: Literal["quad", "plane"]
+    dialect: Literal["px4", "ardupilot"] = "px4"
+    controller: str = Field("pid", json_schema_extra={"enum": list(AVAILABLE_CONTROLLERS)})
+    spawn_ned_m: Vec3 = Field(description="home position in the shared NED frame (d = 0: on the ground)")
+    spawn_yaw_rad: float = 0.0
+    limits: VehicleLimits = VehicleLimits()
+
+    @field_validator("type")
+    @classmethod
+    def _quad_only(cls, value: str) -> str:
+        if value == "plane":
+            raise PydanticCustomError("not_implemented", "fixed-wing vehicles are not implemented yet")
+        return value
+
+    @field_validator("dialect")
+    @classmethod
+    def _px4_only(cls, value: str) -> str:
+        if value == "ardupilot":
+            raise PydanticCustomError("not_implemented", "the ArduPilot dialect is not implemented yet")
+        return value
+
+    @field_validator("controller")
+    @classmethod
+    def _known_controller(cls, value: str) -> str:
+        if value not in AVAILABLE_CONTROLLERS:
+            raise PydanticCustomError(
+                "not_implemented",
+                "onboard controller {name} is not implemented yet; available: {available}",
+                {"name": value, "available": ", ".join(AVAILABLE_CONTROLLERS)},
+            )
+        return value
+
+
+class Formation(_Strict):
+    slots_m: dict[str, Vec3] = Field(
+        description="vehicle id -> slot [x_forward, y_right, z_down] in the formation frame"
+    )
+
+
+class Waypoint(_Strict):
+    t_s: NonNegative
+    ned_m: Vec3
+
+
+class YawSegment(_Strict):
+    t_s: NonNegative
+    yaw_rad: float
+    rate_radps: float = 0.0
+
+
+class VirtualLeader(_Strict):
+    """Virtual leader: piecewise-constant position, piecewise-linear yaw (Liao 2014, Table II)."""
+
+    type: Literal["virtual"]
+    slot_of: str = Field(description="vehicle whose slot is the leader's slot p_fv (Liao: p_fv = p_fr2)")
+    waypoints: list[Waypoint] = Field(min_length=1)
+    yaw: list[YawSegment] = Field(min_length=1)
+
+
+class EdgeList(_Strict):
+    edges: list[Edge]
+
+
+# Union tags show up in error locs; names no mission key can have, so the loader can drop them.
+GRAPH_TAGS = ("graph:complete", "graph:edges")
+
+
+def _graph_tag(value: Any) -> str | None:
+    if isinstance(value, str):
+        return GRAPH_TAGS[0]
+    if isinstance(value, (Mapping, EdgeList)):
+        return GRAPH_TAGS[1]
+    return None
+
+
+Graph = Annotated[
+    Annotated[Literal["complete"], Tag(GRAPH_TAGS[0])] | Annotated[EdgeList, Tag(GRAPH_TAGS[1])],
+    Discriminator(
+        _graph_tag,
+        custom_error_type="graph_type",
+        custom_error_message='graph must be "complete" or {edges: [[id, id], ...]}',
+    ),
+]
+
+
+class PotentialFieldPlanner(_Strict):
+    """Liao 2014 potential field + consensus; defaults are the paper's gains (25)."""
+
+    type: Literal["potential_field"]
+    rate_hz: Positive = 10.0
+    k_f: Negative = -0.1
+    k_v: Negative = -0.35
+    k_psi: Negative = -0.5
+    eps_a: float = Field(0.1, gt=0, lt=1)
+    rho_a_m: Positive = 4.5
+    r_a_m: Positive = 5.0
+    graph: Graph = "complete"
+    leader_access: dict[str, NonNegative] | None = Field(
+        None, description="c_i per vehicle; omitted: all 1.0; vehicles not listed get 0"
+    )
+
+    def edge_list(self, vehicle_ids: list[str]) -> list[tuple[str, str]]:
+        """Undirected edges, with "complete" expanded over `vehicle_ids`."""
+        if self.graph == "complete":
+            return [(a, b) for k, a in enumerate(vehicle_ids) for b in vehicle_ids[k + 1 :]]
+        return list(self.graph.edges)
+
+    def leader_weights(self, vehicle_ids: list[str]) -> dict[str, float]:
+        if self.leader_access is None:
+            return dict.fromkeys(vehicle_ids, 1.0)
+        return {vid: float(self.leader_access.get(vid, 0.0)) for vid in vehicle_ids}
+
+
+Planner = Annotated[PotentialFieldPlanner, Field(discriminator="type")]
+
+
+class FormationEvent(_Strict):
+    type: Literal["formation"]
+    t_s: NonNegative
+    formation: str
+
+
+Event = Annotated[FormationEvent, Field(discriminator="type")]
+
+
+class GpsNoise(_Strict):
+    horizontal_sigma_m: NonNegative
+    vertical_sigma_m: NonNegative
+    velocity_sigma_mps: NonNegative = 0.1
+    rate_hz: Positive = 5.0
+
+
+class Environment(_Strict):
+    wind_ned_mps: Vec3 = (0.0, 0.0, 0.0)
+    gps_noise: GpsNoise | None = None
+
+
+class Criteria(_Strict):
+    """Success criteria; a criterion left out is not checked."""
+
+    min_separation_m: Positive | None = None
+    steady_state_settle_s: Positive = 20.0
+    steady_distance_error_max_m: Positive | None = None
+    steady_horizontal_distance_error_max_m: Positive | None = None
+    steady_vertical_distance_error_max_m: Positive | None = None
+    leader_path_error_max_m: Positive | None = None
+
+
+class Mission(_Strict):
+    name: Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
+    description: str = ""
+    seed: int = Field(0, ge=0, description="seeds every random process of the run (sensor noise)")
+    origin: Origin
+    duration_s: Positive = Field(description="length of the formation phase; t = 0 when formation starts")
+    takeoff_alt_m: Positive = 5.0
+    vehicles: list[Vehicle] = Field(min_length=1, max_length=MAX_VEHICLES)
+    formations: dict[FormationName, Formation] = Field(min_length=1)
+    leader: VirtualLeader
+    planner: Planner
+    events: list[Event]
+    environment: Environment = Environment()
+    criteria: Criteria = Criteria()
+
+    @property
+    def vehicle_ids(self) -> list[str]:
+        return [v.id for v in self.vehicles]
+
+    @model_validator(mode="after")
+    def _cross_fields(self) -> Mission:
+        problems = cross_field_problems(self.model_dump())
+        if problems:
+            summary = "; ".join(f"{'.'.join(map(str, loc))}: {msg}" for loc, msg in problems)
+            # The loader reads ctx["problems"] to report each one at its own path.
+            raise PydanticCustomError(
+                CROSS_FIELD_ERROR, "{summary}", {"summary": summary, "problems": problems}
+            )
+        return self
+
+
+# ---------------------------------------------------------------------------------------------
+# Cross-field checks on plain data. Lenient: a piece that is malformed is skipped here (pydantic
+# reports it), so a broken section does not cascade into false problems elsewhere.
+
+
+def _num(value: Any) -> float | None:
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+        return float(value)
+    return None
+
+
+def _vec3(value: Any) -> np.ndarray | None:
+    if isinstance(value, (list, tuple)) and len(value) == 3 and all(_num(x) is not None for x in value):
+        return np.array(value, dtype=float)
+    return None
+
+
+def _seq(value: Any) -> list:
+    return list(value) if isinstance(value, (list, tuple)) else []
+
+
+def _map(value: Any) -> Mapping:
+    return value if isinstance(value, Mapping) else {}
+
+
+def _vehicle_ids(vehicles: Any) -> list[str] | None:
+    """Ids of a well-formed vehicle list, else None (then id references are not checked)."""
+    if not isinstance(vehicles, (list, tuple)) or not vehicles:
+        return None
+    ids = [_map(v).get("id") for v in vehicles]
+    return ids if all(isinstance(i, str) for i in ids) else None
+
+
+def _unknown(vid: Any, ids: list[str]) -> str:
+    return f"unknown vehicle {vid!r}; vehicles: {', '.join(dict.fromkeys(ids))}"
+
+
+def _too_close(points: dict[Any, np.ndarray]) -> list[tuple[Any, Any, float]]:
+    """(later key, earlier key, gap) for every pair closer than MIN_SPACING_M (vectorised:
+    250 vehicles make 31k pairs)."""
+    if len(points) < 2:
+        return []
+    keys = list(points)
+    xyz = np.array([points[k] for k in keys])
+    gaps = np.linalg.norm(xyz[:, None, :] - xyz[None, :, :], axis=-1)
+    later, earlier = np.nonzero(np.tril(gaps < MIN_SPACING_M, k=-1))
+    return [(keys[i], keys[j], float(gaps[i, j])) for i, j in zip(later, earlier, strict=True)]
+
+
+def _check_vehicles(vehicles: Any):
+    seen: dict[str, int] = {}
+    spawns: dict[int, np.ndarray] = {}
+    for k, v in enumerate(_seq(vehicles)):
+        vid, spawn = _map(v).get("id"), _vec3(_map(v).get("spawn_ned_m"))
+        if isinstance(vid, str):
+            if vid in seen:
+                yield ("vehicles", k, "id"), f"duplicate vehicle id {vid!r} (also vehicles.{seen[vid]})"
+            seen.setdefault(vid, k)
+        if spawn is not None:
+            spawns[k] = spawn
+    names = [_map(v).get("id") for v in _seq(vehicles)]
+    for k, j, gap_m in _too_close(spawns):
+        yield (
+            ("vehicles", k, "spawn_ned_m"),
+            f"{gap_m:.2f} m from the spawn of {names[j]} (vehicles.{j}); spawns must be at least "
+            f"{MIN_SPACING_M:g} m apart",
+        )
+
+
+def _check_formations(formations: Any, ids: list[str] | None):
+    for name, formation in _map(formations).items():
+        slots = _map(formation).get("slots_m")
+        if not isinstance(slots, Mapping):
+            continue  # missing or malformed: pydantic reports it
+        loc = ("formations", name, "slots_m")
+        if ids is not None:
+            for vid in slots:
+                if vid not in ids:
+                    yield (*loc, vid), _unknown(vid, ids)
+            for vid in ids:
+                # an invalid id is reported once, at the vehicle, not again in every formation
+                if vid not in slots and re.fullmatch(VEHICLE_ID_PATTERN, vid):
+                    yield (*loc, vid), "missing slot: every vehicle needs a slot in every formation"
+        placed = {vid: p for vid, p in ((vid, _vec3(slot)) for vid, slot in slots.items()) if p is not None}
+        for vid, other_id, gap_m in _too_close(placed):
+            yield (
+                (*loc, vid),
+                f"{gap_m:.2f} m from the slot of {other_id}; slots must be at least "
+                f"{MIN_SPACING_M:g} m apart",
+            )
+
+
+def _check_times(items: Any, loc: Loc):
+    """Schedule times: the first at 0, then strictly increasing."""
+    previous = None
+    for k, item in enumerate(_seq(items)):
+        t_s = _num(_map(item).get("t_s"))
+        if t_s is None:
+            continue
+        if k == 0 and t_s != 0.0:
+            yield (*loc, 0, "t_s"), f"the first entry must be at t_s = 0, got {t_s:g}"
+        if previous is not None and t_s <= previous:
+            yield (*loc, k, "t_s"), f"times must strictly increase: {t_s:g} after {previous:g}"
+        previous = t_s
+
+
+def _check_leader(leader: Any, ids: list[str] | None):
+    leader = _map(leader)
+    slot_of = leader.get("slot_of")
+    if ids is not None and isinstance(slot_of, str) and slot_of not in ids:
+        yield ("leader", "slot_of"), _unknown(slot_of, ids)
+    yield from _check_times(leader.get("waypoints"), ("leader", "waypoints"))
+    yield from _check_times(leader.get("yaw"), ("leader", "yaw"))
+
+
+def _disconnected_part(ids: list[str], edges: list[tuple[str, str]]) -> list[str]:
+    """Vehicles not reachable from the first one (empty when the graph is connected)."""
+    reached, frontier = {ids[0]}, [ids[0]]
+    while frontier:
+        here = frontier.pop()
+        for a, b in edges:
+            for u, w in ((a, b), (b, a)):
+                if u == here and w not in reached:
+                    reached.add(w)
+                    frontier.append(w)
+    return [vid for vid in ids if vid not in reached]
+
+
+def _check_planner(planner: Any, ids: list[str] | None):
+    planner = _map(planner)
+    if planner.get("type") != "potential_field":
+        return
+    defaults = PotentialFieldPlanner.model_fields
+    rho_a_m = _num(planner.get("rho_a_m", defaults["rho_a_m"].default))
+    r_a_m = _num(planner.get("r_a_m", defaults["r_a_m"].default))
+    if rho_a_m is not None and r_a_m is not None and r_a_m <= rho_a_m:
+        yield ("planner", "r_a_m"), f"must be greater than rho_a_m ({r_a_m:g} <= {rho_a_m:g}; Liao (11))"
+    graph = planner.get("graph", "complete")
+    if ids is not None and isinstance(graph, Mapping) and isinstance(graph.get("edges"), (list, tuple)):
+        edges, usable = [], True
+        for k, edge in enumerate(graph["edges"]):
+            if not (
+                isinstance(edge, (list, tuple)) and len(edge) == 2 and all(isinstance(v, str) for v in edge)
+            ):
+                usable = False  # malformed: pydantic reports it
+                continue
+            for end, vid in enumerate(edge):
+                if vid not in ids:
+                    usable = False
+                    yield ("planner", "graph", "edges", k, end), _unknown(vid, ids)
+            if edge[0] == edge[1]:
+                yield ("planner", "graph", "edges", k), "an edge must join two different vehicles"
+            edges.append(tuple(edge))
+        cut = _disconnected_part(ids, edges) if usable else []
+        if cut:
+            yield (
+                ("planner", "graph", "edges"),
+                f"the communication graph is not connected: {', '.join(cut)} cannot reach {ids[0]} "
+                "(Liao Assumption 1)",
+            )
+    access = planner.get("leader_access")
+    if isinstance(access, Mapping):
+        if ids is not None:
+            for vid in access:
+                if vid not in ids:
+                    yield ("planner", "leader_access", vid), _unknown(vid, ids)
+        weights = [_num(c) for c in access.values()]
+        if all(c is not None for c in weights) and sum(weights) <= 0:
+            yield (
+                ("planner", "leader_access"),
+                "nobody hears the leader: the sum of c_i must be > 0 (Liao (13))",
+            )
+
+
+def _check_events(events: Any, formation_names: list[str] | None, duration_s: float | None):
+    previous, initial = None, False
+    for k, event in enumerate(_seq(events)):
+        event = _map(event)
+        t_s = _num(event.get("t_s"))
+        if t_s is not None:
+            if duration_s is not None and t_s > duration_s:
+                yield ("events", k, "t_s"), f"after the end of the mission (duration_s = {duration_s:g})"
+            if previous is not None and t_s < previous:
+                yield ("events", k, "t_s"), f"events must be in time order: {t_s:g} after {previous:g}"
+            previous = t_s
+        if event.get("type") != "formation":
+            continue
+        initial = initial or t_s == 0.0
+        name = event.get("formation")
+        if formation_names is not None and isinstance(name, str) and name not in formation_names:
+            yield (
+                ("events", k, "formation"),
+                f"unknown formation {name!r}; formations: {', '.join(formation_names)}",
+            )
+    if isinstance(events, (list, tuple)) and not initial:
+        yield ("events",), "no formation event at t_s = 0: the initial shape must be set at t_s = 0"
+
+
+def cross_field_problems(data: Mapping) -> list[tuple[Loc, str]]:
+    """Problems that involve several fields, each as (field path, message)."""
+    data = _map(data)
+    ids = _vehicle_ids(data.get("vehicles"))
+    formations = data.get("formations")
+    names = [n for n in formations if isinstance(n, str)] if isinstance(formations, Mapping) else None
+    duration_s = _num(data.get("duration_s"))
+    duration_s = duration_s if duration_s is not None and duration_s > 0 else None
+    return [
+        *_check_vehicles(data.get("vehicles")),
+        *_check_formations(formations, ids),
+        *_check_leader(data.get("leader"), ids),
+        *_check_planner(data.get("planner"), ids),
+        *_check_events(data.get("events"), names, duration_s),
+    ]

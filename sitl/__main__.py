@@ -1,0 +1,141 @@
+"""python -m sitl: run one simulated vehicle until killed."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+
+from sitl.autopilot.params import ParamError
+from sitl.mavlink.link import parse_endpoint
+from sitl.vehicle_process import PX4_DEFAULT_HOME, VehicleConfig, VehicleProcess
+from vehicles.environment import GpsSpec
+from vehicles.frames import GeoPoint
+
+
+def _floats(text: str, count: int, what: str) -> tuple[float, ...]:
+    parts = text.split(",")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what}: {text!r} is not {count} comma-separated numbers") from None
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"{what}: {text!r} must be {count} finite comma-separated numbers")
+    return values
+
+
+def _endpoint(text: str) -> tuple[str, int]:
+    try:
+        return parse_endpoint(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        return name, float(value) if sep else math.nan
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--param {text!r} must be NAME=NUMBER") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="sitl", description="One simulated vehicle speaking MAVLink 2 over UDP."
+    )
+    ap.add_argument("--vehicle", choices=["quad", "plane"], default="quad")
+    ap.add_argument("--sysid", type=int, required=True, help="MAVLink system id, 1..250")
+    ap.add_argument("--dialect", choices=["px4", "ardupilot"], default="px4")
+    ap.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
+    ap.add_argument(
+        "--home", type=lambda s: _floats(s, 3, "--home"), help="LAT,LON,ALT of home (deg, deg, m AMSL)"
+    )
+    ap.add_argument(
+        "--out",
+        type=_endpoint,
+        action="append",
+        default=[],
+        help="HOST:PORT to stream to (repeatable); default 127.0.0.1:14540+sysid-1",
+    )
+    ap.add_argument(
+        "--bind", type=_endpoint, default=("127.0.0.1", 0), help="local HOST:PORT (default: any free port)"
+    )
+    ap.add_argument("--yaw-deg", type=float, default=0.0, help="initial heading")
+    ap.add_argument(
+        "--wind-ned",
+        type=lambda s: _floats(s, 3, "--wind-ned"),
+        default=(0.0, 0.0, 0.0),
+        help="steady wind N,E,D in m/s (where the air goes)",
+    )
+    ap.add_argument(
+        "--gps-noise",
+        type=lambda s: _floats(s, 3, "--gps-noise"),
+        default=(0.0, 0.0, 0.0),
+        help="GPS 1-sigma noise: HORIZONTAL_M,VERTICAL_M,VELOCITY_MPS",
+    )
+    ap.add_argument("--gps-rate", type=float, default=5.0, help="GPS fixes per second")
+    ap.add_argument("--seed", type=int, default=0, help="seed of every random process")
+    ap.add_argument(
+        "--param", type=_param, action="append", default=[], help="NAME=VALUE initial parameter (repeatable)"
+    )
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.vehicle == "plane":
+        print("sitl: fixed-wing vehicles are not implemented yet (only --vehicle quad)", file=sys.stderr)
+        return 2
+    if args.dialect == "ardupilot":
+        print("sitl: the ArduPilot dialect is not implemented yet (only --dialect px4)", file=sys.stderr)
+        return 2
+    if not 1 <= args.sysid <= 250:
+        print(f"sitl: --sysid must be 1..250, got {args.sysid}", file=sys.stderr)
+        return 2
+    if not args.speedup > 0 or not math.isfinite(args.speedup):
+        print(f"sitl: --speedup must be a positive number, got {args.speedup}", file=sys.stderr)
+        return 2
+    if any(v < 0 for v in args.gps_noise) or not args.gps_rate > 0:
+        print("sitl: --gps-noise sigmas must be >= 0 and --gps-rate > 0", file=sys.stderr)
+        return 2
+    home = GeoPoint(*args.home) if args.home else PX4_DEFAULT_HOME
+    if not (-90 <= home.lat_deg <= 90 and -180 <= home.lon_deg <= 180):
+        print(f"sitl: --home latitude/longitude out of range: {home}", file=sys.stderr)
+        return 2
+    outputs = args.out or [("127.0.0.1", 14540 + args.sysid - 1)]
+    cfg = VehicleConfig(
+        sysid=args.sysid,
+        speedup=args.speedup,
+        home=home,
+        outputs=outputs,
+        bind=args.bind,
+        yaw_rad=math.radians(args.yaw_deg),
+        wind_ned_mps=args.wind_ned,
+        gps=GpsSpec(*args.gps_noise, rate_hz=args.gps_rate),
+        seed=args.seed,
+        param_overrides=dict(args.param),
+    )
+    try:
+        proc = VehicleProcess(cfg)
+    except ParamError as err:
+        print(f"sitl: --param: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"sitl: cannot bind {cfg.bind[0]}:{cfg.bind[1]}: {err}", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGTERM, lambda *_: proc.stop())
+    signal.signal(signal.SIGINT, lambda *_: proc.stop())
+    host, port = proc.link.local_address
+    outs = ", ".join(f"{h}:{p}" for h, p in outputs)
+    print(
+        f"sitl: sysid {args.sysid} quad px4 speedup {args.speedup:g} on {host}:{port} -> {outs}",
+        file=sys.stderr,
+        flush=True,
+    )
+    proc.run()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

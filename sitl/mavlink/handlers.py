@@ -1,0 +1,385 @@
+"""The vehicle's side of the protocols: commands, setpoints, parameters, ping/timesync, missions.
+
+`MessageHandler.handle(msg, reply)` acts on one valid message; `reply(bytes)` sends to the peer
+that sent it. Messages addressed to another system (target_system not 0 and not ours) are
+ignored, as PX4 and ArduPilot do. Every COMMAND_LONG/COMMAND_INT for us gets a COMMAND_ACK.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from mavproto.codec import MAV
+from mavproto.modes import px4_mode_from_custom_mode, px4_mode_from_main_sub, px4_mode_name
+from mavproto.setpoints import (
+    FORCE_SET,
+    IGNORE_AX,
+    IGNORE_AY,
+    IGNORE_AZ,
+    IGNORE_PX,
+    IGNORE_PY,
+    IGNORE_PZ,
+    IGNORE_VX,
+    IGNORE_VY,
+    IGNORE_VZ,
+    IGNORE_YAW,
+    IGNORE_YAW_RATE,
+)
+from sitl.autopilot import commander as cmdr
+from sitl.autopilot.commander import Autopilot
+from sitl.autopilot.params import ParamError, ParamTable, decode_value, encode_value
+from sitl.mavlink.telemetry import StreamScheduler, TelemetryEncoder
+from vehicles.control.setpoint import Setpoint
+from vehicles.frames import GeoPoint, euler_from_quat, geodetic_to_ned
+
+Reply = Callable[[bytes], None]
+_POS_BITS = (IGNORE_PX, IGNORE_PY, IGNORE_PZ)
+FORCE_DISARM_MAGIC = 21196
+
+
+class MessageHandler:
+    def __init__(
+        self,
+        mav,
+        autopilot: Autopilot,
+        params: ParamTable,
+        telemetry: TelemetryEncoder,
+        streams: StreamScheduler,
+        sysid: int,
+        compid: int = 1,
+    ) -> None:
+        self.mav = mav
+        self.ap = autopilot
+        self.params = params
+        self.telemetry = telemetry
+        self.streams = streams
+        self.sysid = sysid
+        self.compid = compid
+        self.rejected_setpoints = 0
+        self.ignored_foreign = 0
+        self.last_gcs_heartbeat_s = -math.inf
+        self._warned: set[str] = set()
+        self._dispatch = {
+            "HEARTBEAT": self._heartbeat,
+            "COMMAND_LONG": self._command_long,
+            "COMMAND_INT": self._command_int,
+            "SET_MODE": self._set_mode_msg,
+            "SET_POSITION_TARGET_LOCAL_NED": self._set_position_target_local,
+            "SET_POSITION_TARGET_GLOBAL_INT": self._set_position_target_global,
+            "PARAM_REQUEST_LIST": self._param_request_list,
+            "PARAM_REQUEST_READ": self._param_request_read,
+            "PARAM_SET": self._param_set,
+            "PING": self._ping,
+            "TIMESYNC": self._timesync,
+            "MISSION_REQUEST_LIST": self._mission_request_list,
+            "MISSION_COUNT": self._mission_count,
+            "MISSION_CLEAR_ALL": self._mission_clear_all,
+        }
+
+    # ------------------------------------------------------------------ entry
+    def handle(self, msg, reply: Reply) -> None:
+        fn = self._dispatch.get(msg.get_type())
+        if fn is None:
+            return
+        target = getattr(msg, "target_system", 0)
+        if target not in (0, self.sysid):
+            self.ignored_foreign += 1
+            return
+        target_comp = getattr(msg, "target_component", 0)
+        if target_comp not in (0, self.compid) and msg.get_type() != "SET_MODE":
+            self.ignored_foreign += 1
+            return
+        fn(msg, reply)
+
+    def _warn_once(self, key: str, text: str) -> None:
+        """A STATUSTEXT for a recurring bad input, once per kind (a 20 Hz stream must not flood)."""
+        if key not in self._warned:
+            self._warned.add(key)
+            self.ap._say(cmdr.SEV_WARNING, text)
+
+    def _heartbeat(self, msg, reply: Reply) -> None:
+        if msg.type == MAV.MAV_TYPE_GCS:
+            self.last_gcs_heartbeat_s = self.ap.t_s
+
+    # ------------------------------------------------------------------ commands
+    def _ack(self, msg, command: int, result: int, reply: Reply) -> None:
+        ack = self.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        reply(ack.pack(self.mav))
+
+    def _command_long(self, msg, reply: Reply) -> None:
+        p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+        result, followups = self._run_command(msg.command, p, frame=None, reply=reply)
+        self._ack(msg, msg.command, result, reply)
+        for send in followups:
+            send()
+
+    def _command_int(self, msg, reply: Reply) -> None:
+        # x, y carry lat/lon in degE7 for global frames; z is a float.
+        p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
+        result, followups = self._run_command(msg.command, p, frame=msg.frame, reply=reply)
+        self._ack(msg, msg.command, result, reply)
+        for send in followups:
+            send()
+
+    def _run_command(self, command: int, p, frame, reply: Reply):
+        """Returns (MAV_RESULT, [callables sending the follow-up messages after the ACK])."""
+        ap = self.ap
+        followups: list = []
+        if command == MAV.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] == 1.0:
+                return ap.arm(), followups
+            if p[0] == 0.0:
+                return ap.disarm(force=p[1] == FORCE_DISARM_MAGIC), followups
+            ap._say(cmdr.SEV_ERROR, f"Arm/disarm denied: param1 must be 0 or 1, got {p[0]}")
+            return cmdr.DENIED, followups
+        if command == MAV.MAV_CMD_NAV_TAKEOFF:
+            alt = p[6]
+            if frame in (
+                MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            ) and math.isfinite(alt):
+                alt += ap.home.alt_m
+            return ap.takeoff(alt), followups
+        if command == MAV.MAV_CMD_NAV_LAND:
+            return ap.land(), followups
+        if command == MAV.MAV_CMD_DO_SET_MODE:
+            return self._do_set_mode(p[0], p[1], p[2]), followups
+        if command == MAV.MAV_CMD_SET_MESSAGE_INTERVAL:
+            msg_id, interval = p[0], p[1]
+            if not (math.isfinite(msg_id) and math.isfinite(interval)) or not self.telemetry.can_encode(
+                int(msg_id)
+            ):
+                ap._say(cmdr.SEV_ERROR, f"SET_MESSAGE_INTERVAL denied: message id {msg_id} is not available")
+                return cmdr.DENIED, followups
+            self.streams.set_interval(int(msg_id), interval)
+            return cmdr.ACCEPTED, followups
+        if command == MAV.MAV_CMD_REQUEST_MESSAGE:
+            return self._request_message(p[0], reply, followups), followups
+        if command == MAV.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            return self._request_message(MAV.MAVLINK_MSG_ID_AUTOPILOT_VERSION, reply, followups), followups
+        if command == MAV.MAV_CMD_GET_HOME_POSITION:
+            return self._request_message(MAV.MAVLINK_MSG_ID_HOME_POSITION, reply, followups), followups
+        self._warn_once(f"cmd{command}", f"Command {command} is not supported by this vehicle")
+        return cmdr.UNSUPPORTED, followups
+
+    def _request_message(self, msg_id: float, reply: Reply, followups: list) -> int:
+        if not math.isfinite(msg_id) or not self.telemetry.can_encode(int(msg_id)):
+            self.ap._say(cmdr.SEV_ERROR, f"REQUEST_MESSAGE denied: message id {msg_id} is not available")
+            return cmdr.DENIED
+        if int(msg_id) == MAV.MAVLINK_MSG_ID_HOME_POSITION and not self.ap.position_valid:
+            return cmdr.TEMPORARILY_REJECTED  # home is set with the first position fix
+        data = self.telemetry.encode(int(msg_id))
+        if data is None:
+            return cmdr.TEMPORARILY_REJECTED
+        followups.append(lambda: reply(data))
+        return cmdr.ACCEPTED
+
+    def _do_set_mode(self, base_mode: float, main: float, sub: float) -> int:
+        if not all(math.isfinite(v) for v in (base_mode, main, sub)):
+            self.ap._say(cmdr.SEV_ERROR, "Mode change denied: non-finite parameters")
+            return cmdr.DENIED
+        if not int(base_mode) & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self.ap._say(cmdr.SEV_ERROR, "Mode change denied: only custom (PX4) modes are supported")
+            return cmdr.UNSUPPORTED
+        mode = px4_mode_from_main_sub(int(main), int(sub))
+        if mode is None:
+            self.ap._say(cmdr.SEV_ERROR, f"Mode {px4_mode_name(int(main), int(sub))} is not implemented")
+            return cmdr.UNSUPPORTED
+        return self.ap.request_mode(mode)
+
+    def _set_mode_msg(self, msg, reply: Reply) -> None:
+        if msg.target_system not in (0, self.sysid):
+            return
+        mode = (
+            px4_mode_from_custom_mode(msg.custom_mode)
+            if msg.base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            else None
+        )
+        if mode is None:
+            self.ap._say(cmdr.SEV_ERROR, f"SET_MODE denied: custom mode {msg.custom_mode} is not implemented")
+            result = cmdr.UNSUPPORTED
+        else:
+            result = self.ap.request_mode(mode)
+        self._ack(msg, MAV.MAV_CMD_DO_SET_MODE, result, reply)
+
+    # ------------------------------------------------------------------ setpoints
+    def _set_position_target_local(self, msg, reply: Reply) -> None:
+        frame = msg.coordinate_frame
+        if frame not in (MAV.MAV_FRAME_LOCAL_NED, MAV.MAV_FRAME_BODY_NED):
+            self.rejected_setpoints += 1
+            self._warn_once(
+                f"frame{frame}",
+                f"Offboard setpoint ignored: frame {frame} unsupported (use LOCAL_NED or BODY_NED)",
+            )
+            return
+        mask = msg.type_mask
+        pos = tuple(math.nan if mask & b else float(v) for v, b in zip((msg.x, msg.y, msg.z), _POS_BITS))
+        if frame == MAV.MAV_FRAME_BODY_NED and not all(math.isnan(v) for v in pos):
+            self.rejected_setpoints += 1
+            self._warn_once(
+                "bodypos",
+                "Offboard setpoint ignored: BODY_NED takes velocity/acceleration only, not position",
+            )
+            return
+        sp = self._decode_setpoint(msg, pos)
+        if sp is None:
+            return
+        if frame == MAV.MAV_FRAME_BODY_NED:
+            sp = _rotate_heading_frame(sp, euler_from_quat(self.ap.quad.state.attitude_q)[2])
+        self.ap.set_offboard_setpoint(sp)
+
+    def _set_position_target_global(self, msg, reply: Reply) -> None:
+        frame = msg.coordinate_frame
+        if frame not in (MAV.MAV_FRAME_GLOBAL_INT, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            self.rejected_setpoints += 1
+            self._warn_once(
+                f"gframe{frame}",
+                f"Global setpoint ignored: frame {frame} unsupported "
+                "(use GLOBAL_INT or GLOBAL_RELATIVE_ALT_INT)",
+            )
+            return
+        mask = msg.type_mask
+        pos = (math.nan, math.nan, math.nan)
+        if not mask & (IGNORE_PX | IGNORE_PY | IGNORE_PZ):
+            alt = msg.alt + (self.ap.home.alt_m if frame == MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT else 0.0)
+            if not math.isfinite(alt) or abs(msg.lat_int) > 900_000_000 or abs(msg.lon_int) > 1_800_000_000:
+                self.rejected_setpoints += 1
+                self._warn_once("gbad", "Global setpoint ignored: position out of range")
+                return
+            pos = tuple(
+                float(v)
+                for v in geodetic_to_ned(GeoPoint(msg.lat_int * 1e-7, msg.lon_int * 1e-7, alt), self.ap.home)
+            )
+        sp = self._decode_setpoint(msg, pos)
+        if sp is not None:
+            self.ap.set_offboard_setpoint(sp)
+
+    def _decode_setpoint(self, msg, pos) -> Setpoint | None:
+        """Setpoint from the masked fields; `pos` already has NaN where the mask ignores it."""
+        mask = msg.type_mask
+        if mask & FORCE_SET:
+            self.rejected_setpoints += 1
+            self._warn_once("force", "Offboard setpoint ignored: force setpoints are not supported")
+            return None
+
+        def pick(values, bits):
+            return tuple(math.nan if mask & b else float(v) for v, b in zip(values, bits))
+
+        vel = pick((msg.vx, msg.vy, msg.vz), (IGNORE_VX, IGNORE_VY, IGNORE_VZ))
+        acc = pick((msg.afx, msg.afy, msg.afz), (IGNORE_AX, IGNORE_AY, IGNORE_AZ))
+        yaw = math.nan if mask & IGNORE_YAW else float(msg.yaw)
+        yaw_rate = math.nan if mask & IGNORE_YAW_RATE else float(msg.yaw_rate)
+        used = [v for v, b in zip(pos, _POS_BITS) if not mask & b]
+        used += [
+            v
+            for v, b in zip(vel + acc, (IGNORE_VX, IGNORE_VY, IGNORE_VZ, IGNORE_AX, IGNORE_AY, IGNORE_AZ))
+            if not mask & b
+        ]
+        used += [v for v, b in ((yaw, IGNORE_YAW), (yaw_rate, IGNORE_YAW_RATE)) if not mask & b]
+        if not all(math.isfinite(v) for v in used):
+            self.rejected_setpoints += 1
+            self._warn_once("nan", "Offboard setpoint ignored: a used field is NaN or infinite")
+            return None
+        sp = Setpoint(pos, vel, acc, yaw, yaw_rate)
+        if not sp.is_trackable():
+            self.rejected_setpoints += 1
+            self._warn_once(
+                "mask",
+                f"Offboard setpoint ignored: type_mask {mask} leaves an axis without position, "
+                "velocity or acceleration",
+            )
+            return None
+        return sp
+
+    # ------------------------------------------------------------------ params
+    def _param_value(self, name: str):
+        d = self.params.definition(name)
+        return self.mav.param_value_encode(
+            name.encode(),
+            encode_value(self.params[name], d.param_type),
+            d.param_type,
+            len(self.params),
+            self.params.index_of(name),
+        ).pack(self.mav)
+
+    def _param_request_list(self, msg, reply: Reply) -> None:
+        for name in self.params.names():
+            reply(self._param_value(name))
+
+    def _param_request_read(self, msg, reply: Reply) -> None:
+        name = _param_name(msg.param_id) if msg.param_index < 0 else self.params.name_at(msg.param_index)
+        if name is None or self.params.definition(name) is None:
+            self._warn_once(
+                f"pr{msg.param_id}{msg.param_index}",
+                f"Parameter {_param_name(msg.param_id) or msg.param_index} does not exist",
+            )
+            return
+        reply(self._param_value(name))
+
+    def _param_set(self, msg, reply: Reply) -> None:
+        name = _param_name(msg.param_id)
+        d = self.params.definition(name)
+        if d is None:
+            self.ap._say(cmdr.SEV_ERROR, f"PARAM_SET rejected: unknown parameter {name!r}")
+            return
+        try:
+            self.params.set(name, decode_value(msg.param_value, d.param_type))
+        except ParamError as err:
+            self.ap._say(cmdr.SEV_ERROR, f"PARAM_SET rejected: {err}")
+        # The echo is the acknowledgement; after a rejection it carries the unchanged value.
+        reply(self._param_value(name))
+
+    # ------------------------------------------------------------------ misc
+    def _ping(self, msg, reply: Reply) -> None:
+        if msg.target_system == 0:
+            pong = self.mav.ping_encode(msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent())
+            reply(pong.pack(self.mav))
+
+    def _timesync(self, msg, reply: Reply) -> None:
+        if msg.tc1 == 0:
+            now_ns = int(self.ap.t_s * 1e9)
+            out = self.mav.timesync_encode(now_ns, msg.ts1, msg.get_srcSystem(), msg.get_srcComponent())
+            reply(out.pack(self.mav))
+
+    def _mission_request_list(self, msg, reply: Reply) -> None:
+        # No mission storage yet: an honest, empty mission of the asked type.
+        out = self.mav.mission_count_encode(
+            msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type, 0
+        )
+        reply(out.pack(self.mav))
+
+    def _mission_count(self, msg, reply: Reply) -> None:
+        self.ap._say(cmdr.SEV_ERROR, "Mission upload rejected: missions are not implemented yet")
+        out = self.mav.mission_ack_encode(
+            msg.get_srcSystem(), msg.get_srcComponent(), MAV.MAV_MISSION_UNSUPPORTED, msg.mission_type, 0
+        )
+        reply(out.pack(self.mav))
+
+    def _mission_clear_all(self, msg, reply: Reply) -> None:
+        out = self.mav.mission_ack_encode(
+            msg.get_srcSystem(), msg.get_srcComponent(), MAV.MAV_MISSION_ACCEPTED, msg.mission_type, 0
+        )
+        reply(out.pack(self.mav))
+
+
+def _param_name(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return raw.split("\x00", 1)[0]
+
+
+def _rotate_heading_frame(sp: Setpoint, yaw: float) -> Setpoint:
+    """BODY_NED in PX4: velocity/acceleration in the heading frame (x forward, y right, z down)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+
+    def rot(v):
+        return (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])
+
+    return Setpoint(
+        rot(sp.position_ned_m),
+        rot(sp.velocity_ned_mps),
+        rot(sp.acceleration_ned_mps2),
+        sp.yaw_rad,
+        sp.yaw_rate_radps,
+    )

@@ -1,0 +1,78 @@
+"""The vehicle's UDP link: the one place the SITL touches sockets.
+
+One socket bound to a local port; telemetry goes to every configured output (the GCS and API
+ports, like PX4 SITL's -o) and to every peer that has talked to us; replies go to the sender.
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+
+MAX_PEERS = 16
+MAX_DATAGRAM = 65535
+
+
+def parse_endpoint(text: str) -> tuple[str, int]:
+    """'HOST:PORT' -> (host, port); raises ValueError naming what is wrong."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host:
+        raise ValueError(f"endpoint {text!r} must look like HOST:PORT")
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"endpoint {text!r}: port must be 1..65535")
+    return host, int(port)
+
+
+class UdpLink:
+    def __init__(self, bind: tuple[str, int], outputs: list[tuple[str, int]]) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.outputs = list(outputs)
+        self.peers: list[tuple[str, int]] = []
+        self.send_errors = 0
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        return self.sock.getsockname()
+
+    def _destinations(self):
+        seen = set()
+        for addr in self.outputs + self.peers:
+            if addr not in seen:
+                seen.add(addr)
+                yield addr
+
+    def broadcast(self, data: bytes) -> None:
+        for addr in self._destinations():
+            self.send_to(data, addr)
+
+    def send_to(self, data: bytes, addr: tuple[str, int]) -> None:
+        try:
+            self.sock.sendto(data, addr)
+        except OSError:
+            # Nobody listening (ICMP port unreachable) or buffer full: like a radio, drop it.
+            self.send_errors += 1
+
+    def wait(self, timeout_s: float) -> None:
+        """Block until a datagram arrives or the timeout passes."""
+        select.select([self.sock], [], [], max(0.0, timeout_s))
+
+    def receive(self) -> list[tuple[bytes, tuple[str, int]]]:
+        out = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except ConnectionRefusedError:
+                continue  # an earlier send hit a closed port; not an input
+            if addr not in self.peers and addr not in self.outputs:
+                if len(self.peers) >= MAX_PEERS:
+                    self.peers.pop(0)
+                self.peers.append(addr)
+            out.append((data, addr))
+
+    def close(self) -> None:
+        self.sock.close()

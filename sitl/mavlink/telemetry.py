@@ -1,0 +1,359 @@
+"""Telemetry the vehicle streams, and the encoders of every message it can send.
+
+Rates are on simulated time. Defaults sit between PX4's GCS and onboard stream sets
+(performance_anchors.md): enough for a 10-20 Hz planner, cheap enough for fleets at speed-up.
+Clients change them with SET_MESSAGE_INTERVAL and fetch one-offs with REQUEST_MESSAGE.
+"""
+
+from __future__ import annotations
+
+import math
+
+from mavproto.codec import MAV
+from mavproto.modes import FlightMode, px4_custom_mode
+from mavproto.setpoints import type_mask_for
+from sitl.autopilot.commander import Autopilot
+from vehicles.frames import euler_from_quat, ned_to_geodetic
+
+UINT16_MAX = 65535
+
+# MAV_SYS_STATUS_SENSOR bits the vehicle has.
+SENSOR_GYRO, SENSOR_ACCEL, SENSOR_MAG, SENSOR_BARO, SENSOR_GPS = 1, 2, 4, 8, 32
+CONTROL_BITS = 1024 | 2048 | 4096 | 8192 | 16384 | 32768  # rate, attitude, yaw, z, xy, motors
+SENSOR_AHRS = 2097152
+PREARM_CHECK = 0x10000000
+SENSORS_PRESENT = (
+    SENSOR_GYRO | SENSOR_ACCEL | SENSOR_MAG | SENSOR_BARO | SENSOR_GPS | CONTROL_BITS | SENSOR_AHRS
+)
+
+# MAV_PROTOCOL_CAPABILITY: exactly what is implemented.
+CAPABILITIES = (
+    MAV.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    | MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+)
+FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0 release (PX4 layout)
+
+DEFAULT_RATES_HZ = {
+    MAV.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    MAV.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    MAV.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+    MAV.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+    MAV.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 20.0,
+    MAV.MAVLINK_MSG_ID_ATTITUDE: 20.0,
+    MAV.MAVLINK_MSG_ID_SIM_STATE: 10.0,
+    MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 4.0,
+}
+
+
+def _base_mode(ap: Autopilot) -> int:
+    base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_STABILIZE_ENABLED
+    base |= MAV.MAV_MODE_FLAG_GUIDED_ENABLED | MAV.MAV_MODE_FLAG_AUTO_ENABLED
+    if ap.armed:
+        base |= MAV.MAV_MODE_FLAG_SAFETY_ARMED
+    return base
+
+
+def _finite_or_zero(x: float) -> float:
+    return x if math.isfinite(x) else 0.0
+
+
+class TelemetryEncoder:
+    """Builds each message from the autopilot's current state."""
+
+    def __init__(self, mav, autopilot: Autopilot, sysid: int) -> None:
+        self.mav = mav
+        self.ap = autopilot
+        self.sysid = sysid
+        self.load_permille = 0
+        self._encoders = {
+            MAV.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+            MAV.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
+            MAV.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
+            MAV.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
+            MAV.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position_ned,
+            MAV.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            MAV.MAVLINK_MSG_ID_SIM_STATE: self.sim_state,
+            MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: self.position_target_local_ned,
+            MAV.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            MAV.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+        }
+
+    def can_encode(self, msg_id: int) -> bool:
+        return msg_id in self._encoders
+
+    def encode(self, msg_id: int) -> bytes | None:
+        fn = self._encoders.get(msg_id)
+        if fn is None:
+            return None
+        msg = fn()
+        return None if msg is None else msg.pack(self.mav)
+
+    @property
+    def _time_boot_ms(self) -> int:
+        return int(self.ap.t_s * 1000.0) & 0xFFFFFFFF
+
+    # ------------------------------------------------------------------ messages
+    def heartbeat(self):
+        ap = self.ap
+        status = MAV.MAV_STATE_ACTIVE if ap.armed else MAV.MAV_STATE_STANDBY
+        return self.mav.heartbeat_encode(
+            MAV.MAV_TYPE_QUADROTOR, MAV.MAV_AUTOPILOT_PX4, _base_mode(ap), px4_custom_mode(ap.mode), status, 3
+        )
+
+    def sys_status(self):
+        ap = self.ap
+        health = SENSORS_PRESENT & ~SENSOR_GPS
+        if ap.position_valid:
+            health |= SENSOR_GPS
+        if ap.armed or not ap._prearm_problem():
+            health |= PREARM_CHECK
+        return self.mav.sys_status_encode(
+            SENSORS_PRESENT,
+            SENSORS_PRESENT,
+            health,
+            self.load_permille,
+            UINT16_MAX,
+            -1,
+            -1,  # no battery model yet: voltage/current/remaining "unknown"
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
+
+    def _geodetic(self, position_ned_m):
+        return ned_to_geodetic(position_ned_m, self.ap.home)
+
+    def global_position_int(self):
+        ap = self.ap
+        est = ap.quad.estimate()
+        geo = self._geodetic(est.position_ned_m)
+        vn, ve, vd = est.velocity_ned_mps
+        yaw = euler_from_quat(est.attitude_q)[2]
+        hdg = int(round(math.degrees(yaw) * 100.0)) % 36000
+        return self.mav.global_position_int_encode(
+            self._time_boot_ms,
+            int(round(geo.lat_deg * 1e7)),
+            int(round(geo.lon_deg * 1e7)),
+            int(round(geo.alt_m * 1000.0)),
+            int(round(-est.position_ned_m[2] * 1000.0)),
+            _clamp16(vn * 100.0),
+            _clamp16(ve * 100.0),
+            _clamp16(vd * 100.0),
+            hdg,
+        )
+
+    def local_position_ned(self):
+        est = self.ap.quad.estimate()
+        x, y, z = est.position_ned_m
+        vx, vy, vz = est.velocity_ned_mps
+        return self.mav.local_position_ned_encode(self._time_boot_ms, x, y, z, vx, vy, vz)
+
+    def attitude(self):
+        s = self.ap.quad.state
+        roll, pitch, yaw = euler_from_quat(s.attitude_q)
+        p, q, r = s.body_rates_radps
+        return self.mav.attitude_encode(self._time_boot_ms, roll, pitch, yaw, p, q, r)
+
+    def gps_raw_int(self):
+        ap = self.ap
+        spec = ap.quad.gps_spec
+        fix = ap.position_valid
+        est = ap.quad.estimate()
+        geo = self._geodetic(est.position_ned_m)
+        vn, ve, _ = est.velocity_ned_mps
+        speed = math.hypot(vn, ve)
+        cog = int(round(math.degrees(math.atan2(ve, vn)) * 100.0)) % 36000 if speed > 0.2 else UINT16_MAX
+        eph = min(UINT16_MAX - 1, int(max(spec.horizontal_sigma_m, 0.01) * 100))
+        epv = min(UINT16_MAX - 1, int(max(spec.vertical_sigma_m, 0.01) * 100))
+        return self.mav.gps_raw_int_encode(
+            int(ap.t_s * 1e6),
+            MAV.GPS_FIX_TYPE_3D_FIX if fix else MAV.GPS_FIX_TYPE_NO_FIX,
+            int(round(geo.lat_deg * 1e7)) if fix else 0,
+            int(round(geo.lon_deg * 1e7)) if fix else 0,
+            int(round(geo.alt_m * 1000.0)) if fix else 0,
+            eph,
+            epv,
+            min(UINT16_MAX - 1, int(speed * 100.0)),
+            cog,
+            12 if fix else 0,
+            int(round(geo.alt_m * 1000.0)) if fix else 0,
+            int(spec.horizontal_sigma_m * 1000),
+            int(spec.vertical_sigma_m * 1000),
+            int(spec.velocity_sigma_mps * 1000),
+            0,
+            0,
+        )
+
+    def extended_sys_state(self):
+        return self.mav.extended_sys_state_encode(MAV.MAV_VTOL_STATE_UNDEFINED, int(self.ap.landed_state))
+
+    def sim_state(self):
+        """Ground truth (position, velocity, attitude) for metrics: SIM_STATE is the standard
+        message for "the simulation's state", distinct from what the vehicle estimates."""
+        ap = self.ap
+        s = ap.quad.state
+        geo = self._geodetic(s.position_ned_m)
+        roll, pitch, yaw = euler_from_quat(s.attitude_q)
+        p, q, r = s.body_rates_radps
+        an, ae, ad = s.acceleration_ned_mps2
+        spec = ap.quad.gps_spec
+        return self.mav.sim_state_encode(
+            s.attitude_q[0],
+            s.attitude_q[1],
+            s.attitude_q[2],
+            s.attitude_q[3],
+            roll,
+            pitch,
+            yaw,
+            an,
+            ae,
+            ad - 9.81,
+            p,
+            q,
+            r,
+            geo.lat_deg,
+            geo.lon_deg,
+            geo.alt_m,
+            spec.horizontal_sigma_m,
+            spec.vertical_sigma_m,
+            s.velocity_ned_mps[0],
+            s.velocity_ned_mps[1],
+            s.velocity_ned_mps[2],
+            int(round(geo.lat_deg * 1e7)),
+            int(round(geo.lon_deg * 1e7)),
+        )
+
+    def position_target_local_ned(self):
+        sp = self.ap.active_setpoint
+        if sp is None:
+            return None
+        fin = math.isfinite
+        mask = type_mask_for(
+            all(fin(v) for v in sp.position_ned_m),
+            all(fin(v) for v in sp.velocity_ned_mps),
+            all(fin(v) for v in sp.acceleration_ned_mps2),
+            fin(sp.yaw_rad),
+            fin(sp.yaw_rate_radps),
+        )
+        p, v, a = sp.position_ned_m, sp.velocity_ned_mps, sp.acceleration_ned_mps2
+        z = _finite_or_zero
+        return self.mav.position_target_local_ned_encode(
+            self._time_boot_ms,
+            MAV.MAV_FRAME_LOCAL_NED,
+            mask,
+            z(p[0]),
+            z(p[1]),
+            z(p[2]),
+            z(v[0]),
+            z(v[1]),
+            z(v[2]),
+            z(a[0]),
+            z(a[1]),
+            z(a[2]),
+            z(sp.yaw_rad),
+            z(sp.yaw_rate_radps),
+        )
+
+    def home_position(self):
+        h = self.ap.home
+        return self.mav.home_position_encode(
+            int(round(h.lat_deg * 1e7)),
+            int(round(h.lon_deg * 1e7)),
+            int(round(h.alt_m * 1000.0)),
+            0.0,
+            0.0,
+            0.0,
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+            int(self.ap.t_s * 1e6),
+        )
+
+    def autopilot_version(self):
+        uid = 0x5349544C00000000 | self.sysid  # "SITL" + sysid: unique per vehicle
+        return self.mav.autopilot_version_encode(
+            CAPABILITIES,
+            FLIGHT_SW_VERSION,
+            0,
+            0,
+            0,
+            [0] * 8,
+            [0] * 8,
+            [0] * 8,
+            0,
+            0,
+            uid,
+            [0] * 18,
+        )
+
+    def statustext(self, severity: int, text: str, chunk_id: int) -> list[bytes]:
+        """STATUSTEXT, split in 50-byte chunks sharing an id when longer (MAVLink 2 rule)."""
+        data = text.encode("utf-8", "replace")
+        if len(data) <= 50:
+            return [self.mav.statustext_encode(severity, data, 0, 0).pack(self.mav)]
+        chunks = [data[i : i + 50] for i in range(0, len(data), 50)]
+        return [
+            self.mav.statustext_encode(severity, c, chunk_id, n).pack(self.mav) for n, c in enumerate(chunks)
+        ]
+
+
+def _clamp16(x: float) -> int:
+    return max(-32768, min(32767, int(round(x))))
+
+
+class StreamScheduler:
+    """Which streamed messages are due, on simulated time."""
+
+    def __init__(self, rates_hz: dict[int, float] | None = None) -> None:
+        self._defaults = dict(rates_hz or DEFAULT_RATES_HZ)
+        self._interval_s = {k: 1.0 / v for k, v in self._defaults.items() if v > 0}
+        self._next_s = dict.fromkeys(self._interval_s, 0.0)
+
+    def set_interval(self, msg_id: int, interval_us: float) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 stops, 0 restores the default."""
+        if interval_us < 0:
+            self._interval_s.pop(msg_id, None)
+            self._next_s.pop(msg_id, None)
+            return
+        if interval_us == 0:
+            rate = self._defaults.get(msg_id, 0.0)
+            if rate <= 0:
+                self._interval_s.pop(msg_id, None)
+                self._next_s.pop(msg_id, None)
+                return
+            interval_s = 1.0 / rate
+        else:
+            interval_s = interval_us * 1e-6
+        self._interval_s[msg_id] = interval_s
+        self._next_s.setdefault(msg_id, 0.0)
+
+    def interval_us(self, msg_id: int) -> int:
+        """Current interval for MESSAGE_INTERVAL replies: -1 when not streamed."""
+        s = self._interval_s.get(msg_id)
+        return -1 if s is None else int(s * 1e6)
+
+    def due(self, t_s: float) -> list[int]:
+        out = []
+        for msg_id, nxt in self._next_s.items():
+            if t_s >= nxt:
+                out.append(msg_id)
+                interval = self._interval_s[msg_id]
+                # Keep phase; skip missed slots instead of bursting.
+                nxt += interval
+                if nxt <= t_s:
+                    nxt = t_s + interval
+                self._next_s[msg_id] = nxt
+        return out
+
+
+def mode_is_auto(mode: FlightMode) -> bool:
+    return mode in (FlightMode.HOLD, FlightMode.TAKEOFF, FlightMode.LAND)

@@ -1,0 +1,121 @@
+"""One vehicle process: physics + autopilot at 400 Hz on simulated time, MAVLink over UDP.
+
+The loop works in frames of 10 ms simulated time: read every pending datagram, run four
+physics/control ticks, send the telemetry that is due, then sleep (in select, so a command
+wakes it) until the wall clock allows the next frame at the chosen speed-up.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+from mavproto.codec import MAV, DatagramParser, new_mavlink
+from sitl.autopilot.commander import Autopilot
+from sitl.autopilot.params import ParamTable
+from sitl.clock import SpeedupClock
+from sitl.mavlink.handlers import MessageHandler
+from sitl.mavlink.link import UdpLink
+from sitl.mavlink.telemetry import StreamScheduler, TelemetryEncoder
+from vehicles.environment import GpsSpec, SteadyWind
+from vehicles.frames import GeoPoint
+from vehicles.quadcopter import QuadParams, level_state_on_ground
+from vehicles.simulated_quad import PHYSICS_RATE_HZ, SimulatedQuad
+
+TICKS_PER_FRAME = 4
+PX4_DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)  # PX4 SITL's default home (Zurich)
+
+
+@dataclass
+class VehicleConfig:
+    sysid: int
+    speedup: float = 1.0
+    home: GeoPoint = PX4_DEFAULT_HOME
+    outputs: list[tuple[str, int]] = field(default_factory=list)
+    bind: tuple[str, int] = ("127.0.0.1", 0)
+    yaw_rad: float = 0.0
+    wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gps: GpsSpec = field(default_factory=GpsSpec)
+    seed: int = 0
+    param_overrides: dict[str, float] = field(default_factory=dict)
+
+
+class VehicleProcess:
+    def __init__(self, cfg: VehicleConfig) -> None:
+        self.cfg = cfg
+        self.dt_s = 1.0 / PHYSICS_RATE_HZ
+        self.params = ParamTable()
+        for name, value in cfg.param_overrides.items():
+            self.params.set(name, value)
+        quad = SimulatedQuad(
+            QuadParams(),
+            level_state_on_ground((0.0, 0.0, 0.0), cfg.yaw_rad),
+            wind=SteadyWind(cfg.wind_ned_mps),
+            gps=cfg.gps,
+            seed=cfg.seed * 1000 + cfg.sysid,
+        )
+        self.autopilot = Autopilot(quad, self.params, cfg.home, self.dt_s)
+        self.mav = new_mavlink(cfg.sysid, 1)
+        self.parser = DatagramParser(new_mavlink(cfg.sysid, 1))
+        self.streams = StreamScheduler()
+        self.telemetry = TelemetryEncoder(self.mav, self.autopilot, cfg.sysid)
+        self.handler = MessageHandler(
+            self.mav, self.autopilot, self.params, self.telemetry, self.streams, cfg.sysid
+        )
+        self.link = UdpLink(cfg.bind, cfg.outputs)
+        self.clock = SpeedupClock(cfg.speedup)
+        self._stop = False
+        self._statustext_id = 0
+        self._home_sent = False
+        self._busy_s = 0.0
+        self._load_window_start = time.monotonic()
+
+    def stop(self) -> None:
+        self._stop = True
+
+    def run(self, until_sim_s: float = math.inf) -> None:
+        ap = self.autopilot
+        while not self._stop and ap.t_s < until_sim_s:
+            start = time.monotonic()
+            self._service_input()
+            for _ in range(TICKS_PER_FRAME):
+                ap.tick()
+            self._send_due()
+            self._account_load(start)
+            wait = self.clock.wall_seconds_until(ap.t_s)
+            if wait > 0.0:
+                self.link.wait(wait)
+        self.link.close()
+
+    def _account_load(self, frame_start: float) -> None:
+        now = time.monotonic()
+        self._busy_s += now - frame_start
+        window = now - self._load_window_start
+        if window >= 1.0:
+            self.telemetry.load_permille = min(1000, int(1000.0 * self._busy_s / window))
+            self._busy_s = 0.0
+            self._load_window_start = now
+
+    def _service_input(self) -> None:
+        for data, addr in self.link.receive():
+            for msg in self.parser.parse(data):
+                self.handler.handle(msg, lambda out, a=addr: self.link.send_to(out, a))
+
+    def _send_due(self) -> None:
+        ap = self.autopilot
+        if not self._home_sent and ap.position_valid:
+            self._home_sent = True
+            ap._say(6, "Home position set")
+            self.link.broadcast(self.telemetry.encode(MAV.MAVLINK_MSG_ID_HOME_POSITION))
+        for msg_id in self.streams.due(ap.t_s):
+            data = self.telemetry.encode(msg_id)
+            if data is not None:
+                self.link.broadcast(data)
+        while ap.status_texts:
+            st = ap.status_texts.popleft()
+            self._statustext_id = self._statustext_id % 65535 + 1
+            for frame in self.telemetry.statustext(st.severity, st.text, self._statustext_id):
+                self.link.broadcast(frame)
+            print(f"sitl[{self.cfg.sysid}] t={ap.t_s:8.2f}s {st.text}", file=sys.stderr, flush=True)

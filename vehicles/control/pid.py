@@ -1,0 +1,300 @@
+"""Cascaded PID multicopter controller: position -> velocity -> attitude -> body rate -> rotors.
+
+The structure and default gains follow PX4's multicopter controllers (mc_pos_control,
+mc_att_control, mc_rate_control), re-expressed in SI units (velocity loop in (m/s^2)/(m/s),
+rate loop in (rad/s^2)/(rad/s) multiplied by the inertia) so they transfer between airframes.
+The rate-loop gains are chosen for the 0.05 s motor lag of the Hummingbird model: open-loop
+crossover near 15 rad/s with about 50 deg phase margin; the attitude loop sits a factor 3 below.
+
+Step responses this gives on the default airframe (tested in tests/test_control.py): a 2 m
+position step settles within 5 cm in under 6 s with under 10 % overshoot, a 1 m/s velocity step
+within 5 % in under 3 s, a 0.5 rad yaw step within 0.02 rad in under 3 s.
+
+Timing: call `update` at the physics rate (400 Hz). The attitude and rate loops run every call;
+the position/velocity loop runs every `outer_divider`-th call (100 Hz by default), as PX4 runs
+its position controller slower than its rate controller.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from vehicles.control.setpoint import FlightLimits, Setpoint
+from vehicles.frames import wrap_angle_rad
+from vehicles.quadcopter import GRAVITY_MPS2, QuadParams
+
+_isfinite = math.isfinite
+
+
+@dataclass(frozen=True, slots=True)
+class PidGains:
+    pos_xy_p: float = 0.95  # [MPC_XY_P] (m/s)/m
+    pos_z_p: float = 1.0  # [MPC_Z_P]
+    vel_xy_p: float = 1.8  # [MPC_XY_VEL_P_ACC] (m/s^2)/(m/s)
+    vel_xy_i: float = 0.4  # [MPC_XY_VEL_I_ACC]
+    vel_z_p: float = 4.0  # [MPC_Z_VEL_P_ACC]
+    vel_z_i: float = 2.0  # [MPC_Z_VEL_I_ACC]
+    vel_xy_i_limit_mps2: float = 2.0
+    vel_z_i_limit_mps2: float = 4.0
+    att_roll_pitch_p: float = 5.0  # (rad/s)/rad
+    att_yaw_p: float = 2.5
+    rate_roll_pitch_p: float = 15.0  # (rad/s^2)/(rad/s)
+    rate_roll_pitch_i: float = 5.0
+    rate_yaw_p: float = 8.0
+    rate_yaw_i: float = 2.0
+    rate_i_limit_radps2: float = 10.0
+    min_thrust_fraction: float = 0.12  # of the weight; keeps the rotors loaded [MPC_THR_MIN]
+    yaw_setpoint_lead_limit_rad: float = 0.5  # stops an integrated yaw-rate setpoint winding up
+
+
+@dataclass(slots=True)
+class ControlOutput:
+    rotor_cmd_rpm: tuple[float, float, float, float]
+    collective_thrust_n: float
+    saturated: bool  # the mixer had to give up part of the demanded torque or thrust
+
+
+class CascadedPidController:
+    """Tracks a Setpoint from the navigation estimate. Holds only integrator and yaw state."""
+
+    def __init__(
+        self,
+        params: QuadParams,
+        limits: FlightLimits | None = None,
+        gains: PidGains | None = None,
+        outer_divider: int = 4,
+    ) -> None:
+        self.params = params
+        self.limits = limits or FlightLimits()
+        self.gains = gains or PidGains()
+        self.outer_divider = outer_divider
+        self._tick = 0
+        self.reset(0.0)
+
+    def reset(self, yaw_rad: float) -> None:
+        """Clear integrators and hold the given heading (call on arming and mode changes)."""
+        self._vel_int = [0.0, 0.0, 0.0]
+        self._rate_int = [0.0, 0.0, 0.0]
+        self._yaw_sp = yaw_rad
+        self._yaw_rate_ff = 0.0
+        self._q_sp = (1.0, 0.0, 0.0, 0.0)
+        self._thrust_vec = (0.0, 0.0, -self.params.weight_n)
+        self._tick = 0
+        self.last_velocity_sp = (math.nan, math.nan, math.nan)
+        self.last_acceleration_sp = (0.0, 0.0, 0.0)
+
+    def hold_yaw(self, yaw_rad: float) -> None:
+        self._yaw_sp = yaw_rad
+
+    # ---------------------------------------------------------------- outer loop
+    def _outer(self, pos, vel, yaw, sp: Setpoint, dt_s: float) -> None:
+        g = self.gains
+        lim = self.limits
+        kp_pos = (g.pos_xy_p, g.pos_xy_p, g.pos_z_p)
+        v_cmd = [math.nan, math.nan, math.nan]
+        for i in range(3):
+            ps = sp.position_ned_m[i]
+            vs = sp.velocity_ned_mps[i]
+            if _isfinite(ps):
+                v_cmd[i] = kp_pos[i] * (ps - pos[i]) + (vs if _isfinite(vs) else 0.0)
+            elif _isfinite(vs):
+                v_cmd[i] = vs
+        # Speed limits: horizontal norm (direction kept), vertical climb/descent.
+        if _isfinite(v_cmd[0]) and _isfinite(v_cmd[1]):
+            speed = math.hypot(v_cmd[0], v_cmd[1])
+            if speed > lim.max_speed_xy_mps:
+                k = lim.max_speed_xy_mps / speed
+                v_cmd[0] *= k
+                v_cmd[1] *= k
+        else:
+            for i in (0, 1):
+                if _isfinite(v_cmd[i]):
+                    v_cmd[i] = max(-lim.max_speed_xy_mps, min(lim.max_speed_xy_mps, v_cmd[i]))
+        if _isfinite(v_cmd[2]):
+            v_cmd[2] = max(-lim.max_climb_mps, min(lim.max_descent_mps, v_cmd[2]))
+
+        kp_vel = (g.vel_xy_p, g.vel_xy_p, g.vel_z_p)
+        ki_vel = (g.vel_xy_i, g.vel_xy_i, g.vel_z_i)
+        i_lim = (g.vel_xy_i_limit_mps2, g.vel_xy_i_limit_mps2, g.vel_z_i_limit_mps2)
+        acc = [0.0, 0.0, 0.0]
+        for i in range(3):
+            a_ff = sp.acceleration_ned_mps2[i]
+            a_ff = a_ff if _isfinite(a_ff) else 0.0
+            if _isfinite(v_cmd[i]):
+                err = v_cmd[i] - vel[i]
+                integ = self._vel_int[i] + ki_vel[i] * err * dt_s
+                integ = max(-i_lim[i], min(i_lim[i], integ))
+                self._vel_int[i] = integ
+                acc[i] = kp_vel[i] * err + integ + a_ff
+            else:
+                acc[i] = a_ff
+
+        # Thrust vector f = m (a - g), vertical first, then the tilt and total-thrust limits.
+        p = self.params
+        m = p.mass_kg
+        f_max = 4.0 * p.rotor_max_thrust_n * 0.95
+        fn, fe = m * acc[0], m * acc[1]
+        fd = m * (acc[2] - GRAVITY_MPS2)
+        fd = min(fd, -g.min_thrust_fraction * p.weight_n)
+        fd = max(fd, -f_max)
+        f_xy = math.hypot(fn, fe)
+        f_xy_max = min(-fd * math.tan(lim.max_tilt_rad), math.sqrt(max(f_max * f_max - fd * fd, 0.0)))
+        if f_xy > f_xy_max:
+            k = f_xy_max / f_xy
+            fn *= k
+            fe *= k
+        self._thrust_vec = (fn, fe, fd)
+        self.last_velocity_sp = (v_cmd[0], v_cmd[1], v_cmd[2])
+        self.last_acceleration_sp = (fn / m, fe / m, fd / m + GRAVITY_MPS2)
+
+        # Heading.
+        if _isfinite(sp.yaw_rad):
+            self._yaw_sp = sp.yaw_rad
+            self._yaw_rate_ff = 0.0
+        elif _isfinite(sp.yaw_rate_radps):
+            rate = max(-lim.max_yaw_rate_radps, min(lim.max_yaw_rate_radps, sp.yaw_rate_radps))
+            lead = wrap_angle_rad(self._yaw_sp + rate * dt_s - yaw)
+            lead = max(-g.yaw_setpoint_lead_limit_rad, min(g.yaw_setpoint_lead_limit_rad, lead))
+            self._yaw_sp = wrap_angle_rad(yaw + lead)
+            self._yaw_rate_ff = rate
+        else:
+            self._yaw_rate_ff = 0.0
+        self._q_sp = _attitude_from_thrust_and_yaw(fn, fe, fd, self._yaw_sp)
+
+    # ---------------------------------------------------------------- inner loops
+    def update(
+        self, position_ned_m, velocity_ned_mps, attitude_q, body_rates_radps, sp: Setpoint, dt_s: float
+    ):
+        """One control tick at the physics rate. Returns a ControlOutput."""
+        qw, qx, qy, qz = attitude_q
+        if self._tick % self.outer_divider == 0:
+            yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+            self._outer(position_ned_m, velocity_ned_mps, yaw, sp, dt_s * self.outer_divider)
+        self._tick += 1
+
+        g = self.gains
+        lim = self.limits
+        p = self.params
+        # Attitude error q_e = q^-1 * q_sp, shortest way round.
+        sw, sx, sy, sz = self._q_sp
+        ew = qw * sw + qx * sx + qy * sy + qz * sz
+        ex = qw * sx - qx * sw - qy * sz + qz * sy
+        ey = qw * sy + qx * sz - qy * sw - qz * sx
+        ez = qw * sz - qx * sy + qy * sx - qz * sw
+        if ew < 0.0:
+            ex, ey, ez = -ex, -ey, -ez
+        rate_x = 2.0 * g.att_roll_pitch_p * ex
+        rate_y = 2.0 * g.att_roll_pitch_p * ey
+        rate_z = 2.0 * g.att_yaw_p * ez
+        # Yaw-rate feed-forward is about the NED down axis; express it in body axes (R^T e_d).
+        ff = self._yaw_rate_ff
+        if ff != 0.0:
+            rate_x += ff * 2.0 * (qx * qz - qw * qy)
+            rate_y += ff * 2.0 * (qy * qz + qw * qx)
+            rate_z += ff * (1.0 - 2.0 * (qx * qx + qy * qy))
+        rp_max = lim.max_roll_pitch_rate_radps
+        rate_x = max(-rp_max, min(rp_max, rate_x))
+        rate_y = max(-rp_max, min(rp_max, rate_y))
+        rate_z = max(-lim.max_yaw_rate_radps, min(lim.max_yaw_rate_radps, rate_z))
+
+        wx, wy, wz = body_rates_radps
+        ri = self._rate_int
+        il = g.rate_i_limit_radps2
+        exr, eyr, ezr = rate_x - wx, rate_y - wy, rate_z - wz
+        ri[0] = max(-il, min(il, ri[0] + g.rate_roll_pitch_i * exr * dt_s))
+        ri[1] = max(-il, min(il, ri[1] + g.rate_roll_pitch_i * eyr * dt_s))
+        ri[2] = max(-il, min(il, ri[2] + g.rate_yaw_i * ezr * dt_s))
+        ixx, iyy, izz = p.ixx_kgm2, p.iyy_kgm2, p.izz_kgm2
+        # Torque = I * alpha_cmd + omega x I omega (cancels the gyroscopic coupling).
+        tau_x = ixx * (g.rate_roll_pitch_p * exr + ri[0]) + (izz - iyy) * wy * wz
+        tau_y = iyy * (g.rate_roll_pitch_p * eyr + ri[1]) + (ixx - izz) * wz * wx
+        tau_z = izz * (g.rate_yaw_p * ezr + ri[2]) + (iyy - ixx) * wx * wy
+
+        fn, fe, fd = self._thrust_vec
+        # Collective thrust: the demanded force projected on the current body z axis.
+        thrust = -(
+            fn * 2.0 * (qx * qz + qw * qy)
+            + fe * 2.0 * (qy * qz - qw * qx)
+            + fd * (1.0 - 2.0 * (qx * qx + qy * qy))
+        )
+        if thrust < 0.0:
+            thrust = 0.0
+        return mix(thrust, tau_x, tau_y, tau_z, p)
+
+
+def _attitude_from_thrust_and_yaw(fn: float, fe: float, fd: float, yaw: float):
+    """Attitude whose body z axis is opposite the thrust force, with heading `yaw`."""
+    norm = math.sqrt(fn * fn + fe * fe + fd * fd)
+    zx, zy, zz = -fn / norm, -fe / norm, -fd / norm
+    cx, cy = math.cos(yaw), math.sin(yaw)
+    # y_b = z_b x x_c, with x_c = (cos yaw, sin yaw, 0)
+    yx, yy, yz = -zz * cy, zz * cx, zx * cy - zy * cx
+    n = math.sqrt(yx * yx + yy * yy + yz * yz)
+    yx, yy, yz = yx / n, yy / n, yz / n
+    # x_b = y_b x z_b
+    xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx
+    return _quat_from_matrix(xx, yx, zx, xy, yy, zy, xz, yz, zz)
+
+
+def _quat_from_matrix(r00, r01, r02, r10, r11, r12, r20, r21, r22):
+    trace = r00 + r11 + r22
+    if trace > 0.0:
+        s = 0.5 / math.sqrt(trace + 1.0)
+        return (0.25 / s, (r21 - r12) * s, (r02 - r20) * s, (r10 - r01) * s)
+    if r00 > r11 and r00 > r22:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        return ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
+    if r11 > r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        return ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
+    s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+    return ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
+
+
+def mix(thrust_n: float, tau_x: float, tau_y: float, tau_z: float, p: QuadParams) -> ControlOutput:
+    """Thesis "+" mixer with saturation priorities: roll/pitch first, then thrust, then yaw.
+
+    Solves for rotor thrusts T1..T4 (front, right, back, left), keeps every rotor inside
+    [idle, max] by giving up yaw torque first, then shifting the collective, then scaling
+    roll/pitch, and converts thrusts to rotor speed commands.
+    """
+    t_min = p.rotor_min_thrust_n
+    t_max = p.rotor_max_thrust_n
+    span = t_max - t_min
+    # Roll/pitch differential per rotor.
+    dx = tau_x / (2.0 * p.arm_m)
+    dy = tau_y / (2.0 * p.arm_m)
+    saturated = False
+    spread = 2.0 * max(abs(dx), abs(dy))
+    if spread > span:
+        k = span / spread
+        dx *= k
+        dy *= k
+        saturated = True
+    d1, d2, d3, d4 = dy, -dx, -dy, dx
+    # Collective per rotor, shifted so the differential fits.
+    c = thrust_n / 4.0
+    lo = t_min - min(d1, d2, d3, d4)
+    hi = t_max - max(d1, d2, d3, d4)
+    if c < lo:
+        c = lo  # below idle: the rotors cannot push less (not a loss of authority)
+    elif c > hi:
+        c, saturated = hi, True
+    # Yaw: rotors 2 and 4 get +y, rotors 1 and 3 get -y.
+    kappa = p.k_moment_nm_per_rpm2 / p.k_thrust_n_per_rpm2
+    y = tau_z / (4.0 * kappa)
+    if y > 0.0:
+        room = min(t_max - (c + d2), t_max - (c + d4), (c + d1) - t_min, (c + d3) - t_min)
+        if y > room:
+            y, saturated = max(room, 0.0), True
+    elif y < 0.0:
+        room = min((c + d2) - t_min, (c + d4) - t_min, t_max - (c + d1), t_max - (c + d3))
+        if -y > room:
+            y, saturated = -max(room, 0.0), True
+    inv_kf = 1.0 / p.k_thrust_n_per_rpm2
+    cmds = []
+    for t in (c + d1 - y, c + d2 + y, c + d3 - y, c + d4 + y):
+        t = t_min if t < t_min else t_max if t > t_max else t
+        cmds.append(math.sqrt(t * inv_kf))
+    return ControlOutput((cmds[0], cmds[1], cmds[2], cmds[3]), thrust_n, saturated)

@@ -1,0 +1,54 @@
+"""Setpoints the onboard controllers track, and the limits they respect.
+
+A setpoint component that is not commanded is NaN (as in PX4's trajectory_setpoint), so one
+type covers position, velocity, position+velocity, velocity+acceleration and acceleration
+setpoints per axis. Yaw: a finite `yaw_rad` is tracked; otherwise a finite `yaw_rate_radps`
+is followed; otherwise the heading is held.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+NAN = math.nan
+NAN3 = (NAN, NAN, NAN)
+
+
+@dataclass(frozen=True, slots=True)
+class Setpoint:
+    position_ned_m: tuple[float, float, float] = NAN3
+    velocity_ned_mps: tuple[float, float, float] = NAN3
+    acceleration_ned_mps2: tuple[float, float, float] = NAN3
+    yaw_rad: float = NAN
+    yaw_rate_radps: float = NAN
+
+    def is_trackable(self) -> bool:
+        """Every axis has a position, velocity or acceleration to follow."""
+        for axis in range(3):
+            if not (
+                math.isfinite(self.position_ned_m[axis])
+                or math.isfinite(self.velocity_ned_mps[axis])
+                or math.isfinite(self.acceleration_ned_mps2[axis])
+            ):
+                return False
+        return True
+
+
+def hold_position(position_ned_m, yaw_rad: float) -> Setpoint:
+    return Setpoint(position_ned_m=tuple(float(v) for v in position_ned_m), yaw_rad=float(yaw_rad))
+
+
+@dataclass(frozen=True, slots=True)
+class FlightLimits:
+    """Limits of the onboard controller (PX4 names in brackets, SI units here).
+
+    Defaults are PX4's multicopter defaults; missions set the paper's Table I values.
+    """
+
+    max_speed_xy_mps: float = 12.0  # [MPC_XY_VEL_MAX]
+    max_climb_mps: float = 3.0  # [MPC_Z_VEL_MAX_UP]
+    max_descent_mps: float = 1.5  # [MPC_Z_VEL_MAX_DN]
+    max_tilt_rad: float = math.radians(45.0)  # [MPC_TILTMAX_AIR]
+    max_roll_pitch_rate_radps: float = math.radians(220.0)  # [MC_ROLLRATE_MAX, MC_PITCHRATE_MAX]
+    max_yaw_rate_radps: float = math.radians(200.0)  # [MC_YAWRATE_MAX]
