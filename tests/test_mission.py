@@ -304,7 +304,7 @@ def test_missing_file(tmp_path):
 
 def test_cross_field_checks(tmp_path):
     data = good_data()
-    data["vehicles"][2]["spawn_ned_m"] = [5.3, -8.0, 0.0]  # 0.3 m from uav1
+    data["vehicles"][2]["spawn_ned_m"] = [14.3, 6.0, 0.0]  # 0.3 m from uav1
     data["vehicles"][1]["id"] = "uav1"
     data["formations"]["tandem"]["slots_m"]["uav3"] = [-10.5, 0.0, 0.0]  # 0.5 m from uav1
     data["leader"]["slot_of"] = "uav7"

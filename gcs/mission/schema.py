@@ -233,6 +233,12 @@ class Criteria(_Strict):
     steady_horizontal_distance_error_max_m: Positive | None = None
     steady_vertical_distance_error_max_m: Positive | None = None
     leader_path_error_max_m: Positive | None = None
+    waypoint_tolerance_m: Positive = Field(
+        1.0, description="every waypoint must be reached this close by the vehicle on the leader's slot"
+    )
+    shape_reached_rms_m: Positive = Field(
+        1.0, description="a formation counts as reached when its steady-state RMS shape error is below this"
+    )
 
 
 class Mission(_Strict):

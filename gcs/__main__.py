@@ -1,0 +1,164 @@
+"""python -m gcs: run a mission, validate a mission file, print the schema or the fleet's commands.
+
+Exit codes of `run`: 0 the mission flew and every success criterion held; 1 it flew but a
+criterion failed; 2 the run failed (bad file, refused command, lost vehicle, ...).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from gcs.launcher import DEFAULT_BASE_PORT, sitl_argv
+from gcs.mission.cli import schema_main, validate_main
+from gcs.mission.loader import MissionError, load_mission
+from gcs.report import write_report
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="gcs", description="Ground station that flies SITL fleets in formation."
+    )
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="fly a mission: launch (or attach to) the fleet, fly, land, report")
+    run.add_argument("mission", help="mission YAML file")
+    run.add_argument("--headless", action="store_true", help="no dashboard")
+    run.add_argument(
+        "--speedup", type=_positive, default=1.0, help="simulated seconds per wall second (vehicles and GCS)"
+    )
+    run.add_argument("--report", help="write the JSON report here")
+    run.add_argument(
+        "--attach", action="store_true", help="fly vehicles already running (scripts/launch_fleet.sh)"
+    )
+    run.add_argument(
+        "--base-port", type=int, default=DEFAULT_BASE_PORT, help="UDP port of vehicle 0 (vehicle k: +k)"
+    )
+    run.add_argument(
+        "--dashboard-port", type=int, default=8080, help="dashboard HTTP port (next free one if taken)"
+    )
+    run.add_argument("--log-dir", help="where vehicle logs go (default runs/<mission>-<time>)")
+    run.add_argument(
+        "--qgc", action="store_true", help="launched vehicles also stream to UDP 14550 for QGroundControl"
+    )
+    run.add_argument(
+        "--operator", action="store_true", help="wait for the dashboard's Arm / Take off / Start buttons"
+    )
+    run.add_argument(
+        "--keep-dashboard", action="store_true", help="keep serving the dashboard after the run, until Ctrl-C"
+    )
+
+    val = sub.add_parser("validate", help="check a mission file and print every problem with its field path")
+    val.add_argument("mission")
+
+    sub.add_parser("schema", help="print the mission file JSON Schema (for editors)")
+
+    cmds = sub.add_parser(
+        "fleet-commands", help="print the `python -m sitl` command line of every vehicle of a mission"
+    )
+    cmds.add_argument("mission")
+    cmds.add_argument("--speedup", type=_positive, default=1.0)
+    cmds.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT)
+    cmds.add_argument("--qgc", action="store_true")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "validate":
+        return validate_main(args.mission)
+    if args.command == "schema":
+        return schema_main()
+    try:
+        mission = load_mission(args.mission)
+    except MissionError as err:
+        for problem in err.problems:
+            print(f"{args.mission}: {problem}", file=sys.stderr)
+        print(f"{args.mission}: {len(err.problems)} problem(s); nothing flies", file=sys.stderr)
+        return 2
+    if args.command == "fleet-commands":
+        for k in range(len(mission.vehicles)):
+            print(shlex.join(sitl_argv(mission, k, args.base_port, args.speedup, args.qgc)))
+        return 0
+    return _run(mission, args)
+
+
+def _run(mission, args) -> int:
+    from gcs.runner import MissionRunner, RunOptions
+
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    options = RunOptions(
+        speedup=args.speedup,
+        base_port=args.base_port,
+        attach=args.attach,
+        log_dir=Path(args.log_dir) if args.log_dir else Path("runs") / f"{mission.name}-{stamp}",
+        gcs_link=args.qgc,
+        operator=args.operator,
+    )
+    if args.operator and args.headless:
+        print("gcs: --operator needs the dashboard (drop --headless)", file=sys.stderr)
+        return 2
+
+    async def go() -> dict:
+        runner = MissionRunner(mission, options)
+        dashboard = None
+        if not args.headless:
+            from gcs.web.dashboard import Dashboard
+
+            dashboard = Dashboard(runner, port=args.dashboard_port)
+            print(f"gcs: dashboard at {dashboard.url}", flush=True)
+        try:
+            report = await runner.run()
+            if dashboard is not None and args.keep_dashboard:
+                print(f"gcs: run finished; dashboard still at {dashboard.url} (Ctrl-C to quit)", flush=True)
+                await asyncio.Event().wait()
+            return report
+        finally:
+            if dashboard is not None:
+                dashboard.stop()
+
+    try:
+        report = asyncio.run(go())
+    except KeyboardInterrupt:
+        print("gcs: interrupted", file=sys.stderr)
+        return 2
+    if args.report:
+        write_report(args.report, report)
+    _print_summary(report)
+    if report["error"]:
+        return 2
+    return 0 if report["ok"] else 1
+
+
+def _print_summary(report: dict) -> None:
+    m = report.get("metrics")
+    print(
+        f"gcs: mission {report['mission']}: {'OK' if report['ok'] else 'NOT OK'}"
+        f" ({report['sim_duration_s']:.0f} s simulated in {report['wall_duration_s']:.0f} s)"
+    )
+    if report.get("error"):
+        print(f"gcs: error: {report['error']}")
+    if m:
+        for name, c in m["criteria"].items():
+            value = c["value"]
+            shown = f"{value:.3f}" if isinstance(value, float) else json.dumps(value)
+            print(f"gcs:   {'held' if c['held'] else 'FAILED':6s} {name}: {shown} (limit {c['limit']})")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

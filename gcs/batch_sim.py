@@ -1,0 +1,127 @@
+"""In-process batch simulator: a mission's planner flying the vehicle models, no sockets.
+
+The same pieces as the real system, minus MAVLink: each vehicle is a SimulatedQuad with the
+cascaded controller at 400 Hz; the planner runs at its own rate on the vehicles' estimates in
+the shared frame and its setpoints are held between steps, as the GCS streams them. Used by
+fast tests, Monte-Carlo studies and benchmarks. Vehicles take off at their spawn points and
+hover before the mission clock starts, as in the flight procedure (takeoff -> formation).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gcs.mission.schema import Mission, Vehicle
+from gcs.mission.timeline import MissionTimeline
+from gcs.mission.vehicle_config import fleet_limits, flight_limits, gps_spec
+from gcs.planners import make_planner
+from gcs.planners.base import SetpointCommand, VehicleObservation
+from gcs.report import Trace, compute_metrics
+from vehicles.control.pid import CascadedPidController
+from vehicles.control.setpoint import NAN3, Setpoint
+from vehicles.environment import SteadyWind
+from vehicles.frames import euler_from_quat
+from vehicles.quadcopter import QuadParams, level_state_on_ground
+from vehicles.simulated_quad import PHYSICS_RATE_HZ, SimulatedQuad
+
+HOVER_SETTLE_S = 8.0
+
+
+def to_setpoint(cmd: SetpointCommand, offset_ned_m: np.ndarray) -> Setpoint:
+    """A planner command in the shared frame -> a Setpoint in the vehicle's own frame."""
+
+    def vec(v, shift=None):
+        if v is None:
+            return NAN3
+        a = np.asarray(v, dtype=float) - (shift if shift is not None else 0.0)
+        return (float(a[0]), float(a[1]), float(a[2]))
+
+    return Setpoint(
+        position_ned_m=vec(cmd.position_ned_m, offset_ned_m),
+        velocity_ned_mps=vec(cmd.velocity_ned_mps),
+        acceleration_ned_mps2=vec(cmd.acceleration_ned_mps2),
+        yaw_rad=math.nan if cmd.yaw_rad is None else float(cmd.yaw_rad),
+        yaw_rate_radps=math.nan if cmd.yaw_rate_radps is None else float(cmd.yaw_rate_radps),
+    )
+
+
+class _SimVehicle:
+    def __init__(self, vehicle: Vehicle, mission: Mission, index: int) -> None:
+        self.id = vehicle.id
+        self.offset_ned_m = np.array(vehicle.spawn_ned_m, dtype=float)  # home in the shared frame
+        params = QuadParams()
+        self.quad = SimulatedQuad(
+            params,
+            level_state_on_ground((0.0, 0.0, 0.0), vehicle.spawn_yaw_rad),
+            wind=SteadyWind(tuple(mission.environment.wind_ned_mps)),
+            gps=gps_spec(mission),
+            seed=mission.seed * 1000 + index + 1,  # the same seeds the SITL processes use
+        )
+        self.controller = CascadedPidController(params, flight_limits(vehicle))
+        self.controller.reset(vehicle.spawn_yaw_rad)
+        self.setpoint = Setpoint()
+
+    def tick(self, dt_s: float) -> None:
+        e = self.quad.estimate()
+        out = self.controller.update(
+            e.position_ned_m, e.velocity_ned_mps, e.attitude_q, e.body_rates_radps, self.setpoint, dt_s
+        )
+        self.quad.advance(out.rotor_cmd_rpm, dt_s)
+
+    def observation(self) -> VehicleObservation:
+        e = self.quad.estimate()
+        return VehicleObservation(
+            np.array(e.position_ned_m) + self.offset_ned_m,
+            np.array(e.velocity_ned_mps),
+            euler_from_quat(e.attitude_q)[2],
+        )
+
+    def truth(self) -> tuple[np.ndarray, np.ndarray]:
+        s = self.quad.state
+        return np.array(s.position_ned_m) + self.offset_ned_m, np.array(s.velocity_ned_mps)
+
+
+def simulate(
+    mission: Mission, duration_s: float | None = None, record_hz: float = 10.0
+) -> tuple[Trace, dict]:
+    """Fly the mission in-process; returns the trace and its metrics (report.compute_metrics)."""
+    timeline = MissionTimeline(mission)
+    ids = mission.vehicle_ids
+    vehicles = [_SimVehicle(v, mission, k) for k, v in enumerate(mission.vehicles)]
+    planner = make_planner(ids, mission.planner, limits=fleet_limits(mission))
+    dt = 1.0 / PHYSICS_RATE_HZ
+    gps = gps_spec(mission)
+
+    # Takeoff and hover at the spawn points (what the GCS does before "start formation").
+    for v in vehicles:
+        yaw = euler_from_quat(v.quad.state.attitude_q)[2]
+        v.setpoint = Setpoint(position_ned_m=(0.0, 0.0, -mission.takeoff_alt_m), yaw_rad=yaw)
+    warmup_s = max(gps.fix_delay_s, 0.0) + mission.takeoff_alt_m / 1.0 + HOVER_SETTLE_S
+    for _ in range(int(round(warmup_s / dt))):
+        for v in vehicles:
+            v.tick(dt)
+
+    duration = mission.duration_s if duration_s is None else duration_s
+    ticks_per_plan = max(1, int(round(PHYSICS_RATE_HZ / planner.rate_hz)))
+    ticks_per_record = max(1, int(round(PHYSICS_RATE_HZ / record_hz)))
+    trace = Trace(ids)
+    n_ticks = int(round(duration / dt))
+    for k in range(n_ticks + 1):
+        t = k * dt
+        if k % ticks_per_record == 0:
+            truth = [v.truth() for v in vehicles]
+            trace.add(t, np.stack([p for p, _ in truth]), np.stack([u for _, u in truth]))
+        if k == n_ticks:
+            break
+        if k % ticks_per_plan == 0:
+            obs = {v.id: v.observation() for v in vehicles}
+            commands = planner.step(t, obs, timeline.reference(t))
+            trace.solve_ms.append(planner.last_info.solve_ms)
+            for v in vehicles:
+                if v.id in commands:
+                    v.setpoint = to_setpoint(commands[v.id], v.offset_ned_m)
+        for v in vehicles:
+            v.tick(dt)
+    return trace, compute_metrics(trace, mission)

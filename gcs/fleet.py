@@ -1,0 +1,159 @@
+"""Live view of every vehicle, in the mission's shared NED frame.
+
+`Fleet.update(vehicle_id, msg, now_s)` folds one MAVLink message into that vehicle's state.
+Vehicles report local NED relative to their own home; HOME_POSITION gives the home, whose
+position in the shared frame (`home_offset_ned_m`) turns local positions into shared ones.
+NED axes at two homes a few hundred metres apart differ by ~1e-5 rad, so the translation is
+exact to well under a millimetre at fleet scale.
+SIM_STATE (the simulator's truth) fills `truth_*`; real vehicles do not send it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mavproto.codec import MAV
+from mavproto.modes import px4_mode_name
+from vehicles.frames import GeoPoint, geodetic_to_ned
+
+PREARM_CHECK = 0x10000000
+SENSOR_GPS = 32
+
+
+@dataclass
+class VehicleState:
+    id: str
+    sysid: int
+    connected: bool = False
+    last_heartbeat_s: float = -math.inf
+    autopilot: int = 0
+    mav_type: int = 0
+    mode: str = "UNKNOWN"
+    custom_mode: int = 0
+    armed: bool = False
+    system_status: int = 0
+    landed_state: int = 0  # MAV_LANDED_STATE
+    gps_ok: bool = False
+    prearm_ok: bool = False
+    home: GeoPoint | None = None
+    home_offset_ned_m: np.ndarray | None = None
+    position_ned_m: np.ndarray | None = None  # estimate, shared frame
+    velocity_ned_mps: np.ndarray | None = None
+    position_time_s: float = -math.inf
+    attitude_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    truth_position_ned_m: np.ndarray | None = None
+    truth_velocity_ned_mps: np.ndarray | None = None
+    truth_time_s: float = -math.inf
+    time_boot_s: float = 0.0
+    time_boot_received_s: float = -math.inf
+    first_time_boot: tuple[float, float] | None = None  # (vehicle time, GCS time) at first contact
+    clock_lag_s: float = 0.0  # how far the vehicle's simulated time lags the GCS clock
+    load_permille: int = 0
+    status_texts: deque = field(default_factory=lambda: deque(maxlen=50))
+    messages: int = 0
+
+    @property
+    def yaw_rad(self) -> float:
+        return self.attitude_rpy_rad[2]
+
+    def truth_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Truth extrapolated to GCS time t_s from the last SIM_STATE (samples are 0.1 s apart)."""
+        if self.truth_position_ned_m is None:
+            return None
+        dt = t_s - self.truth_time_s
+        return self.truth_position_ned_m + self.truth_velocity_ned_mps * dt, self.truth_velocity_ned_mps
+
+
+class Fleet:
+    def __init__(self, origin: GeoPoint, vehicles: dict[str, int]) -> None:
+        """vehicles: id -> MAVLink system id."""
+        self.origin = origin
+        self.vehicles = {vid: VehicleState(vid, sysid) for vid, sysid in vehicles.items()}
+
+    def __getitem__(self, vehicle_id: str) -> VehicleState:
+        return self.vehicles[vehicle_id]
+
+    def __iter__(self):
+        return iter(self.vehicles.values())
+
+    def update(self, vehicle_id: str, msg, now_s: float) -> None:
+        v = self.vehicles[vehicle_id]
+        v.messages += 1
+        kind = msg.get_type()
+        handler = _HANDLERS.get(kind)
+        if handler is not None:
+            handler(self, v, msg, now_s)
+        boot_ms = getattr(msg, "time_boot_ms", None)
+        if boot_ms is not None:
+            self._track_clock(v, boot_ms * 1e-3, now_s)
+
+    def _track_clock(self, v: VehicleState, boot_s: float, now_s: float) -> None:
+        v.time_boot_s = boot_s
+        v.time_boot_received_s = now_s
+        if v.first_time_boot is None:
+            v.first_time_boot = (boot_s, now_s)
+            return
+        # Both clocks should advance at the same speed-up; a slower vehicle falls behind.
+        v.clock_lag_s = (now_s - v.first_time_boot[1]) - (boot_s - v.first_time_boot[0])
+
+    # ------------------------------------------------------------------ handlers
+    def _heartbeat(self, v: VehicleState, msg, now_s: float) -> None:
+        v.connected = True
+        v.last_heartbeat_s = now_s
+        v.autopilot = msg.autopilot
+        v.mav_type = msg.type
+        v.custom_mode = msg.custom_mode
+        v.armed = bool(msg.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+        v.system_status = msg.system_status
+        if msg.base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and msg.autopilot == MAV.MAV_AUTOPILOT_PX4:
+            v.mode = px4_mode_name((msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF)
+        else:
+            v.mode = f"custom {msg.custom_mode}"
+
+    def _home(self, v: VehicleState, msg, now_s: float) -> None:
+        v.home = GeoPoint(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        v.home_offset_ned_m = geodetic_to_ned(v.home, self.origin)
+
+    def _local_position(self, v: VehicleState, msg, now_s: float) -> None:
+        if v.home_offset_ned_m is None:
+            return
+        v.position_ned_m = v.home_offset_ned_m + np.array((msg.x, msg.y, msg.z))
+        v.velocity_ned_mps = np.array((msg.vx, msg.vy, msg.vz))
+        v.position_time_s = now_s
+
+    def _attitude(self, v: VehicleState, msg, now_s: float) -> None:
+        v.attitude_rpy_rad = (msg.roll, msg.pitch, msg.yaw)
+
+    def _sys_status(self, v: VehicleState, msg, now_s: float) -> None:
+        v.gps_ok = bool(msg.onboard_control_sensors_health & SENSOR_GPS)
+        v.prearm_ok = bool(msg.onboard_control_sensors_health & PREARM_CHECK)
+        v.load_permille = msg.load
+
+    def _extended_sys_state(self, v: VehicleState, msg, now_s: float) -> None:
+        v.landed_state = msg.landed_state
+
+    def _sim_state(self, v: VehicleState, msg, now_s: float) -> None:
+        point = GeoPoint(msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt)
+        v.truth_position_ned_m = geodetic_to_ned(point, self.origin)
+        v.truth_velocity_ned_mps = np.array((msg.vn, msg.ve, msg.vd))
+        v.truth_time_s = now_s
+
+    def _statustext(self, v: VehicleState, msg, now_s: float) -> None:
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "replace")
+        v.status_texts.append((now_s, msg.severity, text.rstrip("\x00")))
+
+
+_HANDLERS = {
+    "HEARTBEAT": Fleet._heartbeat,
+    "HOME_POSITION": Fleet._home,
+    "LOCAL_POSITION_NED": Fleet._local_position,
+    "ATTITUDE": Fleet._attitude,
+    "SYS_STATUS": Fleet._sys_status,
+    "EXTENDED_SYS_STATE": Fleet._extended_sys_state,
+    "SIM_STATE": Fleet._sim_state,
+    "STATUSTEXT": Fleet._statustext,
+}

@@ -1,0 +1,111 @@
+"""Starting and stopping the SITL vehicle processes a mission names.
+
+`sitl_argv` is the single mapping from a mission vehicle to a `python -m sitl` command line;
+`gcs run` and `scripts/launch_fleet.sh` both use it, so a fleet launched by hand (then flown
+with `gcs run --attach`) is the same fleet `gcs run` would start.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from gcs.mission.schema import Mission
+from gcs.mission.vehicle_config import gps_spec
+from vehicles.frames import ned_to_geodetic
+
+DEFAULT_BASE_PORT = 14540  # PX4 SITL's API port of instance 0
+QGC_PORT = 14550
+
+
+def sitl_argv(
+    mission: Mission, index: int, base_port: int, speedup: float, gcs_link: bool = False
+) -> list[str]:
+    v = mission.vehicles[index]
+    home = ned_to_geodetic(v.spawn_ned_m, mission.origin.geo_point())
+    argv = [
+        sys.executable,
+        "-m",
+        "sitl",
+        "--vehicle",
+        v.type,
+        "--sysid",
+        str(index + 1),
+        "--dialect",
+        v.dialect,
+        "--speedup",
+        f"{speedup:g}",
+        "--home",
+        f"{home.lat_deg:.9f},{home.lon_deg:.9f},{home.alt_m:.3f}",
+        "--yaw-deg",
+        f"{math.degrees(v.spawn_yaw_rad):.4f}",
+        "--out",
+        f"127.0.0.1:{base_port + index}",
+        "--seed",
+        str(mission.seed),
+    ]
+    if gcs_link:
+        argv += ["--out", f"127.0.0.1:{QGC_PORT}"]
+    wind = mission.environment.wind_ned_mps
+    if any(wind):
+        argv += ["--wind-ned", ",".join(f"{w:g}" for w in wind)]
+    gps = gps_spec(mission)
+    if not gps.noiseless:
+        argv += [
+            "--gps-noise",
+            f"{gps.horizontal_sigma_m:g},{gps.vertical_sigma_m:g},{gps.velocity_sigma_mps:g}",
+        ]
+        argv += ["--gps-rate", f"{gps.rate_hz:g}"]
+    return argv
+
+
+@dataclass
+class FleetProcesses:
+    processes: list[subprocess.Popen]
+    log_paths: list[Path]
+
+    def poll_dead(self) -> list[tuple[int, int]]:
+        """(index, exit code) of every vehicle process that has exited."""
+        return [(k, p.returncode) for k, p in enumerate(self.processes) if p.poll() is not None]
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        for p in self.processes:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in self.processes:
+            try:
+                p.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+def start_fleet(
+    mission: Mission, base_port: int, speedup: float, log_dir: Path, gcs_link: bool = False
+) -> FleetProcesses:
+    log_dir.mkdir(parents=True, exist_ok=True)
+    procs, logs = [], []
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    try:
+        for k, v in enumerate(mission.vehicles):
+            log_path = log_dir / f"{v.id}.log"
+            with open(log_path, "w", encoding="utf-8") as log:
+                procs.append(
+                    subprocess.Popen(
+                        sitl_argv(mission, k, base_port, speedup, gcs_link),
+                        stdout=log,
+                        stderr=subprocess.STDOUT,
+                        stdin=subprocess.DEVNULL,
+                        env=env,
+                    )
+                )
+            logs.append(log_path)
+    except BaseException:
+        FleetProcesses(procs, logs).stop()
+        raise
+    return FleetProcesses(procs, logs)

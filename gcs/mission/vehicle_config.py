@@ -1,0 +1,70 @@
+"""What a mission asks of each vehicle, in the vehicles' own terms: onboard limits, the PX4
+parameters that set them, the GPS model. One place, used by the batch simulator, the
+launcher and the runner."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from gcs.mission.schema import Mission, Vehicle
+from vehicles.control.setpoint import FlightLimits
+from vehicles.environment import GpsSpec
+
+
+@dataclass(frozen=True)
+class FleetLimits:
+    """The tightest limits of the fleet, for a planner that plans for all vehicles at once."""
+
+    max_speed_mps: float | None
+    max_tilt_rad: float | None
+    max_yaw_rate_radps: float | None
+
+
+def fleet_limits(mission: Mission) -> FleetLimits:
+    def tightest(attr):
+        values = [getattr(v.limits, attr) for v in mission.vehicles if getattr(v.limits, attr) is not None]
+        return min(values) if values else None
+
+    return FleetLimits(tightest("max_speed_mps"), tightest("max_tilt_rad"), tightest("max_yaw_rate_radps"))
+
+
+def flight_limits(vehicle: Vehicle) -> FlightLimits:
+    """Onboard limits of one mission vehicle (PX4 defaults where the mission is silent)."""
+    base = FlightLimits()
+    lim = vehicle.limits
+
+    def pick(value, default):
+        return default if value is None else value
+
+    return FlightLimits(
+        max_speed_xy_mps=pick(lim.max_speed_mps, base.max_speed_xy_mps),
+        max_climb_mps=base.max_climb_mps,
+        max_descent_mps=base.max_descent_mps,
+        max_tilt_rad=pick(lim.max_tilt_rad, base.max_tilt_rad),
+        max_roll_pitch_rate_radps=pick(lim.max_tilt_rate_radps, base.max_roll_pitch_rate_radps),
+        max_yaw_rate_radps=pick(lim.max_yaw_rate_radps, base.max_yaw_rate_radps),
+    )
+
+
+def px4_limit_params(vehicle: Vehicle) -> dict[str, float]:
+    """The PX4 parameters (names and units) that put a vehicle's mission limits on board."""
+    lim = vehicle.limits
+    out: dict[str, float] = {}
+    if lim.max_speed_mps is not None:
+        out["MPC_XY_VEL_MAX"] = lim.max_speed_mps
+    if lim.max_tilt_rad is not None:
+        out["MPC_TILTMAX_AIR"] = math.degrees(lim.max_tilt_rad)
+    if lim.max_tilt_rate_radps is not None:
+        out["MC_ROLLRATE_MAX"] = math.degrees(lim.max_tilt_rate_radps)
+        out["MC_PITCHRATE_MAX"] = math.degrees(lim.max_tilt_rate_radps)
+    if lim.max_yaw_rate_radps is not None:
+        out["MC_YAWRATE_MAX"] = math.degrees(lim.max_yaw_rate_radps)
+    return out
+
+
+def gps_spec(mission: Mission) -> GpsSpec:
+    noise = mission.environment.gps_noise
+    if noise is None:
+        return GpsSpec()
+    return GpsSpec(noise.horizontal_sigma_m, noise.vertical_sigma_m, noise.velocity_sigma_mps, noise.rate_hz)

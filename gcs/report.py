@@ -1,0 +1,265 @@
+"""Metrics of a formation run and the JSON report (`gcs run --report`).
+
+The runner (over MAVLink) and the batch simulator (in-process) both fill a `Trace` with the
+true state of every vehicle on the mission clock; metrics are computed from the truth, never
+from the noisy estimates the planner used. Definitions:
+
+- separation: distance between two vehicles; the minimum is taken over the closest approach of
+  the straight segments between samples, so a pass between two samples is not missed.
+- shape error of a pair (i, j) at time t: the desired relative position is p*_i - p*_j (slots
+  of the formation active at t, rotated with the leader's yaw). Reported as
+  distance error |d_ij - d*_ij| (3-D), horizontal distance error |dh_ij - dh*_ij| and vertical
+  error |dz_ij - dz*_ij|, like the paper's Fig. 5 (inter-vehicle distances and heights).
+- steady state: the windows where the reference has been constant for `steady_state_settle_s`
+  (MissionTimeline.steady_windows); per shape, the maximum over its windows.
+- formation error (DESIGN report field): RMS over pairs of |(p_i - p_j) - (p*_i - p*_j)|;
+  `formation_error_rms_m` over all steady windows, `formation_error_final_m` at the last sample.
+- leader path, measured on the vehicle that holds the virtual leader's slot (Liao: UAV 2,
+  p_fv = p_f2), whose target is the leader itself: `leader_path_deviation_max_m` is its largest
+  distance to the polyline through the waypoints from the first steady window on (before that
+  the fleet is still assembling); `waypoint_miss_max_m` is, over all waypoints, the closest it
+  came to each waypoint while that waypoint was active (did the fleet get there).
+- a formation is "reached" when its steady-state RMS formation error is below the mission's
+  `criteria.shape_reached_rms_m`.
+- collisions: pairs that come closer than COLLISION_DISTANCE_M (two rotor discs touching).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gcs.mission.schema import Mission
+from gcs.mission.timeline import MissionTimeline
+
+# Two Hummingbird-size quads touch when their centres are 2 x (0.17 m arm + 0.10 m prop radius) apart.
+COLLISION_DISTANCE_M = 0.54
+
+
+@dataclass
+class Trace:
+    vehicle_ids: list[str]
+    t_s: list[float] = field(default_factory=list)
+    truth_ned_m: list[np.ndarray] = field(default_factory=list)  # each (n, 3)
+    truth_velocity_ned_mps: list[np.ndarray] = field(default_factory=list)
+    solve_ms: list[float] = field(default_factory=list)
+    planner_fallbacks: int = 0
+
+    def add(self, t_s: float, positions_ned_m: np.ndarray, velocities_ned_mps: np.ndarray) -> None:
+        self.t_s.append(float(t_s))
+        self.truth_ned_m.append(np.array(positions_ned_m, dtype=float))
+        self.truth_velocity_ned_mps.append(np.array(velocities_ned_mps, dtype=float))
+
+
+def _segment_min_distance(r0: np.ndarray, r1: np.ndarray) -> np.ndarray:
+    """Closest approach of relative positions moving linearly from r0 to r1 (rows = pairs)."""
+    d = r1 - r0
+    dd = np.einsum("ij,ij->i", d, d)
+    s = np.where(dd > 0, np.clip(-np.einsum("ij,ij->i", r0, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0), 0.0)
+    closest = r0 + s[:, None] * d
+    return np.linalg.norm(closest, axis=1)
+
+
+def _point_to_polyline_m(point: np.ndarray, vertices: np.ndarray) -> float:
+    if len(vertices) == 1:
+        return float(np.linalg.norm(point - vertices[0]))
+    a, b = vertices[:-1], vertices[1:]
+    ab = b - a
+    denom = np.einsum("ij,ij->i", ab, ab)
+    s = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.where(denom > 0, denom, 1.0), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(a + s[:, None] * ab - point, axis=1)))
+
+
+def _percentile(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q)) if values else math.nan
+
+
+def compute_metrics(trace: Trace, mission: Mission) -> dict:
+    timeline = MissionTimeline(mission)
+    ids = trace.vehicle_ids
+    n = len(ids)
+    t = np.array(trace.t_s)
+    if len(t) < 2:
+        raise ValueError("the run recorded fewer than two samples; nothing to evaluate")
+    pos = np.stack(trace.truth_ned_m)  # (T, n, 3)
+    vel = np.stack(trace.truth_velocity_ned_mps)
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    pi = np.array([p[0] for p in pairs], dtype=int)
+    pj = np.array([p[1] for p in pairs], dtype=int)
+
+    metrics: dict = {}
+    if pairs:
+        rel = pos[:, pi, :] - pos[:, pj, :]  # (T, P, 3)
+        seg_min = np.array([_segment_min_distance(rel[k], rel[k + 1]) for k in range(len(t) - 1)])
+        metrics["min_separation_m"] = float(seg_min.min())
+        closest = seg_min.min(axis=0)
+        metrics["min_separation_by_pair_m"] = {
+            f"{ids[a]}-{ids[b]}": float(c) for (a, b), c in zip(pairs, closest)
+        }
+        below = seg_min < COLLISION_DISTANCE_M
+        metrics["collisions"] = int(np.sum(below[0]) + np.sum(below[1:] & ~below[:-1]))
+    else:
+        metrics["min_separation_m"] = math.inf
+        metrics["collisions"] = 0
+    metrics["max_speed_mps"] = float(np.max(np.linalg.norm(vel, axis=2)))
+    metrics["obstacle_violations"] = 0  # this mission type has no obstacles
+
+    # Desired relative geometry at every sample.
+    slot_stack = np.empty_like(pos)
+    leader_ref = np.empty((len(t), 3))
+    for k, tk in enumerate(t):
+        ref = timeline.reference(tk)
+        slot_stack[k] = np.stack([ref.slots_ned_m[v] for v in ids])
+        leader_ref[k] = ref.leader_position_ned_m
+
+    shape_err_rms = np.zeros(len(t))
+    dist_err = horiz_err = vert_err = np.zeros((len(t), 0))
+    if pairs:
+        rel_des = slot_stack[:, pi, :] - slot_stack[:, pj, :]
+        shape_err_rms = np.sqrt(np.mean(np.sum((rel - rel_des) ** 2, axis=2), axis=1))
+        dist_err = np.abs(np.linalg.norm(rel, axis=2) - np.linalg.norm(rel_des, axis=2))
+        horiz_err = np.abs(np.linalg.norm(rel[:, :, :2], axis=2) - np.linalg.norm(rel_des[:, :, :2], axis=2))
+        vert_err = np.abs(rel[:, :, 2] - rel_des[:, :, 2])
+
+    windows = timeline.steady_windows(mission.criteria.steady_state_settle_s)
+    in_steady = np.zeros(len(t), dtype=bool)
+    per_shape: dict[str, dict] = {}
+    for t0, t1, name in windows:
+        sel = (t >= t0) & (t < t1)
+        if not sel.any():
+            continue
+        in_steady |= sel
+        entry = per_shape.setdefault(
+            name,
+            {
+                "windows_s": [],
+                "distance_error_max_m": 0.0,
+                "horizontal_distance_error_max_m": 0.0,
+                "vertical_distance_error_max_m": 0.0,
+                "formation_error_rms_m": 0.0,
+                "_sq": [],
+                "samples": 0,
+            },
+        )
+        entry["windows_s"].append([t0, t1])
+        if pairs:
+            entry["distance_error_max_m"] = max(entry["distance_error_max_m"], float(dist_err[sel].max()))
+            entry["horizontal_distance_error_max_m"] = max(
+                entry["horizontal_distance_error_max_m"], float(horiz_err[sel].max())
+            )
+            entry["vertical_distance_error_max_m"] = max(
+                entry["vertical_distance_error_max_m"], float(vert_err[sel].max())
+            )
+        entry["_sq"].extend((shape_err_rms[sel] ** 2).tolist())
+        entry["samples"] += int(sel.sum())
+    for entry in per_shape.values():
+        entry["formation_error_rms_m"] = float(math.sqrt(np.mean(entry.pop("_sq"))))
+    metrics["steady_state_by_formation"] = per_shape
+    tolerance = mission.criteria.shape_reached_rms_m
+    metrics["shapes_reached"] = sorted(
+        k for k, e in per_shape.items() if e["formation_error_rms_m"] <= tolerance
+    )
+
+    def steady_max(arr):
+        return float(arr[in_steady].max()) if in_steady.any() and arr.size else math.nan
+
+    metrics["steady_distance_error_max_m"] = steady_max(dist_err)
+    metrics["steady_horizontal_distance_error_max_m"] = steady_max(horiz_err)
+    metrics["steady_vertical_distance_error_max_m"] = steady_max(vert_err)
+    metrics["formation_error_rms_m"] = (
+        float(math.sqrt(np.mean(shape_err_rms[in_steady] ** 2))) if in_steady.any() else math.nan
+    )
+    metrics["formation_error_final_m"] = float(shape_err_rms[-1])
+
+    on_leader_slot = pos[:, ids.index(mission.leader.slot_of), :]
+    waypoints = np.array([w.ned_m for w in mission.leader.waypoints], dtype=float)
+    first_steady = windows[0][0] if windows else t[-1]
+    after = t >= first_steady
+    metrics["leader_path_deviation_max_m"] = (
+        max(_point_to_polyline_m(p, waypoints) for p in on_leader_slot[after]) if after.any() else math.nan
+    )
+    wp_times = [w.t_s for w in mission.leader.waypoints] + [math.inf]
+    misses = []
+    for k in range(len(waypoints)):
+        sel = (t >= wp_times[k]) & (t < wp_times[k + 1])
+        if sel.any():
+            misses.append(float(np.min(np.linalg.norm(on_leader_slot[sel] - waypoints[k], axis=1))))
+    metrics["waypoint_miss_max_m"] = max(misses) if misses else math.nan
+    metrics["planner_solve_ms"] = {
+        "median": _percentile(trace.solve_ms, 50),
+        "p95": _percentile(trace.solve_ms, 95),
+        "max": float(max(trace.solve_ms)) if trace.solve_ms else math.nan,
+    }
+    metrics["planner_fallbacks"] = trace.planner_fallbacks
+    metrics["criteria"] = evaluate_criteria(metrics, mission, timeline)
+    return metrics
+
+
+def evaluate_criteria(metrics: dict, mission: Mission, timeline: MissionTimeline) -> dict:
+    """Each criterion of the mission: limit, measured value, and whether it held."""
+    c = mission.criteria
+    out: dict[str, dict] = {}
+
+    def check(name: str, limit, value: float, held: bool) -> None:
+        out[name] = {"limit": limit, "value": value, "held": bool(held)}
+
+    if c.min_separation_m is not None:
+        v = metrics["min_separation_m"]
+        check("min_separation_m", c.min_separation_m, v, v >= c.min_separation_m)
+    for key in (
+        "steady_distance_error_max_m",
+        "steady_horizontal_distance_error_max_m",
+        "steady_vertical_distance_error_max_m",
+    ):
+        limit = getattr(c, key)
+        if limit is not None:
+            v = metrics[key]
+            check(key, limit, v, math.isfinite(v) and v <= limit)
+    if c.leader_path_error_max_m is not None:
+        v = metrics["leader_path_deviation_max_m"]
+        check(
+            "leader_path_error_max_m",
+            c.leader_path_error_max_m,
+            v,
+            math.isfinite(v) and v <= c.leader_path_error_max_m,
+        )
+    v = metrics["waypoint_miss_max_m"]
+    check("waypoints_reached", c.waypoint_tolerance_m, v, math.isfinite(v) and v <= c.waypoint_tolerance_m)
+    expected_shapes = sorted({name for _, _, name in timeline.steady_windows(c.steady_state_settle_s)})
+    check(
+        "all_formations_reached",
+        expected_shapes,
+        metrics["shapes_reached"],
+        metrics["shapes_reached"] == expected_shapes,
+    )
+    check("no_collisions", 0, metrics["collisions"], metrics["collisions"] == 0)
+    return out
+
+
+def criteria_held(metrics: dict) -> bool:
+    return all(entry["held"] for entry in metrics["criteria"].values())
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value)}")
+
+
+def write_report(path: str, report: dict) -> None:
+    # JSON has no Infinity/NaN: write them as null so every JSON reader can load the report.
+    def clean(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [clean(x) for x in v]
+        return v
+
+    with open(path, "w", encoding="utf-8") as f:
+        json.dump(clean(report), f, indent=2, default=_json_default)
+        f.write("\n")

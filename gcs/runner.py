@@ -1,0 +1,420 @@
+"""The mission executor: connect, preflight, arm, take off, fly the formation, land, report.
+
+Phases follow the Liao 2014 flight procedure (note section 4.2): the ground station commands
+takeoff, the vehicles climb and hover at their own positions, then the "formation" command
+starts the mission clock (t = 0) and the planner streams setpoints at its rate until
+`duration_s`; then every vehicle lands. All waits run on the GCS clock (simulated time).
+
+Failures are reported, never swallowed: a refused or unacknowledged command raises
+CommandFailed naming the vehicle and the command; the run then lands whoever is flying and
+writes a report with ok = false and the error.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gcs.clock import GcsClock
+from gcs.fleet import Fleet
+from gcs.launcher import DEFAULT_BASE_PORT, FleetProcesses, start_fleet
+from gcs.link.vehicle_link import CommandFailed, VehicleLink, open_link
+from gcs.mission.schema import Mission
+from gcs.mission.timeline import MissionTimeline
+from gcs.mission.vehicle_config import fleet_limits, px4_limit_params
+from gcs.planners import make_planner
+from gcs.planners.base import SetpointCommand, VehicleObservation
+from gcs.report import Trace, compute_metrics, criteria_held
+from mavproto.codec import MAV
+from mavproto.modes import FlightMode, px4_main_sub
+
+LANDED_STATE_IN_AIR = 2
+HEARTBEAT_TIMEOUT_S = 3.0  # MAVSDK's default: a vehicle silent this long has lost its link
+PRE_OFFBOARD_STREAM_S = 1.0  # PX4 wants a setpoint stream before it accepts OFFBOARD
+
+
+class MissionAborted(Exception):
+    pass
+
+
+@dataclass
+class RunOptions:
+    speedup: float = 1.0
+    base_port: int = DEFAULT_BASE_PORT
+    attach: bool = False  # fly vehicles that are already running instead of starting them
+    log_dir: Path = Path("runs")
+    gcs_link: bool = False  # launched vehicles also stream to 14550 (QGroundControl)
+    operator: bool = False  # wait for the dashboard's buttons before arming, takeoff and start
+    connect_timeout_wall_s: float = 30.0
+
+
+@dataclass
+class RunStatus:
+    """What the dashboard shows about the run itself."""
+
+    phase: str = "starting"
+    mission_time_s: float = 0.0
+    error: str = ""
+    events: list[str] = field(default_factory=list)
+
+
+class MissionRunner:
+    def __init__(self, mission: Mission, options: RunOptions) -> None:
+        self.mission = mission
+        self.options = options
+        self.clock = GcsClock(options.speedup)
+        self.timeline = MissionTimeline(mission)
+        self.ids = mission.vehicle_ids
+        self.fleet = Fleet(mission.origin.geo_point(), {vid: k + 1 for k, vid in enumerate(self.ids)})
+        self.links: dict[str, VehicleLink] = {}
+        self.status = RunStatus()
+        self.trace = Trace(self.ids)
+        self.truth_source = "SIM_STATE"
+        self.processes: FleetProcesses | None = None
+        self.last_commands: dict[str, SetpointCommand] = {}
+        self._operator_go = {name: asyncio.Event() for name in ("arm", "takeoff", "start")}
+        self._land_now = asyncio.Event()
+        self.on_update: Callable[[], None] | None = None
+
+    # ------------------------------------------------------------------ operator hooks
+    def request(self, action: str) -> None:
+        """Dashboard buttons: 'arm', 'takeoff', 'start' release the phases; 'land' ends the flight."""
+        if action == "land":
+            self._land_now.set()
+        elif action in self._operator_go:
+            self._operator_go[action].set()
+        else:
+            raise ValueError(f"unknown action {action!r}")
+
+    async def _operator_gate(self, action: str) -> None:
+        if self.options.operator:
+            self._log(f"waiting for the operator: press '{action}'")
+            await self._wait_event_or_land(self._operator_go[action])
+
+    async def _wait_event_or_land(self, event: asyncio.Event) -> None:
+        waiter = asyncio.ensure_future(event.wait())
+        lander = asyncio.ensure_future(self._land_now.wait())
+        done, pending = await asyncio.wait({waiter, lander}, return_when=asyncio.FIRST_COMPLETED)
+        for p in pending:
+            p.cancel()
+        if lander in done:
+            raise MissionAborted("landing requested by the operator")
+
+    def _log(self, text: str) -> None:
+        stamp = f"[{self.clock.now_s():8.2f}s]"
+        self.status.events.append(f"{stamp} {text}")
+        print(f"gcs {stamp} {text}", flush=True)
+
+    # ------------------------------------------------------------------ run
+    async def run(self) -> dict:
+        wall0 = time.monotonic()
+        error = ""
+        flown = False
+        heartbeat_task = None
+        try:
+            await self._open_links()
+            if not self.options.attach:
+                self.processes = start_fleet(
+                    self.mission,
+                    self.options.base_port,
+                    self.options.speedup,
+                    self.options.log_dir,
+                    self.options.gcs_link,
+                )
+                self._log(f"started {len(self.ids)} SITL vehicles (logs in {self.options.log_dir})")
+            heartbeat_task = asyncio.ensure_future(self._heartbeats())
+            await self._connect()
+            await self._preflight()
+            await self._operator_gate("arm")
+            await self._arm()
+            await self._operator_gate("takeoff")
+            await self._takeoff()
+            await self._operator_gate("start")
+            await self._start_offboard()
+            flown = True
+            await self._fly_formation()
+        except MissionAborted as err:
+            error = str(err)
+            self._log(f"aborted: {error}")
+        except (CommandFailed, TimeoutError, OSError) as err:
+            error = str(err)
+            self._log(f"FAILED: {error}")
+        finally:
+            try:
+                if any(self.fleet[v].armed for v in self.ids):
+                    await self._land()
+            except (CommandFailed, TimeoutError) as err:
+                error = error or str(err)
+                self._log(f"FAILED while landing: {err}")
+            if heartbeat_task is not None:
+                heartbeat_task.cancel()
+            self.status.phase = "done"
+            self._notify()
+            if self.processes is not None:
+                self.processes.stop()
+            for link in self.links.values():
+                if link.transport is not None:
+                    link.transport.close()
+        return self._report(error, flown, time.monotonic() - wall0)
+
+    def _notify(self) -> None:
+        if self.on_update is not None:
+            self.on_update()
+
+    def _set_phase(self, phase: str) -> None:
+        self.status.phase = phase
+        self._log(f"phase: {phase}")
+        self._notify()
+
+    async def _open_links(self) -> None:
+        for k, vid in enumerate(self.ids):
+            self.links[vid] = await open_link(
+                vid,
+                k + 1,
+                self.options.base_port + k,
+                self.clock,
+                lambda v, msg: self.fleet.update(v, msg, self.clock.now_s()),
+            )
+
+    async def _heartbeats(self) -> None:
+        """1 Hz GCS heartbeat on simulated time, like any ground station."""
+        while True:
+            for link in self.links.values():
+                link.send_heartbeat()
+            await self.clock.sleep(1.0)
+
+    async def _for_all(self, fn) -> None:
+        """Run fn(vehicle_id) for every vehicle concurrently; the first failure wins."""
+        await asyncio.gather(*(fn(v) for v in self.ids))
+
+    async def _wait_until(
+        self, what: str, predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.1
+    ) -> None:
+        """Wait on simulated time; TimeoutError names what did not happen."""
+        deadline = self.clock.now_s() + timeout_s
+        while not predicate():
+            if self.clock.now_s() > deadline:
+                raise TimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
+            if self._land_now.is_set():
+                raise MissionAborted("landing requested by the operator")
+            await self.clock.sleep(poll_s)
+
+    # ------------------------------------------------------------------ phases
+    async def _connect(self) -> None:
+        self._set_phase("connecting")
+        deadline = time.monotonic() + self.options.connect_timeout_wall_s
+        for vid in self.ids:
+            link = self.links[vid]
+            remaining = deadline - time.monotonic()
+            try:
+                await asyncio.wait_for(link.peer_seen.wait(), max(remaining, 0.01))
+            except TimeoutError:
+                dead = self.processes.poll_dead() if self.processes else []
+                hint = f" (its process exited with code {dead[0][1]}; see its log)" if dead else ""
+                raise TimeoutError(
+                    f"{vid}: no heartbeat on UDP port {self.options.base_port + self.ids.index(vid)} "
+                    f"within {self.options.connect_timeout_wall_s:g} s{hint}"
+                ) from None
+        self._log("all vehicles heard; waiting for their position fix and home")
+
+        async def home(vid: str) -> None:
+            v = self.fleet[vid]
+            while v.home is None:
+                self.links[vid].request_message(MAV.MAVLINK_MSG_ID_HOME_POSITION)
+                await self.clock.sleep(0.5)
+
+        await asyncio.wait_for(self._for_all(home), max(30.0 / self.options.speedup, 10.0))
+
+    async def _preflight(self) -> None:
+        self._set_phase("preflight")
+
+        async def params(vid: str) -> None:
+            vehicle = self.mission.vehicles[self.ids.index(vid)]
+            for name, value in px4_limit_params(vehicle).items():
+                await self.links[vid].set_param(name, value)
+
+        await self._for_all(params)
+
+    async def _arm(self) -> None:
+        self._set_phase("arming")
+
+        async def arm(vid: str) -> None:
+            deadline = self.clock.now_s() + 20.0
+            while True:
+                try:
+                    await self.links[vid].command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+                    return
+                except CommandFailed as err:
+                    # Pre-arm checks still running (position fix): try again, like a pilot would.
+                    if err.reason != "TEMPORARILY_REJECTED" or self.clock.now_s() > deadline:
+                        raise
+                    await self.clock.sleep(0.5)
+
+        await self._for_all(arm)
+
+    async def _takeoff(self) -> None:
+        self._set_phase("takeoff")
+        alt = self.mission.takeoff_alt_m
+
+        async def takeoff(vid: str) -> None:
+            v = self.fleet[vid]
+            await self.links[vid].command(
+                MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, v.home.alt_m + alt
+            )
+            # The vehicle itself decides when its takeoff is complete (PX4: TAKEOFF -> HOLD);
+            # EXTENDED_SYS_STATE says TAKEOFF until then, so a stale HOLD cannot fool us.
+            await self._wait_until(
+                f"{vid} to finish its takeoff to {alt:g} m",
+                lambda: v.mode == "AUTO.LOITER" and v.landed_state == LANDED_STATE_IN_AIR,
+                timeout_s=alt / 0.5 + 20.0,
+            )
+
+        await self._for_all(takeoff)
+
+    async def _start_offboard(self) -> None:
+        self._set_phase("starting formation")
+        holds = {
+            vid: SetpointCommand(
+                position_ned_m=self.fleet[vid].position_ned_m.copy(), yaw_rad=self.fleet[vid].yaw_rad
+            )
+            for vid in self.ids
+        }
+        end = self.clock.now_s() + PRE_OFFBOARD_STREAM_S
+        while self.clock.now_s() < end:
+            self._send_setpoints(holds)
+            await self.clock.sleep(0.1)
+        main, sub = px4_main_sub(FlightMode.OFFBOARD)
+        base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_SAFETY_ARMED
+
+        async def offboard(vid: str) -> None:
+            await self.links[vid].command(MAV.MAV_CMD_DO_SET_MODE, base, main, sub)
+            v = self.fleet[vid]
+            await self._wait_until(
+                f"{vid}'s heartbeat to show OFFBOARD", lambda: v.mode == "OFFBOARD", timeout_s=3.0
+            )
+
+        stream = asyncio.ensure_future(self._keep_streaming(holds))
+        try:
+            await self._for_all(offboard)
+        finally:
+            stream.cancel()
+
+    async def _keep_streaming(self, commands: dict[str, SetpointCommand]) -> None:
+        while True:
+            self._send_setpoints(commands)
+            await self.clock.sleep(0.1)
+
+    def _send_setpoints(self, commands: dict[str, SetpointCommand]) -> None:
+        for vid, cmd in commands.items():
+            v = self.fleet[vid]
+            self.links[vid].send_setpoint(cmd, v.home_offset_ned_m)
+        self.last_commands = dict(commands)
+
+    def _observations(self, now_s: float) -> dict[str, VehicleObservation]:
+        obs = {}
+        for v in self.fleet:
+            if v.position_ned_m is None or now_s - v.last_heartbeat_s > HEARTBEAT_TIMEOUT_S:
+                continue  # the planner plans without a vehicle it cannot hear
+            obs[v.id] = VehicleObservation(v.position_ned_m.copy(), v.velocity_ned_mps.copy(), v.yaw_rad)
+        return obs
+
+    def _record(self, t_mission_s: float, now_s: float) -> None:
+        pos, vel = [], []
+        for v in self.fleet:
+            truth = v.truth_at(now_s)
+            if truth is None:
+                self.truth_source = "estimate (vehicles send no SIM_STATE)"
+                truth = (v.position_ned_m, v.velocity_ned_mps)
+            pos.append(truth[0])
+            vel.append(truth[1])
+        self.trace.add(t_mission_s, np.stack(pos), np.stack(vel))
+
+    async def _fly_formation(self) -> None:
+        self._set_phase("formation")
+        planner = make_planner(self.ids, self.mission.planner, limits=fleet_limits(self.mission))
+        period_s = 1.0 / planner.rate_hz
+        duration = self.mission.duration_s
+        t0 = self.clock.now_s()
+        steps = int(round(duration * planner.rate_hz))
+        for k in range(steps + 1):
+            t_mission = k * period_s
+            await self.clock.sleep_until(t0 + t_mission)
+            now = self.clock.now_s()
+            self.status.mission_time_s = t_mission
+            self._record(t_mission, now)
+            self._check_vehicles(now)
+            if k == steps:
+                break
+            obs = self._observations(now)
+            commands = planner.step(t_mission, obs, self.timeline.reference(t_mission))
+            self.trace.solve_ms.append(planner.last_info.solve_ms)
+            self._send_setpoints(commands)
+            if k % max(1, int(planner.rate_hz)) == 0:
+                self._notify()
+        self._log(f"formation phase complete (t = {duration:g} s)")
+
+    def _check_vehicles(self, now_s: float) -> None:
+        if self._land_now.is_set():
+            raise MissionAborted("landing requested by the operator")
+        for v in self.fleet:
+            if v.mode != "OFFBOARD":
+                last = v.status_texts[-1][2] if v.status_texts else ""
+                raise MissionAborted(f"{v.id} left OFFBOARD (now {v.mode}; vehicle says: {last!r})")
+            if now_s - v.last_heartbeat_s > HEARTBEAT_TIMEOUT_S:
+                raise MissionAborted(
+                    f"{v.id}: link lost (no heartbeat for {now_s - v.last_heartbeat_s:.1f} s)"
+                )
+
+    async def _land(self) -> None:
+        self._set_phase("landing")
+        airborne = [vid for vid in self.ids if self.fleet[vid].armed]
+
+        async def land(vid: str) -> None:
+            v = self.fleet[vid]
+            await self.links[vid].command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0)
+            await self._wait_until(
+                f"{vid} to land and disarm",
+                lambda: not v.armed,
+                timeout_s=self.mission.takeoff_alt_m / 0.5 + 30.0,
+            )
+
+        self._land_now.clear()
+        await asyncio.gather(*(land(v) for v in airborne))
+        self._log("all vehicles landed and disarmed")
+
+    # ------------------------------------------------------------------ report
+    def _report(self, error: str, flown: bool, wall_s: float) -> dict:
+        metrics = None
+        if flown and len(self.trace.t_s) >= 2:
+            metrics = compute_metrics(self.trace, self.mission)
+            metrics["truth_source"] = self.truth_source
+            metrics["vehicle_clock_lag_max_s"] = max(abs(v.clock_lag_s) for v in self.fleet)
+        ok = not error and metrics is not None and criteria_held(metrics)
+        return {
+            "ok": ok,
+            "mission": self.mission.name,
+            "error": error or None,
+            "sim_duration_s": self.trace.t_s[-1] if self.trace.t_s else 0.0,
+            "wall_duration_s": wall_s,
+            "speedup": self.options.speedup,
+            "vehicles": [
+                {
+                    "id": v.id,
+                    "sysid": v.sysid,
+                    "port": self.options.base_port + k,
+                    "mode": v.mode,
+                    "armed": v.armed,
+                    "clock_lag_s": v.clock_lag_s,
+                    "status_texts": [t for _, _, t in v.status_texts],
+                }
+                for k, v in enumerate(self.fleet)
+            ],
+            "events": self.status.events,
+            "metrics": metrics,
+        }
