@@ -135,21 +135,25 @@ def euler_from_quat(q) -> tuple[float, float, float]:
     return roll, pitch, yaw
 
 
-def quat_ned_frd_to_enu_flu(q) -> tuple[float, float, float, float]:
-    """Re-express a body(FRD)->NED attitude as body(FLU)->ENU, for drawing in ENU.
+def quat_multiply(a, b) -> tuple[float, float, float, float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
 
-    q_enu_flu = q_(ned->enu) * q * q_(flu->frd); both fixed rotations are 180 deg turns.
-    """
-    w, x, y, z = q
-    # q_ned_to_enu = (0, 1/sqrt2, 1/sqrt2, 0); q_flu_to_frd = (0, 1, 0, 0)
-    s = math.sqrt(0.5)
-    # a = q_ned_to_enu * q
-    aw = s * (-x - y)
-    ax = s * (w - z)
-    ay = s * (w + z)
-    az = s * (x - y)
-    # result = a * (0, 1, 0, 0)
-    return (-ax, aw, -az, ay)
+
+_S = math.sqrt(0.5)
+_Q_NED_TO_ENU = (0.0, _S, _S, 0.0)  # 180 deg about (north + east): swaps N/E, flips down
+_Q_FLU_TO_FRD = (0.0, 1.0, 0.0, 0.0)  # 180 deg about forward
+
+
+def quat_ned_frd_to_enu_flu(q) -> tuple[float, float, float, float]:
+    """Re-express a body(FRD)->NED attitude as body(FLU)->ENU, for drawing in ENU."""
+    return quat_multiply(quat_multiply(_Q_NED_TO_ENU, q), _Q_FLU_TO_FRD)
 
 
 def rotation_matrix_from_quat(q) -> np.ndarray:

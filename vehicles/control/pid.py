@@ -3,8 +3,12 @@
 The structure and default gains follow PX4's multicopter controllers (mc_pos_control,
 mc_att_control, mc_rate_control), re-expressed in SI units (velocity loop in (m/s^2)/(m/s),
 rate loop in (rad/s^2)/(rad/s) multiplied by the inertia) so they transfer between airframes.
-The rate-loop gains are chosen for the 0.05 s motor lag of the Hummingbird model: open-loop
-crossover near 15 rad/s with about 50 deg phase margin; the attitude loop sits a factor 3 below.
+The rate-loop gains are chosen for the 0.05 s motor lag tau of the Hummingbird model: with P on
+the rate error and D on the measured angular acceleration the loop is tau s^2 + (1 + K_d) s + K_p,
+i.e. 26 rad/s natural frequency and 0.76 damping for K_p = 35, K_d = 1; the attitude loop sits
+a factor 6 below, so a saturated tilt or rate command overshoots its limit by under 3 %. Tilt and heading are controlled
+separately: the thrust axis is aligned by the shortest rotation, the heading is turned about the
+vertical, so a large heading change never adds tilt.
 
 Step responses this gives on the default airframe (tested in tests/test_control.py): a 2 m
 position step settles within 5 cm in under 6 s with under 10 % overshoot, a 1 m/s velocity step
@@ -37,10 +41,11 @@ class PidGains:
     vel_z_i: float = 2.0  # [MPC_Z_VEL_I_ACC]
     vel_xy_i_limit_mps2: float = 2.0
     vel_z_i_limit_mps2: float = 4.0
-    att_roll_pitch_p: float = 5.0  # (rad/s)/rad
+    att_roll_pitch_p: float = 4.0  # (rad/s)/rad
     att_yaw_p: float = 2.5
-    rate_roll_pitch_p: float = 15.0  # (rad/s^2)/(rad/s)
+    rate_roll_pitch_p: float = 35.0  # (rad/s^2)/(rad/s)
     rate_roll_pitch_i: float = 5.0
+    rate_roll_pitch_d: float = 1.0  # on the measured angular acceleration: damping against motor lag
     rate_yaw_p: float = 8.0
     rate_yaw_i: float = 2.0
     rate_i_limit_radps2: float = 10.0
@@ -76,6 +81,7 @@ class CascadedPidController:
         """Clear integrators and hold the given heading (call on arming and mode changes)."""
         self._vel_int = [0.0, 0.0, 0.0]
         self._rate_int = [0.0, 0.0, 0.0]
+        self._prev_rates: tuple[float, float, float] | None = None
         self._yaw_sp = yaw_rad
         self._yaw_rate_ff = 0.0
         self._q_sp = (1.0, 0.0, 0.0, 0.0)
@@ -176,23 +182,17 @@ class CascadedPidController:
         g = self.gains
         lim = self.limits
         p = self.params
-        # Attitude error q_e = q^-1 * q_sp, shortest way round.
-        sw, sx, sy, sz = self._q_sp
-        ew = qw * sw + qx * sx + qy * sy + qz * sz
-        ex = qw * sx - qx * sw - qy * sz + qz * sy
-        ey = qw * sy + qx * sz - qy * sw - qz * sx
-        ez = qw * sz - qx * sy + qy * sx - qz * sw
-        if ew < 0.0:
-            ex, ey, ez = -ex, -ey, -ez
+        ex, ey = _tilt_error(attitude_q, self._q_sp)
         rate_x = 2.0 * g.att_roll_pitch_p * ex
         rate_y = 2.0 * g.att_roll_pitch_p * ey
-        rate_z = 2.0 * g.att_yaw_p * ez
-        # Yaw-rate feed-forward is about the NED down axis; express it in body axes (R^T e_d).
-        ff = self._yaw_rate_ff
-        if ff != 0.0:
-            rate_x += ff * 2.0 * (qx * qz - qw * qy)
-            rate_y += ff * 2.0 * (qy * qz + qw * qx)
-            rate_z += ff * (1.0 - 2.0 * (qx * qx + qy * qy))
+        # Heading: a rate about the NED down axis (P on the yaw error plus the feed-forward),
+        # expressed in body axes through the third row of R.
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        yaw_rate = g.att_yaw_p * wrap_angle_rad(self._yaw_sp - yaw) + self._yaw_rate_ff
+        yaw_rate = max(-lim.max_yaw_rate_radps, min(lim.max_yaw_rate_radps, yaw_rate))
+        rate_x += yaw_rate * 2.0 * (qx * qz - qw * qy)
+        rate_y += yaw_rate * 2.0 * (qy * qz + qw * qx)
+        rate_z = yaw_rate * (1.0 - 2.0 * (qx * qx + qy * qy))
         rp_max = lim.max_roll_pitch_rate_radps
         rate_x = max(-rp_max, min(rp_max, rate_x))
         rate_y = max(-rp_max, min(rp_max, rate_y))
@@ -206,9 +206,14 @@ class CascadedPidController:
         ri[1] = max(-il, min(il, ri[1] + g.rate_roll_pitch_i * eyr * dt_s))
         ri[2] = max(-il, min(il, ri[2] + g.rate_yaw_i * ezr * dt_s))
         ixx, iyy, izz = p.ixx_kgm2, p.iyy_kgm2, p.izz_kgm2
+        # Derivative on the measured rate (not the error, so a setpoint jump gives no kick).
+        prev = self._prev_rates or (wx, wy, wz)
+        self._prev_rates = (wx, wy, wz)
+        kd = g.rate_roll_pitch_d / dt_s
+        dx, dy = kd * (wx - prev[0]), kd * (wy - prev[1])
         # Torque = I * alpha_cmd + omega x I omega (cancels the gyroscopic coupling).
-        tau_x = ixx * (g.rate_roll_pitch_p * exr + ri[0]) + (izz - iyy) * wy * wz
-        tau_y = iyy * (g.rate_roll_pitch_p * eyr + ri[1]) + (ixx - izz) * wz * wx
+        tau_x = ixx * (g.rate_roll_pitch_p * exr + ri[0] - dx) + (izz - iyy) * wy * wz
+        tau_y = iyy * (g.rate_roll_pitch_p * eyr + ri[1] - dy) + (ixx - izz) * wz * wx
         tau_z = izz * (g.rate_yaw_p * ezr + ri[2]) + (iyy - ixx) * wx * wy
 
         fn, fe, fd = self._thrust_vec
@@ -221,6 +226,35 @@ class CascadedPidController:
         if thrust < 0.0:
             thrust = 0.0
         return mix(thrust, tau_x, tau_y, tau_z, p)
+
+
+def _tilt_error(q, q_sp) -> tuple[float, float]:
+    """Body x/y parts of the smallest rotation taking the body z axis onto the desired one.
+
+    Tilt and heading are controlled separately (tilt first, as PX4 does): the heading is turned
+    about the NED down axis, which changes the tilt direction but never its size.
+    """
+    qw, qx, qy, qz = q
+    sw, sx, sy, sz = q_sp
+    ax, ay, az = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
+    bx, by, bz = 2.0 * (sx * sz + sw * sy), 2.0 * (sy * sz - sw * sx), 1.0 - 2.0 * (sx * sx + sy * sy)
+    dot = ax * bx + ay * by + az * bz
+    # Rotation axis a x b (NED) scaled by sin(angle); q_tilt = (cos(angle/2), axis sin(angle/2)).
+    cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    half = 1.0 / math.sqrt(2.0 * (1.0 + max(dot, -0.999)))  # sin(a/2)/sin(a) = 1/(2 cos(a/2))
+    vx, vy, vz = cx * half, cy * half, cz * half
+    # Into body axes: R^T v.
+    ex = (
+        (1.0 - 2.0 * (qy * qy + qz * qz)) * vx
+        + 2.0 * (qx * qy + qw * qz) * vy
+        + 2.0 * (qx * qz - qw * qy) * vz
+    )
+    ey = (
+        2.0 * (qx * qy - qw * qz) * vx
+        + (1.0 - 2.0 * (qx * qx + qz * qz)) * vy
+        + 2.0 * (qy * qz + qw * qx) * vz
+    )
+    return ex, ey
 
 
 def _attitude_from_thrust_and_yaw(fn: float, fe: float, fd: float, yaw: float):
