@@ -6,9 +6,9 @@ rate loop in (rad/s^2)/(rad/s) multiplied by the inertia) so they transfer betwe
 The rate-loop gains are chosen for the 0.05 s motor lag tau of the Hummingbird model: with P on
 the rate error and D on the measured angular acceleration the loop is tau s^2 + (1 + K_d) s + K_p,
 i.e. 26 rad/s natural frequency and 0.76 damping for K_p = 35, K_d = 1; the attitude loop sits
-a factor 6 below, so a saturated tilt or rate command overshoots its limit by under 3 %. Tilt and heading are controlled
-separately: the thrust axis is aligned by the shortest rotation, the heading is turned about the
-vertical, so a large heading change never adds tilt.
+a factor 6 below, so a saturated tilt or rate command overshoots its limit by under 3 %.
+Tilt and heading are controlled separately: the thrust axis is aligned by the shortest rotation,
+the heading is turned about the vertical, so a large heading change never adds tilt.
 
 Step responses this gives on the default airframe (tested in tests/test_control.py): a 2 m
 position step settles within 5 cm in under 6 s with under 10 % overshoot, a 1 m/s velocity step
