@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import traceback
 from dataclasses import dataclass, field
 
 from mavproto.codec import MAV, DatagramParser, new_mavlink
@@ -67,6 +68,7 @@ class VehicleProcess:
         self.link = UdpLink(cfg.bind, cfg.outputs)
         self.clock = SpeedupClock(cfg.speedup)
         self._stop = False
+        self.handler_errors = 0
         self._statustext_id = 0
         self._home_sent = False
         self._busy_s = 0.0
@@ -101,7 +103,12 @@ class VehicleProcess:
     def _service_input(self) -> None:
         for data, addr in self.link.receive():
             for msg in self.parser.parse(data):
-                self.handler.handle(msg, lambda out, a=addr: self.link.send_to(out, a))
+                try:
+                    self.handler.handle(msg, lambda out, a=addr: self.link.send_to(out, a))
+                except Exception:  # a bug must not take the vehicle down mid-flight: say it loudly
+                    self.handler_errors += 1
+                    traceback.print_exc(file=sys.stderr)
+                    self.autopilot._say(3, f"Internal error handling {msg.get_type()} (see the vehicle log)")
 
     def _send_due(self) -> None:
         ap = self.autopilot

@@ -92,10 +92,14 @@ class Dashboard:
         self._lock = threading.Lock()  # refresh() runs from the thread and from callers
         self._trails: dict[str, deque] = {vid: deque(maxlen=TRAIL_MAX_POINTS) for vid in runner.ids}
         self._last_error = ""
-        with self.server.atomic():
-            self._build_scene()
-            self._build_gui()
-        self.refresh()
+        try:
+            with self.server.atomic():
+                self._build_scene()
+                self._build_gui()
+            self.refresh()
+        except BaseException:
+            self.server.stop()  # do not leave the port bound behind a failed construction
+            raise
         self._stop = threading.Event()
         self._wake = threading.Event()
         runner.on_update = self._wake.set  # phase changes show up at once, not on the next tick
@@ -135,7 +139,11 @@ class Dashboard:
             )
             scene.add_label(f"/fleet/{vid}/label", vid, position=(0.0, 0.0, 0.7))
             self._trail_lines[vid] = scene.add_line_segments(
-                f"/trails/{vid}", np.zeros((1, 2, 3)), color, thickness=2.0, thickness_units="screen",
+                f"/trails/{vid}",
+                np.zeros((1, 2, 3)),
+                color,
+                thickness=2.0,
+                thickness_units="screen",
                 visible=False,
             )
             # Wireframe: a slot is a place to be, not a thing; same colour as its vehicle.
@@ -167,7 +175,7 @@ class Dashboard:
             return
         try:
             self._loop.call_soon_threadsafe(self.runner.request, action)
-        except RuntimeError:  # the mission's loop has ended (--keep-dashboard after the run)
+        except RuntimeError:  # the loop is closed: the run is over, nothing is left to command
             print(f"gcs dashboard: '{action}' ignored, the run is over", flush=True)
 
     # ------------------------------------------------------------------ refresh

@@ -344,21 +344,19 @@ class MessageHandler:
 
     def _mission_request_list(self, msg, reply: Reply) -> None:
         # No mission storage yet: an honest, empty mission of the asked type.
-        out = self.mav.mission_count_encode(
-            msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type, 0
-        )
+        out = self.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type)
         reply(out.pack(self.mav))
 
     def _mission_count(self, msg, reply: Reply) -> None:
         self.ap._say(cmdr.SEV_ERROR, "Mission upload rejected: missions are not implemented yet")
         out = self.mav.mission_ack_encode(
-            msg.get_srcSystem(), msg.get_srcComponent(), MAV.MAV_MISSION_UNSUPPORTED, msg.mission_type, 0
+            msg.get_srcSystem(), msg.get_srcComponent(), MAV.MAV_MISSION_UNSUPPORTED, msg.mission_type
         )
         reply(out.pack(self.mav))
 
     def _mission_clear_all(self, msg, reply: Reply) -> None:
         out = self.mav.mission_ack_encode(
-            msg.get_srcSystem(), msg.get_srcComponent(), MAV.MAV_MISSION_ACCEPTED, msg.mission_type, 0
+            msg.get_srcSystem(), msg.get_srcComponent(), MAV.MAV_MISSION_ACCEPTED, msg.mission_type
         )
         reply(out.pack(self.mav))
 

@@ -1,0 +1,119 @@
+"""Shared fixtures: real SITL vehicle processes on free loopback ports."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+
+import pytest
+from pymavlink import mavutil
+
+os.environ.setdefault("MAVLINK20", "1")
+
+
+def free_udp_ports(count: int) -> int:
+    """A base port such that base..base+count-1 are free on 127.0.0.1 right now."""
+    for _ in range(200):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.bind(("127.0.0.1", 0))
+            base = probe.getsockname()[1]
+        if base + count >= 65535:
+            continue
+        socks = []
+        try:
+            for k in range(count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free block of UDP ports")
+
+
+class Vehicle:
+    """One `python -m sitl` process and a pymavlink GCS connection to it."""
+
+    def __init__(self, speedup: float = 1.0, sysid: int = 1, extra: list[str] | None = None) -> None:
+        self.port = free_udp_ports(1)
+        self.speedup = speedup
+        self.sysid = sysid
+        self.conn = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{self.port}", source_system=255, source_component=190, dialect="common"
+        )
+        argv = [
+            sys.executable,
+            "-m",
+            "sitl",
+            "--sysid",
+            str(sysid),
+            "--speedup",
+            str(speedup),
+            "--out",
+            f"127.0.0.1:{self.port}",
+        ] + (extra or [])
+        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        hb = self.conn.wait_heartbeat(timeout=20)
+        if hb is None:
+            self.close()
+            raise RuntimeError("the vehicle sent no heartbeat within 20 s")
+        self.conn.target_system, self.conn.target_component = sysid, 1
+
+    def wall(self, sim_s: float) -> float:
+        return sim_s / self.speedup
+
+    def recv(self, kind, timeout_wall_s: float = 2.0, condition=None):
+        deadline = time.monotonic() + timeout_wall_s
+        while time.monotonic() < deadline:
+            msg = self.conn.recv_match(
+                type=kind, blocking=True, timeout=max(0.0, deadline - time.monotonic())
+            )
+            if msg is not None and (condition is None or condition(msg)):
+                return msg
+        return None
+
+    def command(self, command: int, *params: float, target: int | None = None, timeout_wall_s: float = 2.0):
+        p = list(params) + [0.0] * (7 - len(params))
+        self.conn.mav.command_long_send(self.sysid if target is None else target, 1, command, 0, *p)
+        return self.recv("COMMAND_ACK", timeout_wall_s, lambda m: m.command == command)
+
+    def wait_fix(self) -> None:
+        if self.recv("SYS_STATUS", 30.0, lambda m: m.onboard_control_sensors_health & 0x10000000) is None:
+            raise RuntimeError("no pre-arm OK within 30 s")
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def close(self) -> str:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            out, _ = self.proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, _ = self.proc.communicate()
+        self.conn.close()
+        return out or ""
+
+
+@contextmanager
+def running_vehicle(**kw):
+    v = Vehicle(**kw)
+    try:
+        yield v
+    finally:
+        v.close()
+
+
+@pytest.fixture
+def vehicle():
+    with running_vehicle(speedup=4.0) as v:
+        yield v
