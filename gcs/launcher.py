@@ -40,10 +40,9 @@ def sitl_argv(
         v.dialect,
         "--speedup",
         f"{speedup:g}",
-        "--home",
-        f"{home.lat_deg:.9f},{home.lon_deg:.9f},{home.alt_m:.3f}",
-        "--yaw-deg",
-        f"{math.degrees(v.spawn_yaw_rad):.4f}",
+        # NAME=VALUE: a value may start with '-', which argparse would take for an option.
+        f"--home={home.lat_deg:.9f},{home.lon_deg:.9f},{home.alt_m:.3f}",
+        f"--yaw-deg={math.degrees(v.spawn_yaw_rad):.4f}",
         "--out",
         f"127.0.0.1:{base_port + index}",
         "--seed",
@@ -53,7 +52,7 @@ def sitl_argv(
         argv += ["--out", f"127.0.0.1:{QGC_PORT}"]
     wind = mission.environment.wind_ned_mps
     if any(wind):
-        argv += ["--wind-ned", ",".join(f"{w:g}" for w in wind)]
+        argv += ["--wind-ned=" + ",".join(f"{w:g}" for w in wind)]
     gps = gps_spec(mission)
     if not gps.noiseless:
         argv += [
@@ -72,6 +71,13 @@ class FleetProcesses:
     def poll_dead(self) -> list[tuple[int, int]]:
         """(index, exit code) of every vehicle process that has exited."""
         return [(k, p.returncode) for k, p in enumerate(self.processes) if p.poll() is not None]
+
+    def log_tail(self, index: int, lines: int = 5) -> str:
+        try:
+            text = self.log_paths[index].read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return ""
+        return " | ".join(text.strip().splitlines()[-lines:])
 
     def stop(self, timeout_s: float = 5.0) -> None:
         for p in self.processes:

@@ -209,18 +209,21 @@ class MissionRunner:
     async def _connect(self) -> None:
         self._set_phase("connecting")
         deadline = time.monotonic() + self.options.connect_timeout_wall_s
-        for vid in self.ids:
-            link = self.links[vid]
-            remaining = deadline - time.monotonic()
-            try:
-                await asyncio.wait_for(link.peer_seen.wait(), max(remaining, 0.01))
-            except TimeoutError:
-                dead = self.processes.poll_dead() if self.processes else []
-                hint = f" (its process exited with code {dead[0][1]}; see its log)" if dead else ""
+        while not all(link.peer_seen.is_set() for link in self.links.values()):
+            dead = self.processes.poll_dead() if self.processes else []
+            if dead:
+                k, code = dead[0]
+                raise OSError(
+                    f"{self.ids[k]}: the vehicle process exited with code {code}: {self.processes.log_tail(k)}"
+                )
+            if time.monotonic() > deadline:
+                silent = [vid for vid, link in self.links.items() if not link.peer_seen.is_set()]
+                ports = [self.options.base_port + self.ids.index(v) for v in silent]
                 raise TimeoutError(
-                    f"{vid}: no heartbeat on UDP port {self.options.base_port + self.ids.index(vid)} "
-                    f"within {self.options.connect_timeout_wall_s:g} s{hint}"
-                ) from None
+                    f"no heartbeat from {', '.join(silent)} on UDP port(s) {ports} "
+                    f"within {self.options.connect_timeout_wall_s:g} s"
+                )
+            await asyncio.sleep(0.1)
         self._log("all vehicles heard; waiting for their position fix and home")
 
         async def home(vid: str) -> None:

@@ -1,0 +1,83 @@
+"""End to end over UDP loopback: three SITL processes and the GCS fly Liao 2014's whole mission.
+
+`python -m gcs run MISSION --headless --report FILE`, exactly as a user runs it, at a speed-up;
+the assertions are the issue's: all four shapes, steady-state inter-vehicle distance error,
+minimum separation, the virtual leader's path, and everyone landed.
+"""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from conftest import free_udp_ports
+
+pytestmark = pytest.mark.integration
+SPEEDUP = 10  # 400 s of mission in about 45 s; leaves CPU headroom on a 2-core machine
+SHAPES = ["alongside", "extended_triangle", "tandem", "triangle"]
+
+
+def fly(mission: str, tmp_path) -> dict:
+    base = free_udp_ports(3)
+    report_path = tmp_path / "report.json"
+    cmd = [
+        sys.executable,
+        "-m",
+        "gcs",
+        "run",
+        f"mission_files/{mission}",
+        "--headless",
+        "--speedup",
+        str(SPEEDUP),
+        "--base-port",
+        str(base),
+        "--report",
+        str(report_path),
+        "--log-dir",
+        str(tmp_path / "logs"),
+    ]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=400)
+    assert report_path.exists(), run.stdout + run.stderr
+    report = json.loads(report_path.read_text())
+    report["_exit"] = run.returncode
+    report["_output"] = run.stdout + run.stderr
+    return report
+
+
+def assert_flew_the_whole_mission(report: dict) -> dict:
+    assert report["error"] is None, report["_output"]
+    m = report["metrics"]
+    assert report["sim_duration_s"] == pytest.approx(400.0)
+    assert m["truth_source"] == "SIM_STATE"  # metrics on the simulator's truth, not on estimates
+    assert m["shapes_reached"] == SHAPES
+    assert all(not v["armed"] for v in report["vehicles"]), "every vehicle landed and disarmed"
+    assert m["collisions"] == 0
+    assert m["vehicle_clock_lag_max_s"] < 1.0
+    return m
+
+
+def test_liao2014_reconfiguration_over_mavlink(tmp_path):
+    report = fly("liao2014_reconfiguration.yaml", tmp_path)
+    m = assert_flew_the_whole_mission(report)
+    for shape, entry in m["steady_state_by_formation"].items():
+        assert entry["distance_error_max_m"] < 0.5, shape
+    assert m["steady_distance_error_max_m"] < 0.5
+    assert m["min_separation_m"] >= 3.5
+    assert m["waypoint_miss_max_m"] < 1.0  # uav2, on the leader's slot, reaches every waypoint
+    assert m["leader_path_deviation_max_m"] < 5.0
+    assert m["max_speed_mps"] < 5.5  # Table I cruise speed, plus tracking overshoot
+    assert report["ok"] and report["_exit"] == 0
+
+
+def test_liao2014_flight_test_with_gps_noise_and_wind(tmp_path):
+    report = fly("liao2014_flight_test.yaml", tmp_path)
+    m = assert_flew_the_whole_mission(report)
+    # The paper's flight-test figures: 2.5 m horizontal, 3 m vertical steady-state error.
+    assert m["steady_horizontal_distance_error_max_m"] < 2.5
+    assert m["steady_vertical_distance_error_max_m"] < 3.0
+    assert m["min_separation_m"] >= 3.0
+    assert m["waypoint_miss_max_m"] < 2.0
+    assert m["leader_path_deviation_max_m"] < 6.0
+    # Noise is real: the errors are clearly above the noise-free run's.
+    assert m["steady_vertical_distance_error_max_m"] > 0.3
+    assert report["ok"] and report["_exit"] == 0

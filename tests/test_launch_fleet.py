@@ -1,0 +1,88 @@
+"""scripts/launch_fleet.sh + `gcs run --attach` with the dashboard, as a user drives them."""
+
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+import urllib.request
+
+import pytest
+import yaml
+from conftest import free_udp_ports
+
+pytestmark = pytest.mark.integration
+
+
+def short_mission(tmp_path) -> str:
+    """The Liao mission cut to its first 85 s (triangle, first leg): enough to fly a formation."""
+    data = yaml.safe_load(open("mission_files/liao2014_reconfiguration.yaml"))
+    data["name"] = "liao2014_first_leg"
+    data["duration_s"] = 85.0
+    data["events"] = [e for e in data["events"] if e["t_s"] <= 85.0]
+    path = tmp_path / "first_leg.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+def test_launch_fleet_then_attach_with_the_dashboard(tmp_path):
+    mission = short_mission(tmp_path)
+    base = free_udp_ports(3)
+    env = dict(os.environ, FLEET_DIR=str(tmp_path / "fleet"))
+    started = subprocess.run(
+        ["scripts/launch_fleet.sh", mission, "--speedup", "10", "--base-port", str(base)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert started.returncode == 0, started.stderr
+    for k, name in enumerate(("uav1", "uav2", "uav3")):
+        assert f"{name}: sysid {k + 1}" in started.stdout and f"udp 127.0.0.1:{base + k}" in started.stdout
+    try:
+        dash_port = free_udp_ports(1)  # a free TCP port in practice too
+        report_path = tmp_path / "r.json"
+        gcs = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "gcs",
+                "run",
+                mission,
+                "--attach",
+                "--speedup",
+                "10",
+                "--base-port",
+                str(base),
+                "--dashboard-port",
+                str(dash_port),
+                "--report",
+                str(report_path),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        url = None
+        lines = []
+        deadline = time.monotonic() + 60
+        while url is None and time.monotonic() < deadline:
+            line = gcs.stdout.readline()
+            lines.append(line)
+            found = re.search(r"dashboard at (http://127\.0\.0\.1:\d+)", line)
+            if found:
+                url = found.group(1)
+        assert url is not None, "".join(lines)
+        with urllib.request.urlopen(url, timeout=10) as page:
+            assert page.status == 200 and b"<html" in page.read(2000).lower()
+        out, _ = gcs.communicate(timeout=300)
+        assert gcs.returncode == 0, "".join(lines) + out
+    finally:
+        stopped = subprocess.run(
+            ["scripts/launch_fleet.sh", "--stop"], capture_output=True, text=True, env=env
+        )
+    assert stopped.stdout.count("stopped") == 3
+    report = json.loads(report_path.read_text())
+    assert report["ok"] and report["metrics"]["shapes_reached"] == ["triangle"]
+    assert report["metrics"]["min_separation_m"] > 3.5
