@@ -213,9 +213,8 @@ class MissionRunner:
             dead = self.processes.poll_dead() if self.processes else []
             if dead:
                 k, code = dead[0]
-                raise OSError(
-                    f"{self.ids[k]}: the vehicle process exited with code {code}: {self.processes.log_tail(k)}"
-                )
+                tail = self.processes.log_tail(k)
+                raise OSError(f"{self.ids[k]}: the vehicle process exited with code {code}: {tail}")
             if time.monotonic() > deadline:
                 silent = [vid for vid, link in self.links.items() if not link.peer_seen.is_set()]
                 ports = [self.options.base_port + self.ids.index(v) for v in silent]
