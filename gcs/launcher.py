@@ -91,6 +91,17 @@ class FleetProcesses:
                 p.wait()
 
 
+def _die_with_parent() -> None:
+    """In the child, before exec: ask Linux to SIGTERM it when the GCS that started it dies, so a
+    killed ground station never leaves vehicles flying behind it (no-op elsewhere)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def start_fleet(
     mission: Mission, base_port: int, speedup: float, log_dir: Path, gcs_link: bool = False
 ) -> FleetProcesses:

@@ -80,6 +80,7 @@ class MissionRunner:
         self.last_commands: dict[str, SetpointCommand] = {}
         self._operator_go = {name: asyncio.Event() for name in ("arm", "takeoff", "start")}
         self._land_now = asyncio.Event()
+        self._armed_by_us = False
         self.on_update: Callable[[], None] | None = None
 
     # ------------------------------------------------------------------ operator hooks
@@ -120,6 +121,7 @@ class MissionRunner:
         try:
             await self._open_links()
             if not self.options.attach:
+                await self._refuse_stale_fleet()
                 self.processes = start_fleet(
                     self.mission,
                     self.options.base_port,
@@ -147,7 +149,8 @@ class MissionRunner:
             self._log(f"FAILED: {error}")
         finally:
             try:
-                if any(self.fleet[v].armed for v in self.ids):
+                # Land only what this run armed: never command vehicles it refused to fly.
+                if self._armed_by_us and any(self.fleet[v].armed for v in self.ids):
                     await self._land()
             except (CommandFailed, TimeoutError) as err:
                 error = error or str(err)
@@ -182,6 +185,28 @@ class MissionRunner:
                 lambda v, msg: self.fleet.update(v, msg, self.clock.now_s()),
             )
 
+    async def _refuse_stale_fleet(self) -> None:
+        """Before starting vehicles: nobody may be talking on our ports already (a fleet left
+        running from an earlier session would be flown instead of, or with, ours)."""
+        await asyncio.sleep(0.3)
+        busy = [vid for vid, link in self.links.items() if link.peer_seen.is_set()]
+        if busy:
+            ports = [self.options.base_port + self.ids.index(v) for v in busy]
+            raise OSError(
+                f"vehicles are already talking on UDP port(s) {ports} ({', '.join(busy)}): another fleet is "
+                "running; fly it with --attach, stop it (scripts/launch_fleet.sh --stop), or use --base-port"
+            )
+
+    def _check_conflicts(self) -> None:
+        for vid, link in self.links.items():
+            if link.conflict is not None:
+                port = self.options.base_port + self.ids.index(vid)
+                a, b = link.peer, link.conflict
+                raise MissionAborted(
+                    f"{vid}: two vehicles with sysid {link.sysid} talk to port {port} "
+                    f"({a[0]}:{a[1]} and {b[0]}:{b[1]}); stop the stale one"
+                )
+
     async def _heartbeats(self) -> None:
         """1 Hz GCS heartbeat on simulated time, like any ground station."""
         while True:
@@ -199,6 +224,7 @@ class MissionRunner:
         """Wait on simulated time; TimeoutError names what did not happen."""
         deadline = self.clock.now_s() + timeout_s
         while not predicate():
+            self._check_conflicts()
             if self.clock.now_s() > deadline:
                 raise TimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
             if self._land_now.is_set():
@@ -245,6 +271,7 @@ class MissionRunner:
 
     async def _arm(self) -> None:
         self._set_phase("arming")
+        self._armed_by_us = True
 
         async def arm(vid: str) -> None:
             deadline = self.clock.now_s() + 20.0
@@ -364,6 +391,7 @@ class MissionRunner:
     def _check_vehicles(self, now_s: float) -> None:
         if self._land_now.is_set():
             raise MissionAborted("landing requested by the operator")
+        self._check_conflicts()
         for v in self.fleet:
             if v.mode != "OFFBOARD":
                 last = v.status_texts[-1][2] if v.status_texts else ""

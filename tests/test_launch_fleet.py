@@ -86,3 +86,37 @@ def test_launch_fleet_then_attach_with_the_dashboard(tmp_path):
     report = json.loads(report_path.read_text())
     assert report["ok"] and report["metrics"]["shapes_reached"] == ["triangle"]
     assert report["metrics"]["min_separation_m"] > 3.5
+
+
+def test_run_refuses_to_start_a_fleet_on_ports_another_fleet_uses(tmp_path):
+    base = free_udp_ports(3)
+    stale = subprocess.Popen(
+        [sys.executable, "-m", "sitl", "--sysid", "1", "--speedup", "5", "--out", f"127.0.0.1:{base}"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        time.sleep(2.0)  # let it boot and talk
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "gcs",
+                "run",
+                short_mission(tmp_path),
+                "--headless",
+                "--base-port",
+                str(base),
+                "--log-dir",
+                str(tmp_path / "logs"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    finally:
+        stale.terminate()
+        stale.wait(timeout=10)
+    assert r.returncode == 2
+    assert "already talking" in r.stdout and "--attach" in r.stdout
+    assert not (tmp_path / "logs").exists()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -20,6 +21,7 @@ from mavproto.codec import MAV, DatagramParser, new_mavlink
 from mavproto.setpoints import type_mask_for
 
 GCS_SYSID = 255
+PEER_SILENCE_WALL_S = 1.0  # a vehicle silent this long may come back from a new address (restart)
 GCS_COMPID = MAV.MAV_COMP_ID_MISSIONPLANNER
 
 RESULT_NAMES = {
@@ -61,6 +63,8 @@ class VehicleLink(asyncio.DatagramProtocol):
         self._ack_waiters: dict[int, asyncio.Future] = {}
         self._param_waiters: dict[str, asyncio.Future] = {}
         self.peer_seen = asyncio.Event()
+        self._peer_heard_wall_s = 0.0
+        self.conflict: tuple[str, int] | None = None  # a second address speaking with our sysid
 
     # ------------------------------------------------------------------ asyncio protocol
     def connection_made(self, transport) -> None:
@@ -71,11 +75,28 @@ class VehicleLink(asyncio.DatagramProtocol):
             if msg.get_srcSystem() != self.sysid:
                 self.foreign_messages += 1
                 continue
-            if self.peer is None:
-                self.peer = addr
-                self.peer_seen.set()
+            if not self._accept_peer(addr):
+                continue
             self._resolve_waiters(msg)
             self.on_message(self.vehicle_id, msg)
+
+    def _accept_peer(self, addr) -> bool:
+        """The vehicle is whoever speaks with its sysid. A restarted vehicle comes back from a new
+        address once the old one is silent; two live addresses with one sysid are two vehicles
+        claiming the same identity, which the runner reports instead of flying both."""
+        now = time.monotonic()
+        if self.peer is None or addr == self.peer:
+            if self.peer is None:
+                self.peer_seen.set()
+            self.peer = addr
+            self._peer_heard_wall_s = now
+            return True
+        if now - self._peer_heard_wall_s > PEER_SILENCE_WALL_S:
+            self.peer = addr
+            self._peer_heard_wall_s = now
+            return True
+        self.conflict = addr
+        return False
 
     def error_received(self, exc) -> None:  # ICMP unreachable while the vehicle restarts
         pass

@@ -125,6 +125,10 @@ class Dashboard:
             section_size=10.0,
             position=(float(center[0]), float(center[1]), 0.0),
         )
+        # Start the view above and south of the mission area, looking at its middle.
+        span = float(max(high[0] - low[0], high[1] - low[1]))
+        self.server.initial_camera.look_at = (float(center[0]), float(center[1]), 0.0)
+        self.server.initial_camera.position = (float(center[0]), float(center[1]) - 0.6 * span, 0.5 * span)
         scene.add_line_segments(
             "/leader/path", _segments(waypoints_enu_m), LEADER_RGB, thickness=2.0, thickness_units="screen"
         )
