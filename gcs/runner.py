@@ -146,6 +146,10 @@ class MissionRunner:
             self._log(f"aborted: {error}")
         except (CommandFailed, TimeoutError, OSError) as err:
             error = str(err)
+            if isinstance(err, CommandFailed) and err.vehicle in self.fleet.vehicles:
+                texts = self.fleet[err.vehicle].status_texts
+                if texts:  # the vehicle usually says why it refused
+                    error += f" (vehicle says: {texts[-1][2]!r})"
             self._log(f"FAILED: {error}")
         finally:
             try:

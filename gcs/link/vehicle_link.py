@@ -42,10 +42,10 @@ def command_name(command: int) -> str:
 class CommandFailed(Exception):
     """A command was refused or never acknowledged; names the vehicle, the command and why."""
 
-    def __init__(self, vehicle: str, command: int, reason: str) -> None:
-        super().__init__(f"{vehicle}: {command_name(command)} failed: {reason}")
+    def __init__(self, vehicle: str, what: str, reason: str) -> None:
+        super().__init__(f"{vehicle}: {what} failed: {reason}")
         self.vehicle = vehicle
-        self.command = command
+        self.what = what
         self.reason = reason
 
 
@@ -128,52 +128,53 @@ class VehicleLink(asyncio.DatagramProtocol):
             )
         )
 
-    async def command(self, command: int, *params: float, timeout_s: float = 0.5, retries: int = 3) -> None:
-        """COMMAND_LONG with retries on simulated time; raises CommandFailed unless ACCEPTED."""
-        p = list(params) + [0.0] * (7 - len(params))
-        if self.peer is None:
-            raise CommandFailed(self.vehicle_id, command, "no link (the vehicle has not been heard)")
+    async def _exchange(self, waiters: dict, key, send, timeout_s: float, retries: int):
+        """Send, wait for the matching reply on simulated time, resend on silence.
+        Returns the reply's value, or None when every try went unanswered."""
         loop = asyncio.get_running_loop()
         for attempt in range(retries + 1):
             fut = loop.create_future()
-            self._ack_waiters[command] = fut
-            self.send(self.mav.command_long_encode(self.sysid, 1, command, attempt, *p))
+            waiters[key] = fut
+            send(attempt)
             try:
-                result = await asyncio.wait_for(fut, timeout_s / self.clock.speedup)
+                return await asyncio.wait_for(fut, timeout_s / self.clock.speedup)
             except TimeoutError:
                 continue
             finally:
-                self._ack_waiters.pop(command, None)
-            if result == MAV.MAV_RESULT_ACCEPTED:
-                return
-            raise CommandFailed(self.vehicle_id, command, RESULT_NAMES.get(result, f"result {result}"))
-        raise CommandFailed(self.vehicle_id, command, f"no COMMAND_ACK after {retries + 1} tries")
+                waiters.pop(key, None)
+        return None
+
+    async def command(self, command: int, *params: float, timeout_s: float = 0.5, retries: int = 3) -> None:
+        """COMMAND_LONG with retries (`confirmation` counts them); raises CommandFailed unless ACCEPTED."""
+        p = list(params) + [0.0] * (7 - len(params))
+        what = command_name(command)
+        if self.peer is None:
+            raise CommandFailed(self.vehicle_id, what, "no link (the vehicle has not been heard)")
+
+        def send(attempt: int) -> None:
+            self.send(self.mav.command_long_encode(self.sysid, 1, command, attempt, *p))
+
+        result = await self._exchange(self._ack_waiters, command, send, timeout_s, retries)
+        if result is None:
+            raise CommandFailed(self.vehicle_id, what, f"no COMMAND_ACK after {retries + 1} tries")
+        if result != MAV.MAV_RESULT_ACCEPTED:
+            raise CommandFailed(self.vehicle_id, what, RESULT_NAMES.get(result, f"result {result}"))
 
     async def set_param(self, name: str, value: float, timeout_s: float = 0.5, retries: int = 3) -> None:
         """PARAM_SET (REAL32) and wait for the echo; raises CommandFailed if the value did not stick."""
-        loop = asyncio.get_running_loop()
-        for _ in range(retries + 1):
-            fut = loop.create_future()
-            self._param_waiters[name] = fut
-            self.send(
-                self.mav.param_set_encode(
-                    self.sysid, 1, name.encode(), float(value), MAV.MAV_PARAM_TYPE_REAL32
-                )
+        what = f"PARAM_SET {name}={value:g}"
+
+        def send(_attempt: int) -> None:
+            msg = self.mav.param_set_encode(
+                self.sysid, 1, name.encode(), float(value), MAV.MAV_PARAM_TYPE_REAL32
             )
-            try:
-                echoed = await asyncio.wait_for(fut, timeout_s / self.clock.speedup)
-            except TimeoutError:
-                continue
-            finally:
-                self._param_waiters.pop(name, None)
-            if math.isclose(echoed, value, rel_tol=1e-6, abs_tol=1e-6):
-                return
-            raise CommandFailed(
-                self.vehicle_id, -1, f"PARAM_SET {name}={value:g} rejected (vehicle kept {echoed:g})"
-            )
-        raise CommandFailed(
-            self.vehicle_id, -1, f"PARAM_SET {name}: no PARAM_VALUE after {retries + 1} tries"
-        )
+            self.send(msg)
+
+        echoed = await self._exchange(self._param_waiters, name, send, timeout_s, retries)
+        if echoed is None:
+            raise CommandFailed(self.vehicle_id, what, f"no PARAM_VALUE after {retries + 1} tries")
+        if not math.isclose(echoed, value, rel_tol=1e-6, abs_tol=1e-6):
+            raise CommandFailed(self.vehicle_id, what, f"rejected (the vehicle kept {echoed:g})")
 
     def send_setpoint(
         self, cmd: SetpointCommand, home_offset_ned_m: np.ndarray, time_boot_ms: int = 0
