@@ -119,6 +119,7 @@ def start_fleet(
                         stderr=subprocess.STDOUT,
                         stdin=subprocess.DEVNULL,
                         env=env,
+                        preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
                     )
                 )
             logs.append(log_path)

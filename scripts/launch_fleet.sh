@@ -19,7 +19,12 @@ usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
 stop_fleet() {
   if [ ! -f "$PIDS" ]; then echo "launch_fleet: no fleet running (no $PIDS)"; return 0; fi
   while read -r pid name; do
-    if kill -0 "$pid" 2>/dev/null; then kill "$pid" && echo "stopped $name (pid $pid)"; fi
+    if kill -0 "$pid" 2>/dev/null; then
+      kill "$pid"
+      for _ in $(seq 1 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+      if kill -0 "$pid" 2>/dev/null; then kill -9 "$pid"; fi
+      echo "stopped $name (pid $pid)"
+    fi
   done < "$PIDS"
   rm -f "$PIDS"
 }
@@ -71,7 +76,8 @@ mkdir -p "$FLEET_DIR"
 k=0
 paste -d '\t' <(echo "$names") <(echo "$commands") | while IFS=$'\t' read -r name cmd; do
   log="$FLEET_DIR/$name.log"
-  eval "nohup $cmd" > "$log" 2>&1 &
+  # exec: the background job becomes the vehicle itself, so $! is the vehicle's pid.
+  eval "exec nohup $cmd" > "$log" 2>&1 &
   pid=$!
   echo "$pid $name" >> "$PIDS"
   echo "$name: sysid $((k + 1)) pid $pid -> udp 127.0.0.1:$((base + k))${qgc:+ and 127.0.0.1:14550}  (log $log)"

@@ -39,6 +39,26 @@ def free_udp_ports(count: int) -> int:
     raise RuntimeError("no free block of UDP ports")
 
 
+def vehicle_processes_streaming_to(base_port: int, count: int = 1) -> list[int]:
+    """Pids of SITL processes whose --out targets base_port .. base_port+count-1 (leak check)."""
+    wanted = {f"127.0.0.1:{base_port + k}" for k in range(count)}
+    pids = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                args = f.read().decode(errors="replace").split("\0")
+            with open(f"/proc/{entry}/stat") as f:
+                if f.read().split(") ", 1)[1].startswith("Z"):
+                    continue  # exited, not yet reaped
+        except OSError:
+            continue
+        if "sitl" in args and wanted & set(args):
+            pids.append(int(entry))
+    return pids
+
+
 class Vehicle:
     """One `python -m sitl` process and a pymavlink GCS connection to it."""
 

@@ -10,7 +10,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import free_udp_ports
+from conftest import free_udp_ports, vehicle_processes_streaming_to
 
 pytestmark = pytest.mark.integration
 SPEEDUP = 10  # 400 s of mission in about 45 s; leaves CPU headroom on a 2-core machine
@@ -40,6 +40,7 @@ def fly(mission: str, tmp_path) -> dict:
     assert report_path.exists(), run.stdout + run.stderr
     report = json.loads(report_path.read_text())
     report["_exit"] = run.returncode
+    assert vehicle_processes_streaming_to(base, 3) == [], "the GCS left vehicle processes behind"
     report["_output"] = run.stdout + run.stderr
     return report
 

@@ -10,7 +10,7 @@ import urllib.request
 
 import pytest
 import yaml
-from conftest import free_udp_ports
+from conftest import free_udp_ports, vehicle_processes_streaming_to
 
 pytestmark = pytest.mark.integration
 
@@ -83,9 +83,43 @@ def test_launch_fleet_then_attach_with_the_dashboard(tmp_path):
             ["scripts/launch_fleet.sh", "--stop"], capture_output=True, text=True, env=env
         )
     assert stopped.stdout.count("stopped") == 3
+    assert vehicle_processes_streaming_to(base, 3) == []  # really gone, not just signalled
     report = json.loads(report_path.read_text())
     assert report["ok"] and report["metrics"]["shapes_reached"] == ["triangle"]
     assert report["metrics"]["min_separation_m"] > 3.5
+
+
+def test_vehicles_die_with_the_ground_station_that_started_them(tmp_path):
+    base = free_udp_ports(3)
+    gcs = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "gcs",
+            "run",
+            short_mission(tmp_path),
+            "--headless",
+            "--speedup",
+            "5",
+            "--base-port",
+            str(base),
+            "--log-dir",
+            str(tmp_path / "logs"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    for line in gcs.stdout:
+        if "phase: formation" in line:
+            break
+    assert len(vehicle_processes_streaming_to(base, 3)) == 3
+    gcs.kill()  # not even a chance to clean up
+    gcs.wait()
+    deadline = time.monotonic() + 10
+    while vehicle_processes_streaming_to(base, 3) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert vehicle_processes_streaming_to(base, 3) == []
 
 
 def test_run_refuses_to_start_a_fleet_on_ports_another_fleet_uses(tmp_path):
@@ -119,4 +153,5 @@ def test_run_refuses_to_start_a_fleet_on_ports_another_fleet_uses(tmp_path):
         stale.wait(timeout=10)
     assert r.returncode == 2
     assert "already talking" in r.stdout and "--attach" in r.stdout
+    assert vehicle_processes_streaming_to(base, 3) == []
     assert not (tmp_path / "logs").exists()

@@ -256,7 +256,9 @@ def test_parameters_list_read_and_set_with_validation(vehicle):
         seen[m.param_id] = m
         if len(seen) == m.param_count:
             break
-    assert {"MIS_TAKEOFF_ALT", "MPC_XY_CRUISE", "COM_OF_LOSS_T", "MPC_XY_VEL_MAX"} <= set(seen)
+    assert {"MIS_TAKEOFF_ALT", "COM_OF_LOSS_T", "MPC_XY_VEL_MAX", "MPC_TILTMAX_AIR", "MPC_LAND_SPEED"} <= set(
+        seen
+    )
     count = next(iter(seen.values())).param_count
     assert len(seen) == count and sorted(m.param_index for m in seen.values()) == list(range(count))
     vehicle.conn.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 7.5, M.MAV_PARAM_TYPE_REAL32)

@@ -1,6 +1,6 @@
 """The vehicle's parameter table (PX4 names and units).
 
-Every parameter listed here changes the behaviour it names; `apply_to_limits` and the
+Every parameter listed here changes the behaviour it names; `limits_from_params` and the
 commander read them. Values are REAL32 or INT32; PX4 sends INT32 values bit-wise inside the
 float field of PARAM_VALUE (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), see `encode_value`.
 """
@@ -66,14 +66,6 @@ PX4_PARAMS: tuple[ParamDef, ...] = (
     ParamDef("MPC_LAND_SPEED", MAV_PARAM_TYPE_REAL32, 0.7, 0.3, 3.0, "m/s descent speed in LAND"),
     ParamDef("MPC_TILTMAX_AIR", MAV_PARAM_TYPE_REAL32, 45.0, 1.0, 89.0, "deg max tilt in flight"),
     ParamDef("MPC_TKO_SPEED", MAV_PARAM_TYPE_REAL32, 1.5, 0.2, 5.0, "m/s climb speed in TAKEOFF"),
-    ParamDef(
-        "MPC_XY_CRUISE",
-        MAV_PARAM_TYPE_REAL32,
-        5.0,
-        1.0,
-        20.0,
-        "m/s horizontal speed in HOLD/TAKEOFF/LAND repositioning",
-    ),
     ParamDef(
         "MPC_XY_VEL_MAX", MAV_PARAM_TYPE_REAL32, 12.0, 0.0, 20.0, "m/s max horizontal speed in every mode"
     ),
