@@ -14,7 +14,7 @@ import traceback
 from dataclasses import dataclass, field
 
 from mavproto.codec import MAV, DatagramParser, new_mavlink
-from sitl.autopilot.commander import Autopilot
+from sitl.autopilot.commander import SEV_ERROR, SEV_INFO, Autopilot
 from sitl.autopilot.params import ParamTable
 from sitl.clock import SpeedupClock
 from sitl.mavlink.handlers import MessageHandler
@@ -108,13 +108,13 @@ class VehicleProcess:
                 except Exception:  # a bug must not take the vehicle down mid-flight: say it loudly
                     self.handler_errors += 1
                     traceback.print_exc(file=sys.stderr)
-                    self.autopilot._say(3, f"Internal error handling {msg.get_type()} (see the vehicle log)")
+                    self.autopilot.say(SEV_ERROR, f"Internal error handling {msg.get_type()} (see the log)")
 
     def _send_due(self) -> None:
         ap = self.autopilot
         if not self._home_sent and ap.position_valid:
             self._home_sent = True
-            ap._say(6, "Home position set")
+            ap.say(SEV_INFO, "Home position set")
             self.link.broadcast(self.telemetry.encode(MAV.MAVLINK_MSG_ID_HOME_POSITION))
         for msg_id in self.streams.due(ap.t_s):
             data = self.telemetry.encode(msg_id)

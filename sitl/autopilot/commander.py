@@ -102,7 +102,7 @@ class Autopilot:
             return LandedState.LANDING
         return LandedState.IN_AIR
 
-    def _say(self, severity: int, text: str) -> None:
+    def say(self, severity: int, text: str) -> None:
         self.status_texts.append(StatusText(severity, text))
 
     def _yaw(self) -> float:
@@ -117,24 +117,24 @@ class Autopilot:
         if mode is FlightMode.HOLD:
             self._hold_target = hold_position(est.position_ned_m, self._yaw())
         self.controller.hold_yaw(self._yaw())
-        self._say(SEV_INFO, f"Mode {mode.value}{': ' + reason if reason else ''}")
+        self.say(SEV_INFO, f"Mode {mode.value}{': ' + reason if reason else ''}")
 
     # ------------------------------------------------------------------ commands
     def arm(self) -> int:
         if self.armed:
             return ACCEPTED
-        problem = self._prearm_problem()
+        problem = self.prearm_problem()
         if problem:
-            self._say(SEV_CRITICAL, f"Arming denied: {problem}")
+            self.say(SEV_CRITICAL, f"Arming denied: {problem}")
             return TEMPORARILY_REJECTED
         self.armed = True
         self._took_off_since_arming = False
         self._on_ground_since_s = self.t_s
         self.controller.reset(self._yaw())
-        self._say(SEV_INFO, "Armed")
+        self.say(SEV_INFO, "Armed")
         return ACCEPTED
 
-    def _prearm_problem(self) -> str:
+    def prearm_problem(self) -> str:
         if not self.position_valid:
             return "no position fix yet (GPS)"
         if not self.landed:
@@ -149,34 +149,34 @@ class Autopilot:
         if not self.armed:
             return ACCEPTED
         if not self.landed and not force:
-            self._say(SEV_CRITICAL, "Disarming denied: not landed")
+            self.say(SEV_CRITICAL, "Disarming denied: not landed")
             return TEMPORARILY_REJECTED
         self._disarm("forced" if force and not self.landed else "by command")
         return ACCEPTED
 
     def _disarm(self, why: str) -> None:
         self.armed = False
-        self._say(SEV_INFO, f"Disarmed ({why})")
+        self.say(SEV_INFO, f"Disarmed ({why})")
         if self.mode is not FlightMode.HOLD:
             self._set_mode(FlightMode.HOLD, "disarmed")
 
     def takeoff(self, altitude_amsl_m: float) -> int:
         """NAV_TAKEOFF: param7 is the AMSL altitude, NaN meaning MIS_TAKEOFF_ALT above home."""
         if not self.armed:
-            self._say(SEV_CRITICAL, "Takeoff denied: disarmed")
+            self.say(SEV_CRITICAL, "Takeoff denied: disarmed")
             return TEMPORARILY_REJECTED
         if not self.position_valid:
-            self._say(SEV_CRITICAL, "Takeoff denied: no position fix")
+            self.say(SEV_CRITICAL, "Takeoff denied: no position fix")
             return TEMPORARILY_REJECTED
         if math.isnan(altitude_amsl_m):
             height_m = self.params["MIS_TAKEOFF_ALT"]
         elif not math.isfinite(altitude_amsl_m):
-            self._say(SEV_ERROR, "Takeoff denied: altitude is not finite")
+            self.say(SEV_ERROR, "Takeoff denied: altitude is not finite")
             return DENIED
         else:
             height_m = altitude_amsl_m - self.home.alt_m
             if height_m < 0.5:
-                self._say(
+                self.say(
                     SEV_ERROR,
                     f"Takeoff denied: altitude {altitude_amsl_m:.1f} m AMSL is not above home "
                     f"({self.home.alt_m:.1f} m)",
@@ -202,10 +202,10 @@ class Autopilot:
             return ACCEPTED
         if mode is FlightMode.OFFBOARD:
             if not self._offboard_stream_alive():
-                self._say(SEV_CRITICAL, "Switching to OFFBOARD denied: no offboard setpoint stream")
+                self.say(SEV_CRITICAL, "Switching to OFFBOARD denied: no offboard setpoint stream")
                 return TEMPORARILY_REJECTED
             if not self.position_valid:
-                self._say(SEV_CRITICAL, "Switching to OFFBOARD denied: no position fix")
+                self.say(SEV_CRITICAL, "Switching to OFFBOARD denied: no position fix")
                 return TEMPORARILY_REJECTED
         if mode is FlightMode.TAKEOFF:
             return self.takeoff(math.nan)
@@ -234,7 +234,7 @@ class Autopilot:
             self._set_mode(
                 FlightMode.HOLD, f"offboard setpoints lost for {self.params['COM_OF_LOSS_T']:.1f} s"
             )
-            self._say(SEV_WARNING, "Failsafe: offboard lost, holding position")
+            self.say(SEV_WARNING, "Failsafe: offboard lost, holding position")
 
         sp = self._mode_setpoint() if self.armed else None
         self.active_setpoint = sp
@@ -306,7 +306,7 @@ class Autopilot:
         if self._land_timer_s >= LAND_DETECT_TIME_S:
             self.landed = True
             self._on_ground_since_s = self.t_s
-            self._say(SEV_INFO, "Landing detected")
+            self.say(SEV_INFO, "Landing detected")
 
     def _auto_disarm(self) -> None:
         if not (self.armed and self.landed):
@@ -325,7 +325,7 @@ class Autopilot:
             self._takeoff_ramp_down_m <= self._takeoff_target_down_m
             and abs(est.position_ned_m[2] - self._takeoff_target_down_m) < TAKEOFF_DONE_TOLERANCE_M
         ):
-            self._say(SEV_INFO, "Takeoff complete")
+            self.say(SEV_INFO, "Takeoff complete")
             self._set_mode(FlightMode.HOLD, "takeoff complete")
             n, e, _ = est.position_ned_m
             self._hold_target = hold_position((n, e, self._takeoff_target_down_m), self._yaw())

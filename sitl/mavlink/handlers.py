@@ -96,7 +96,7 @@ class MessageHandler:
         """A STATUSTEXT for a recurring bad input, once per kind (a 20 Hz stream must not flood)."""
         if key not in self._warned:
             self._warned.add(key)
-            self.ap._say(cmdr.SEV_WARNING, text)
+            self.ap.say(cmdr.SEV_WARNING, text)
 
     def _heartbeat(self, msg, reply: Reply) -> None:
         if msg.type == MAV.MAV_TYPE_GCS:
@@ -131,7 +131,7 @@ class MessageHandler:
                 return ap.arm(), followups
             if p[0] == 0.0:
                 return ap.disarm(force=p[1] == FORCE_DISARM_MAGIC), followups
-            ap._say(cmdr.SEV_ERROR, f"Arm/disarm denied: param1 must be 0 or 1, got {p[0]}")
+            ap.say(cmdr.SEV_ERROR, f"Arm/disarm denied: param1 must be 0 or 1, got {p[0]}")
             return cmdr.DENIED, followups
         if command == MAV.MAV_CMD_NAV_TAKEOFF:
             alt = p[6]
@@ -150,7 +150,7 @@ class MessageHandler:
             if not (math.isfinite(msg_id) and math.isfinite(interval)) or not self.telemetry.can_encode(
                 int(msg_id)
             ):
-                ap._say(cmdr.SEV_ERROR, f"SET_MESSAGE_INTERVAL denied: message id {msg_id} is not available")
+                ap.say(cmdr.SEV_ERROR, f"SET_MESSAGE_INTERVAL denied: message id {msg_id} is not available")
                 return cmdr.DENIED, followups
             self.streams.set_interval(int(msg_id), interval)
             return cmdr.ACCEPTED, followups
@@ -165,7 +165,7 @@ class MessageHandler:
 
     def _request_message(self, msg_id: float, reply: Reply, followups: list) -> int:
         if not math.isfinite(msg_id) or not self.telemetry.can_encode(int(msg_id)):
-            self.ap._say(cmdr.SEV_ERROR, f"REQUEST_MESSAGE denied: message id {msg_id} is not available")
+            self.ap.say(cmdr.SEV_ERROR, f"REQUEST_MESSAGE denied: message id {msg_id} is not available")
             return cmdr.DENIED
         if int(msg_id) == MAV.MAVLINK_MSG_ID_HOME_POSITION and not self.ap.position_valid:
             return cmdr.TEMPORARILY_REJECTED  # home is set with the first position fix
@@ -177,14 +177,14 @@ class MessageHandler:
 
     def _do_set_mode(self, base_mode: float, main: float, sub: float) -> int:
         if not all(math.isfinite(v) for v in (base_mode, main, sub)):
-            self.ap._say(cmdr.SEV_ERROR, "Mode change denied: non-finite parameters")
+            self.ap.say(cmdr.SEV_ERROR, "Mode change denied: non-finite parameters")
             return cmdr.DENIED
         if not int(base_mode) & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self.ap._say(cmdr.SEV_ERROR, "Mode change denied: only custom (PX4) modes are supported")
+            self.ap.say(cmdr.SEV_ERROR, "Mode change denied: only custom (PX4) modes are supported")
             return cmdr.UNSUPPORTED
         mode = px4_mode_from_main_sub(int(main), int(sub))
         if mode is None:
-            self.ap._say(cmdr.SEV_ERROR, f"Mode {px4_mode_name(int(main), int(sub))} is not implemented")
+            self.ap.say(cmdr.SEV_ERROR, f"Mode {px4_mode_name(int(main), int(sub))} is not implemented")
             return cmdr.UNSUPPORTED
         return self.ap.request_mode(mode)
 
@@ -197,7 +197,7 @@ class MessageHandler:
             else None
         )
         if mode is None:
-            self.ap._say(cmdr.SEV_ERROR, f"SET_MODE denied: custom mode {msg.custom_mode} is not implemented")
+            self.ap.say(cmdr.SEV_ERROR, f"SET_MODE denied: custom mode {msg.custom_mode} is not implemented")
             result = cmdr.UNSUPPORTED
         else:
             result = self.ap.request_mode(mode)
@@ -321,12 +321,12 @@ class MessageHandler:
         name = _param_name(msg.param_id)
         d = self.params.definition(name)
         if d is None:
-            self.ap._say(cmdr.SEV_ERROR, f"PARAM_SET rejected: unknown parameter {name!r}")
+            self.ap.say(cmdr.SEV_ERROR, f"PARAM_SET rejected: unknown parameter {name!r}")
             return
         try:
             self.params.set(name, decode_value(msg.param_value, d.param_type))
         except ParamError as err:
-            self.ap._say(cmdr.SEV_ERROR, f"PARAM_SET rejected: {err}")
+            self.ap.say(cmdr.SEV_ERROR, f"PARAM_SET rejected: {err}")
         # The echo is the acknowledgement; after a rejection it carries the unchanged value.
         reply(self._param_value(name))
 
@@ -348,7 +348,7 @@ class MessageHandler:
         reply(out.pack(self.mav))
 
     def _mission_count(self, msg, reply: Reply) -> None:
-        self.ap._say(cmdr.SEV_ERROR, "Mission upload rejected: missions are not implemented yet")
+        self.ap.say(cmdr.SEV_ERROR, "Mission upload rejected: missions are not implemented yet")
         out = self.mav.mission_ack_encode(
             msg.get_srcSystem(), msg.get_srcComponent(), MAV.MAV_MISSION_UNSUPPORTED, msg.mission_type
         )

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from mavproto.codec import MAV
-from mavproto.modes import FlightMode, px4_custom_mode
+from mavproto.modes import px4_custom_mode
 from mavproto.setpoints import type_mask_for
 from sitl.autopilot.commander import Autopilot
 from vehicles.frames import euler_from_quat, ned_to_geodetic
@@ -110,7 +110,7 @@ class TelemetryEncoder:
         health = SENSORS_PRESENT & ~SENSOR_GPS
         if ap.position_valid:
             health |= SENSOR_GPS
-        if ap.armed or not ap._prearm_problem():
+        if ap.armed or not ap.prearm_problem():
             health |= PREARM_CHECK
         return self.mav.sys_status_encode(
             SENSORS_PRESENT,
@@ -353,7 +353,3 @@ class StreamScheduler:
                     nxt = t_s + interval
                 self._next_s[msg_id] = nxt
         return out
-
-
-def mode_is_auto(mode: FlightMode) -> bool:
-    return mode in (FlightMode.HOLD, FlightMode.TAKEOFF, FlightMode.LAND)
