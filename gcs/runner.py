@@ -156,9 +156,10 @@ class MissionRunner:
                 # Land only what this run armed: never command vehicles it refused to fly.
                 if self._armed_by_us and any(self.fleet[v].armed for v in self.ids):
                     await self._land()
-            except (CommandFailed, TimeoutError) as err:
+            except (CommandFailed, TimeoutError, MissionAborted) as err:
                 error = error or str(err)
                 self._log(f"FAILED while landing: {err}")
+            self.status.error = error
             if heartbeat_task is not None:
                 heartbeat_task.cancel()
             self.status.phase = "done"
