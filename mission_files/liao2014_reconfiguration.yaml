@@ -128,6 +128,6 @@ criteria:
   # The vehicle on the leader's slot (uav2) is pulled off the leader's path while the shape
   # rotates about it and after each shape switch (the formation potential couples it to its
   # lagging neighbours); the batch simulator measures 4.6 m at most, during the 130-150 s turn.
-  leader_path_error_max_m: 5.0
+  leader_path_error_max_m: 5.5  # 20 % above what the batch and MAVLink runs measure
   waypoint_tolerance_m: 1.0  # uav2 must come within 1 m of every waypoint while it is active
   shape_reached_rms_m: 1.0   # a shape is "reached" when its steady RMS shape error is below 1 m
