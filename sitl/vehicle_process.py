@@ -2,7 +2,8 @@
 
 The loop works in frames of 10 ms simulated time: read every pending datagram, run four
 physics/control ticks, send the telemetry that is due, then sleep (in select, so a command
-wakes it) until the wall clock allows the next frame at the chosen speed-up.
+wakes it) until the wall clock allows the next frame at the chosen speed-up. A vehicle that
+fell behind catches up at four times its speed-up at most.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from vehicles.quadcopter import QuadParams, level_state_on_ground
 from vehicles.simulated_quad import PHYSICS_RATE_HZ, SimulatedQuad
 
 TICKS_PER_FRAME = 4
+CATCH_UP_FACTOR = 4.0
 PX4_DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)  # PX4 SITL's default home (Zurich)
 
 
@@ -67,6 +69,7 @@ class VehicleProcess:
         )
         self.link = UdpLink(cfg.bind, cfg.outputs)
         self.clock = SpeedupClock(cfg.speedup)
+        self._min_frame_wall_s = TICKS_PER_FRAME * self.dt_s / (cfg.speedup * CATCH_UP_FACTOR)
         self._stop = False
         self.handler_errors = 0
         self._statustext_id = 0
@@ -89,6 +92,14 @@ class VehicleProcess:
             wait = self.clock.wall_seconds_until(ap.t_s)
             if wait > 0.0:
                 self.link.wait(wait)
+            else:
+                # Behind the wall clock (the OS held us off the CPU): catch up, but at most
+                # CATCH_UP_FACTOR x the speed-up. Flat out, the ground station's setpoints (sent
+                # on its clock) would arrive seconds of our simulated time apart and trip the
+                # offboard-loss failsafe although none was lost.
+                spare = self._min_frame_wall_s - (time.monotonic() - start)
+                if spare > 0.0:
+                    self.link.wait(spare)
         self.link.close()
 
     def _account_load(self, frame_start: float) -> None:
