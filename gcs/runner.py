@@ -13,6 +13,7 @@ writes a report with ok = false and the error.
 from __future__ import annotations
 
 import asyncio
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -81,6 +82,7 @@ class MissionRunner:
         self._operator_go = {name: asyncio.Event() for name in ("arm", "takeoff", "start")}
         self._land_now = asyncio.Event()
         self._armed_by_us = False
+        self.planner_tick_late_max_s = 0.0
         self.on_update: Callable[[], None] | None = None
 
     # ------------------------------------------------------------------ operator hooks
@@ -376,10 +378,15 @@ class MissionRunner:
         duration = self.mission.duration_s
         t0 = self.clock.now_s()
         steps = int(round(duration * planner.rate_hz))
+        gc.collect()
+        gc.freeze()  # what exists now is never garbage: keep collector pauses out of the 10 Hz loop
         for k in range(steps + 1):
             t_mission = k * period_s
             await self.clock.sleep_until(t0 + t_mission)
             now = self.clock.now_s()
+            # How late this tick runs (simulated s): at speed-up K a stall of d wall seconds is
+            # K d here, and the vehicles fail over after COM_OF_LOSS_T without setpoints.
+            self.planner_tick_late_max_s = max(self.planner_tick_late_max_s, now - (t0 + t_mission))
             self.status.mission_time_s = t_mission
             self._record(t_mission, now)
             self._check_vehicles(now)
@@ -430,6 +437,7 @@ class MissionRunner:
             metrics = compute_metrics(self.trace, self.mission)
             metrics["truth_source"] = self.truth_source
             metrics["vehicle_clock_lag_max_s"] = max(abs(v.clock_lag_s) for v in self.fleet)
+            metrics["planner_tick_late_max_s"] = self.planner_tick_late_max_s
         ok = not error and metrics is not None and criteria_held(metrics)
         return {
             "ok": ok,

@@ -54,6 +54,7 @@ def assert_flew_the_whole_mission(report: dict) -> dict:
     assert all(not v["armed"] for v in report["vehicles"]), "every vehicle landed and disarmed"
     assert m["collisions"] == 0
     assert m["vehicle_clock_lag_max_s"] < 1.0
+    assert m["planner_tick_late_max_s"] < 0.5  # the GCS kept its 10 Hz schedule
     return m
 
 
