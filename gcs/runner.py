@@ -374,12 +374,12 @@ class MissionRunner:
     async def _fly_formation(self) -> None:
         self._set_phase("formation")
         planner = make_planner(self.ids, self.mission.planner, limits=fleet_limits(self.mission))
+        gc.collect()
+        gc.freeze()  # what exists now is never garbage: keep collector pauses out of the 10 Hz loop
         period_s = 1.0 / planner.rate_hz
         duration = self.mission.duration_s
         t0 = self.clock.now_s()
         steps = int(round(duration * planner.rate_hz))
-        gc.collect()
-        gc.freeze()  # what exists now is never garbage: keep collector pauses out of the 10 Hz loop
         for k in range(steps + 1):
             t_mission = k * period_s
             await self.clock.sleep_until(t0 + t_mission)
