@@ -1,8 +1,9 @@
 """The mission executor: connect, preflight, arm, take off, fly the formation, land, report.
 
-Phases follow the Liao 2014 flight procedure (note section 4.2): the ground station commands
-takeoff, the vehicles climb and hover at their own positions, then the "formation" command
-starts the mission clock (t = 0) and the planner streams setpoints at its rate until
+Phases follow the Liao 2014 flight procedure (docs/methods/liao2014_potential_field.md §4.2):
+the ground station commands takeoff, the vehicles climb and hover at their own positions,
+then the "formation" command starts the mission clock (t = 0) and the planner streams
+setpoints at its rate until
 `duration_s`; then every vehicle lands. All waits run on the GCS clock (simulated time).
 
 Failures are reported, never swallowed: a refused or unacknowledged command raises

@@ -2,7 +2,7 @@
 # Multiple VTOL UAVs": the flight test of Section V / Figs. 3-5 (same scenario as the
 # simulation, liao2014_reconfiguration.yaml, plus wind and GPS noise; the paper implies the
 # same leader schedule, note §4.2). Procedure as in the test: take off, hover, then "formation".
-# Method note: shared/spec/liao2014_potential_field.md (section numbers "note §x" below).
+# Method note: docs/methods/liao2014_potential_field.md (section numbers "note §x" below).
 # Frame: the shared NED frame (x north, y east, z down); altitude 5 m is d = -5.
 name: liao2014_flight_test
 description: >

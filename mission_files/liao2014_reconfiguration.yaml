@@ -1,6 +1,6 @@
 # Liao, Dong, Lin, Teo, Wang (MED 2014), "Robust Formation and Reconfiguration Control of
 # Multiple VTOL UAVs": the simulation of Section IV / Fig. 2.
-# Method note: shared/spec/liao2014_potential_field.md (section numbers "note §x" below).
+# Method note: docs/methods/liao2014_potential_field.md (section numbers "note §x" below).
 # Frame: the shared NED frame (x north, y east, z down); altitude 5 m is d = -5.
 name: liao2014_reconfiguration
 description: >

@@ -22,7 +22,8 @@ def test_batch_flight_of_the_liao_mission_meets_its_criteria(clean_run):
 
 def test_uav2_sits_on_the_virtual_leader_when_the_reference_is_steady(clean_run):
     trace, _ = clean_run
-    # At t = 304.9 s the leader has been parked at waypoint 5 for 105 s (note section 6, item 4).
+    # At t = 304.9 s the leader has been parked at waypoint 5 for 105 s
+    # (docs/methods/liao2014_potential_field.md §6, item 4).
     k = min(range(len(trace.t_s)), key=lambda i: abs(trace.t_s[i] - 304.9))
     uav2 = trace.truth_ned_m[k][1]
     assert uav2 == pytest.approx([-26.3810, 0.5227, -5.0], abs=0.05)

@@ -18,7 +18,7 @@ MISSIONS = Path(__file__).resolve().parents[1] / "mission_files"
 RECONFIGURATION = MISSIONS / "liao2014_reconfiguration.yaml"
 FLIGHT_TEST = MISSIONS / "liao2014_flight_test.yaml"
 
-# Table II of Liao 2014 (note section 4.1): (window start, window end, p_v NED).
+# Table II of Liao 2014 (docs/methods/liao2014_potential_field.md §4.1): (window start, window end, p_v NED).
 TABLE_II = [
     (0.0, 20.0, (0.0, 0.0, -5.0)),
     (20.0, 90.0, (-56.3810, 20.5227, -5.0)),

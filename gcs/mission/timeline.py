@@ -67,7 +67,7 @@ class MissionTimeline:
 
     def reference(self, t_s: float) -> FormationReference:
         """Slots rotated into NED by the leader's yaw: the formation frame turns with the
-        leader (psi_f = psi_v, gamma_f = 0; Liao 2014, note section 3.5)."""
+        leader (psi_f = psi_v, gamma_f = 0; Liao 2014, docs/methods/liao2014_potential_field.md §3.5)."""
         yaw_rad = self.leader_yaw_rad(t_s)
         name = self.formation_name(t_s)
         rotation = yaw_rotation(yaw_rad)

@@ -1,6 +1,6 @@
 """Potential-field formation planner of Liao, Dong, Lin, Teo, Wang (MED 2014).
 
-Method note: shared/spec/liao2014_potential_field.md. Equation numbers below are the paper's.
+Method note: docs/methods/liao2014_potential_field.md. Equation numbers below are the paper's.
 
 Cascade, evaluated for the whole team at once (arrays of shape (n, 3), row i = vehicle i):
 - outer loop (15): desired velocity = K_f * dV/dp_i, gradient descent (K_f < 0) on
@@ -8,9 +8,9 @@ Cascade, evaluated for the whole team at once (arrays of shape (n, 3), row i = v
 - inner loop (17): acceleration that drives each velocity error to consensus and to zero;
 - yaw (24): first-order consensus of the yaws on the virtual leader's yaw.
 
-The avoidance coefficient uses the REPULSIVE sign (note section 3.2): the printed (16) lacks a
+The avoidance coefficient uses the REPULSIVE sign (method note §3.2): the printed (16) lacks a
 minus and would pull vehicles together. Saturation to the Table I limits is a project choice
-(note section 3.8): vectors are scaled, so their direction is kept.
+(method note §3.8): vectors are scaled, so their direction is kept.
 """
 
 from __future__ import annotations
