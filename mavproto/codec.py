@@ -26,7 +26,6 @@ class DatagramParser:
     def __init__(self, mav: mavlink2.MAVLink) -> None:
         self._mav = mav
         self.bad_frames = 0
-        self.good_frames = 0
 
     def parse(self, datagram: bytes) -> list:
         mav = self._mav
@@ -40,7 +39,6 @@ class DatagramParser:
             if m.get_type() == "BAD_DATA":
                 self.bad_frames += 1
             else:
-                self.good_frames += 1
                 out.append(m)
         if mav.buf_len() > 0:
             self.bad_frames += 1

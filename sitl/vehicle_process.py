@@ -71,7 +71,6 @@ class VehicleProcess:
         self.clock = SpeedupClock(cfg.speedup)
         self._min_frame_wall_s = TICKS_PER_FRAME * self.dt_s / (cfg.speedup * CATCH_UP_FACTOR)
         self._stop = False
-        self.handler_errors = 0
         self._statustext_id = 0
         self._home_sent = False
         self._busy_s = 0.0
@@ -112,14 +111,16 @@ class VehicleProcess:
             self._load_window_start = now
 
     def _service_input(self) -> None:
+        counts = self.telemetry.error_counts
         for data, addr in self.link.receive():
             for msg in self.parser.parse(data):
                 try:
                     self.handler.handle(msg, lambda out, a=addr: self.link.send_to(out, a))
                 except Exception:  # a bug must not take the vehicle down mid-flight: say it loudly
-                    self.handler_errors += 1
+                    counts.internal_errors += 1
                     traceback.print_exc(file=sys.stderr)
                     self.autopilot.say(SEV_ERROR, f"Internal error handling {msg.get_type()} (see the log)")
+        counts.invalid_frames = self.parser.bad_frames
 
     def _send_due(self) -> None:
         ap = self.autopilot

@@ -177,3 +177,19 @@ def test_param_changes_reach_the_controller_limits():
         run(ap, 0.1, sp)
         fastest = max(fastest, math.hypot(*ap.quad.state.velocity_ned_mps[:2]))
     assert 1.9 < fastest < 2.1
+
+
+def test_gps_reports_its_raw_fix_while_the_vehicle_flies_on_the_filtered_estimate():
+    quiet = make()
+    run(quiet, 3.5)
+    assert quiet.quad.latest_gps_fix().position_ned_m == quiet.quad.state.position_ned_m
+    noisy = make(GpsSpec(1.0, 3.0, 0.1))
+    errors_raw, errors_est = [], []
+    for _ in range(50):
+        run(noisy, 0.2)
+        truth_down = noisy.quad.state.position_ned_m[2]
+        errors_raw.append(abs(noisy.quad.latest_gps_fix().position_ned_m[2] - truth_down))
+        errors_est.append(abs(noisy.quad.estimate().position_ned_m[2] - truth_down))
+    # 3 m vertical noise per fix; the 3 s filter leaves a fraction of it.
+    assert 1.5 < sum(errors_raw) / 50 < 4.0
+    assert sum(errors_est) / 50 < 0.5 * sum(errors_raw) / 50

@@ -111,6 +111,9 @@ def test_messages_for_another_system_are_ignored(vehicle):
         time.sleep(0.02)
     assert vehicle.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == ACCEPTED
     assert vehicle.command(M.MAV_CMD_DO_SET_MODE, *OFFBOARD).result == TEMP_REJECTED
+    # The vehicle counts what it ignored (SYS_STATUS errors_count2: addressed to another system).
+    status = vehicle.recv("SYS_STATUS", 3.0, lambda m: m.errors_count2 >= 11)
+    assert status is not None
 
 
 def _frame(mav, msg) -> bytes:
@@ -155,9 +158,13 @@ def test_malformed_input_never_crashes_nor_acts():
         assert v.alive()
         hb = v.recv("HEARTBEAT", 3.0)
         assert not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, "acted on a corrupted arm command"
+        # Every malformed datagram is counted as invalid (SYS_STATUS errors_comm), none as handled.
+        status = v.recv("SYS_STATUS", 3.0)
+        assert status.errors_comm >= sum(counts.values()) and status.errors_count3 == 0
         # NaN in a setpoint and in a command: refused, not flown.
         send_position_setpoint(v, math.nan, 0, -5)
         assert v.recv("STATUSTEXT", 2.0, lambda m: "NaN" in m.text) is not None
+        assert v.recv("SYS_STATUS", 3.0, lambda m: m.errors_count1 >= 1) is not None  # refused setpoints
         assert v.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, math.nan).result in (TEMP_REJECTED, DENIED)
         # Still a good citizen: answers a ping and a valid command.
         v.conn.mav.ping_send(123456, 7, 0, 0)
@@ -222,6 +229,7 @@ def test_structured_fuzz_every_valid_command_is_answered_and_nothing_breaks():
         assert v.alive()
         assert acked == 400
         assert errors == []
+        assert v.recv("SYS_STATUS", 3.0).errors_count3 == 0  # no internal error while handling any of it
 
 
 def test_offboard_position_setpoints_fly_the_vehicle_and_loss_falls_back_to_hold():

@@ -107,11 +107,6 @@ def ned_to_enu(v) -> np.ndarray:
     return np.stack([a[..., 1], a[..., 0], -a[..., 2]], axis=-1)
 
 
-def enu_to_ned(v) -> np.ndarray:
-    a = np.asarray(v, dtype=float)
-    return np.stack([a[..., 1], a[..., 0], -a[..., 2]], axis=-1)
-
-
 def quat_from_euler(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[float, float, float, float]:
     """ZYX Euler angles -> quaternion (w, x, y, z), body FRD to NED."""
     cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from vehicles import quadcopter
-from vehicles.environment import GpsReceiver, GpsSpec, SteadyWind
+from vehicles.environment import GpsFix, GpsReceiver, GpsSpec, SteadyWind
 from vehicles.estimator import NavigationFilter
 from vehicles.quadcopter import QuadParams, QuadState
 
@@ -43,11 +43,19 @@ class SimulatedQuad:
         self.nav = NavigationFilter(initial_state.position_ned_m, initial_state.velocity_ned_mps)
         self.t_s = 0.0
         self._last_fix_s = 0.0
+        self._last_fix: GpsFix | None = None
         self._ideal_nav = self.gps_spec.noiseless
 
     @property
     def position_valid(self) -> bool:
         return self.gps.has_fix(self.t_s)
+
+    def latest_gps_fix(self) -> GpsFix:
+        """The receiver's last raw fix (a perfect receiver reports the truth)."""
+        if self._last_fix is None:
+            s = self.state
+            return GpsFix(s.position_ned_m, s.velocity_ned_mps)
+        return self._last_fix
 
     def estimate(self) -> NavEstimate:
         s = self.state
@@ -71,3 +79,4 @@ class SimulatedQuad:
         if fix is not None:
             self.nav.correct(fix, self.t_s - self._last_fix_s)
             self._last_fix_s = self.t_s
+            self._last_fix = fix

@@ -56,12 +56,8 @@ class MessageHandler:
         self.streams = streams
         self.sysid = sysid
         self.compid = compid
-        self.rejected_setpoints = 0
-        self.ignored_foreign = 0
-        self.last_gcs_heartbeat_s = -math.inf
         self._warned: set[str] = set()
         self._dispatch = {
-            "HEARTBEAT": self._heartbeat,
             "COMMAND_LONG": self._command_long,
             "COMMAND_INT": self._command_int,
             "SET_MODE": self._set_mode_msg,
@@ -84,11 +80,11 @@ class MessageHandler:
             return
         target = getattr(msg, "target_system", 0)
         if target not in (0, self.sysid):
-            self.ignored_foreign += 1
+            self.telemetry.error_counts.foreign_messages += 1
             return
         target_comp = getattr(msg, "target_component", 0)
         if target_comp not in (0, self.compid) and msg.get_type() != "SET_MODE":
-            self.ignored_foreign += 1
+            self.telemetry.error_counts.foreign_messages += 1
             return
         fn(msg, reply)
 
@@ -97,10 +93,6 @@ class MessageHandler:
         if key not in self._warned:
             self._warned.add(key)
             self.ap.say(cmdr.SEV_WARNING, text)
-
-    def _heartbeat(self, msg, reply: Reply) -> None:
-        if msg.type == MAV.MAV_TYPE_GCS:
-            self.last_gcs_heartbeat_s = self.ap.t_s
 
     # ------------------------------------------------------------------ commands
     def _ack(self, msg, command: int, result: int, reply: Reply) -> None:
@@ -207,7 +199,7 @@ class MessageHandler:
     def _set_position_target_local(self, msg, reply: Reply) -> None:
         frame = msg.coordinate_frame
         if frame not in (MAV.MAV_FRAME_LOCAL_NED, MAV.MAV_FRAME_BODY_NED):
-            self.rejected_setpoints += 1
+            self.telemetry.error_counts.rejected_setpoints += 1
             self._warn_once(
                 f"frame{frame}",
                 f"Offboard setpoint ignored: frame {frame} unsupported (use LOCAL_NED or BODY_NED)",
@@ -216,7 +208,7 @@ class MessageHandler:
         mask = msg.type_mask
         pos = tuple(math.nan if mask & b else float(v) for v, b in zip((msg.x, msg.y, msg.z), _POS_BITS))
         if frame == MAV.MAV_FRAME_BODY_NED and not all(math.isnan(v) for v in pos):
-            self.rejected_setpoints += 1
+            self.telemetry.error_counts.rejected_setpoints += 1
             self._warn_once(
                 "bodypos",
                 "Offboard setpoint ignored: BODY_NED takes velocity/acceleration only, not position",
@@ -232,7 +224,7 @@ class MessageHandler:
     def _set_position_target_global(self, msg, reply: Reply) -> None:
         frame = msg.coordinate_frame
         if frame not in (MAV.MAV_FRAME_GLOBAL_INT, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
-            self.rejected_setpoints += 1
+            self.telemetry.error_counts.rejected_setpoints += 1
             self._warn_once(
                 f"gframe{frame}",
                 f"Global setpoint ignored: frame {frame} unsupported "
@@ -244,7 +236,7 @@ class MessageHandler:
         if not mask & (IGNORE_PX | IGNORE_PY | IGNORE_PZ):
             alt = msg.alt + (self.ap.home.alt_m if frame == MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT else 0.0)
             if not math.isfinite(alt) or abs(msg.lat_int) > 900_000_000 or abs(msg.lon_int) > 1_800_000_000:
-                self.rejected_setpoints += 1
+                self.telemetry.error_counts.rejected_setpoints += 1
                 self._warn_once("gbad", "Global setpoint ignored: position out of range")
                 return
             pos = tuple(
@@ -259,7 +251,7 @@ class MessageHandler:
         """Setpoint from the masked fields; `pos` already has NaN where the mask ignores it."""
         mask = msg.type_mask
         if mask & FORCE_SET:
-            self.rejected_setpoints += 1
+            self.telemetry.error_counts.rejected_setpoints += 1
             self._warn_once("force", "Offboard setpoint ignored: force setpoints are not supported")
             return None
 
@@ -278,12 +270,12 @@ class MessageHandler:
         ]
         used += [v for v, b in ((yaw, IGNORE_YAW), (yaw_rate, IGNORE_YAW_RATE)) if not mask & b]
         if not all(math.isfinite(v) for v in used):
-            self.rejected_setpoints += 1
+            self.telemetry.error_counts.rejected_setpoints += 1
             self._warn_once("nan", "Offboard setpoint ignored: a used field is NaN or infinite")
             return None
         sp = Setpoint(pos, vel, acc, yaw, yaw_rate)
         if not sp.is_trackable():
-            self.rejected_setpoints += 1
+            self.telemetry.error_counts.rejected_setpoints += 1
             self._warn_once(
                 "mask",
                 f"Offboard setpoint ignored: type_mask {mask} leaves an axis without position, "

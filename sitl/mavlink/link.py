@@ -31,7 +31,6 @@ class UdpLink:
         self.sock.setblocking(False)
         self.outputs = list(outputs)
         self.peers: list[tuple[str, int]] = []
-        self.send_errors = 0
 
     @property
     def local_address(self) -> tuple[str, int]:
@@ -53,7 +52,7 @@ class UdpLink:
             self.sock.sendto(data, addr)
         except OSError:
             # Nobody listening (ICMP port unreachable) or buffer full: like a radio, drop it.
-            self.send_errors += 1
+            pass
 
     def wait(self, timeout_s: float) -> None:
         """Block until a datagram arrives or the timeout passes."""

@@ -8,6 +8,7 @@ Clients change them with SET_MESSAGE_INTERVAL and fetch one-offs with REQUEST_ME
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from mavproto.codec import MAV
 from mavproto.modes import px4_custom_mode
@@ -69,6 +70,8 @@ class TelemetryEncoder:
         self.ap = autopilot
         self.sysid = sysid
         self.load_permille = 0
+        # Bad-input counters the process fills in, reported in SYS_STATUS (see sys_status).
+        self.error_counts = ErrorCounts()
         self._encoders = {
             MAV.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
             MAV.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
@@ -121,11 +124,7 @@ class TelemetryEncoder:
             -1,
             -1,  # no battery model yet: voltage/current/remaining "unknown"
             0,
-            0,
-            0,
-            0,
-            0,
-            0,
+            *self.error_counts.as_sys_status(),
         )
 
     def _geodetic(self, position_ned_m):
@@ -166,9 +165,9 @@ class TelemetryEncoder:
         ap = self.ap
         spec = ap.quad.gps_spec
         fix = ap.position_valid
-        est = ap.quad.estimate()
-        geo = self._geodetic(est.position_ned_m)
-        vn, ve, _ = est.velocity_ned_mps
+        raw = ap.quad.latest_gps_fix()  # the receiver's own fix, not the filtered estimate
+        geo = self._geodetic(raw.position_ned_m)
+        vn, ve, _ = raw.velocity_ned_mps
         speed = math.hypot(vn, ve)
         cog = int(round(math.degrees(math.atan2(ve, vn)) * 100.0)) % 36000 if speed > 0.2 else UINT16_MAX
         eph = min(UINT16_MAX - 1, int(max(spec.horizontal_sigma_m, 0.01) * 100))
@@ -306,6 +305,22 @@ class TelemetryEncoder:
         ]
 
 
+@dataclass(slots=True)
+class ErrorCounts:
+    """What the vehicle refused, so a user can see it: SYS_STATUS errors_comm holds the invalid
+    frames, errors_count1 the refused setpoints, errors_count2 the messages addressed to another
+    system, errors_count3 the internal errors while handling a message."""
+
+    invalid_frames: int = 0
+    rejected_setpoints: int = 0
+    foreign_messages: int = 0
+    internal_errors: int = 0
+
+    def as_sys_status(self) -> tuple[int, int, int, int, int]:
+        counts = (self.invalid_frames, self.rejected_setpoints, self.foreign_messages, self.internal_errors)
+        return (*(min(n, UINT16_MAX) for n in counts), 0)
+
+
 def _clamp16(x: float) -> int:
     return max(-32768, min(32767, int(round(x))))
 
@@ -335,11 +350,6 @@ class StreamScheduler:
             interval_s = interval_us * 1e-6
         self._interval_s[msg_id] = interval_s
         self._next_s.setdefault(msg_id, 0.0)
-
-    def interval_us(self, msg_id: int) -> int:
-        """Current interval for MESSAGE_INTERVAL replies: -1 when not streamed."""
-        s = self._interval_s.get(msg_id)
-        return -1 if s is None else int(s * 1e6)
 
     def due(self, t_s: float) -> list[int]:
         out = []
