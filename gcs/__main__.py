@@ -37,25 +37,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="fly a mission: launch (or attach to) the fleet, fly, land, report")
-    run.add_argument("mission", help="mission YAML file")
+    _add_fleet_arguments(run)
     run.add_argument("--headless", action="store_true", help="no dashboard")
-    run.add_argument(
-        "--speedup", type=_positive, default=1.0, help="simulated seconds per wall second (vehicles and GCS)"
-    )
     run.add_argument("--report", help="write the JSON report here")
     run.add_argument(
         "--attach", action="store_true", help="fly vehicles already running (scripts/launch_fleet.sh)"
     )
     run.add_argument(
-        "--base-port", type=int, default=DEFAULT_BASE_PORT, help="UDP port of vehicle 0 (vehicle k: +k)"
-    )
-    run.add_argument(
         "--dashboard-port", type=int, default=8080, help="dashboard HTTP port (next free one if taken)"
     )
     run.add_argument("--log-dir", help="where vehicle logs go (default runs/<mission>-<time>)")
-    run.add_argument(
-        "--qgc", action="store_true", help="launched vehicles also stream to UDP 14550 for QGroundControl"
-    )
     run.add_argument(
         "--operator", action="store_true", help="wait for the dashboard's Arm / Take off / Start buttons"
     )
@@ -71,11 +62,22 @@ def build_parser() -> argparse.ArgumentParser:
     cmds = sub.add_parser(
         "fleet-commands", help="print the `python -m sitl` command line of every vehicle of a mission"
     )
-    cmds.add_argument("mission")
-    cmds.add_argument("--speedup", type=_positive, default=1.0)
-    cmds.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT)
-    cmds.add_argument("--qgc", action="store_true")
+    _add_fleet_arguments(cmds)
     return ap
+
+
+def _add_fleet_arguments(parser: argparse.ArgumentParser) -> None:
+    """What `run` and `fleet-commands` share: the fleet they start must be the same one."""
+    parser.add_argument("mission", help="mission YAML file")
+    parser.add_argument(
+        "--speedup", type=_positive, default=1.0, help="simulated seconds per wall second (vehicles and GCS)"
+    )
+    parser.add_argument(
+        "--base-port", type=int, default=DEFAULT_BASE_PORT, help="UDP port of vehicle 0 (vehicle k: +k)"
+    )
+    parser.add_argument(
+        "--qgc", action="store_true", help="vehicles also stream to UDP 14550 for QGroundControl"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,6 +27,7 @@ from vehicles.quadcopter import QuadParams, level_state_on_ground
 from vehicles.simulated_quad import PHYSICS_RATE_HZ, SimulatedQuad
 
 HOVER_SETTLE_S = 8.0
+CLIMB_MPS = 1.0  # a conservative climb rate for the take-off warm-up
 
 
 def to_setpoint(cmd: SetpointCommand, offset_ned_m: np.ndarray) -> Setpoint:
@@ -98,7 +99,7 @@ def simulate(
     for v in vehicles:
         yaw = euler_from_quat(v.quad.state.attitude_q)[2]
         v.setpoint = Setpoint(position_ned_m=(0.0, 0.0, -mission.takeoff_alt_m), yaw_rad=yaw)
-    warmup_s = max(gps.fix_delay_s, 0.0) + mission.takeoff_alt_m / 1.0 + HOVER_SETTLE_S
+    warmup_s = gps.fix_delay_s + mission.takeoff_alt_m / CLIMB_MPS + HOVER_SETTLE_S
     for _ in range(int(round(warmup_s / dt))):
         for v in vehicles:
             v.tick(dt)

@@ -49,7 +49,6 @@ class VehicleState:
     truth_velocity_ned_mps: np.ndarray | None = None
     truth_time_s: float = -math.inf
     time_boot_s: float = 0.0
-    time_boot_received_s: float = -math.inf
     first_time_boot: tuple[float, float] | None = None  # (vehicle time, GCS time) at first contact
     clock_lag_s: float = 0.0  # how far the vehicle's simulated time lags the GCS clock
     load_permille: int = 0
@@ -93,7 +92,6 @@ class Fleet:
 
     def _track_clock(self, v: VehicleState, boot_s: float, now_s: float) -> None:
         v.time_boot_s = boot_s
-        v.time_boot_received_s = now_s
         if v.first_time_boot is None:
             v.first_time_boot = (boot_s, now_s)
             return

@@ -39,6 +39,7 @@ from mavproto.modes import FlightMode, px4_main_sub
 LANDED_STATE_IN_AIR = 2
 HEARTBEAT_TIMEOUT_S = 3.0  # MAVSDK's default: a vehicle silent this long has lost its link
 PRE_OFFBOARD_STREAM_S = 1.0  # PX4 wants a setpoint stream before it accepts OFFBOARD
+HOME_TIMEOUT_S = 30.0  # simulated; the vehicles need a few seconds for their first fix
 
 
 class MissionAborted(Exception):
@@ -260,12 +261,16 @@ class MissionRunner:
         self._log("all vehicles heard; waiting for their position fix and home")
 
         async def home(vid: str) -> None:
+            # Home is set with the first position fix; ask until it comes (MAVSDK does the same).
             v = self.fleet[vid]
+            deadline = self.clock.now_s() + HOME_TIMEOUT_S
             while v.home is None:
+                if self.clock.now_s() > deadline:
+                    raise TimeoutError(f"{vid}: no HOME_POSITION within {HOME_TIMEOUT_S:g} s (no fix?)")
                 self.links[vid].request_message(MAV.MAVLINK_MSG_ID_HOME_POSITION)
                 await self.clock.sleep(0.5)
 
-        await asyncio.wait_for(self._for_all(home), max(30.0 / self.options.speedup, 10.0))
+        await self._for_all(home)
 
     async def _preflight(self) -> None:
         self._set_phase("preflight")
@@ -455,6 +460,7 @@ class MissionRunner:
                     "mode": v.mode,
                     "armed": v.armed,
                     "clock_lag_s": v.clock_lag_s,
+                    "load_permille": v.load_permille,  # the vehicle's own CPU use (SYS_STATUS load)
                     "status_texts": [t for _, _, t in v.status_texts],
                 }
                 for k, v in enumerate(self.fleet)

@@ -113,3 +113,16 @@ def test_messages_from_another_sysid_on_the_port_are_not_taken_for_the_vehicle()
         assert link.foreign_messages == 1 and link.conflict is None
 
     asyncio.run(with_link([], body))
+
+
+def test_setpoint_masks_are_the_ones_mavsdk_sends():
+    from mavproto import setpoints as sp
+
+    # (position, velocity, acceleration, yaw, yaw rate) -> MAVSDK's offboard type_masks.
+    assert sp.type_mask_for(True, False, False, True, False) == sp.MASK_POSITION_YAW == 2552
+    assert sp.type_mask_for(False, True, False, True, False) == sp.MASK_VELOCITY_YAW == 2503
+    assert sp.type_mask_for(True, True, False, True, False) == sp.MASK_POSITION_VELOCITY_YAW == 2496
+    full = sp.MASK_POSITION_VELOCITY_ACCELERATION_YAW
+    assert sp.type_mask_for(True, True, True, True, False) == full == 2048
+    # What the potential-field planner sends: velocity + acceleration + yaw rate.
+    assert sp.type_mask_for(False, True, True, False, True) == sp.MASK_VELOCITY_ACCELERATION_YAW_RATE == 1031
