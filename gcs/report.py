@@ -46,7 +46,6 @@ class Trace:
     truth_ned_m: list[np.ndarray] = field(default_factory=list)  # each (n, 3)
     truth_velocity_ned_mps: list[np.ndarray] = field(default_factory=list)
     solve_ms: list[float] = field(default_factory=list)
-    planner_fallbacks: int = 0
 
     def add(self, t_s: float, positions_ned_m: np.ndarray, velocities_ned_mps: np.ndarray) -> None:
         self.t_s.append(float(t_s))
@@ -105,7 +104,9 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
         metrics["min_separation_m"] = math.inf
         metrics["collisions"] = 0
     metrics["max_speed_mps"] = float(np.max(np.linalg.norm(vel, axis=2)))
-    metrics["obstacle_violations"] = 0  # this mission type has no obstacles
+    # DESIGN's report field. Mission files cannot hold obstacles yet (they arrive with the MPC
+    # planners), so there is nothing to violate: 0 by construction, not by measurement.
+    metrics["obstacle_violations"] = 0
 
     # Desired relative geometry at every sample.
     slot_stack = np.empty_like(pos)
@@ -193,7 +194,6 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
         "p95": _percentile(trace.solve_ms, 95),
         "max": float(max(trace.solve_ms)) if trace.solve_ms else math.nan,
     }
-    metrics["planner_fallbacks"] = trace.planner_fallbacks
     metrics["criteria"] = evaluate_criteria(metrics, mission, timeline)
     return metrics
 
