@@ -63,6 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
         "fleet-commands", help="print the `python -m sitl` command line of every vehicle of a mission"
     )
     _add_fleet_arguments(cmds)
+    cmds.add_argument(
+        "--state-root",
+        type=Path,
+        help="each vehicle keeps its parameters and telemetry log in STATE_ROOT/<vehicle id> "
+        "(default: none kept)",
+    )
     return ap
 
 
@@ -95,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.command == "fleet-commands":
         for k in range(len(mission.vehicles)):
-            print(shlex.join(sitl_argv(mission, k, args.base_port, args.speedup, args.qgc)))
+            state = args.state_root / mission.vehicles[k].id if args.state_root else None
+            print(shlex.join(sitl_argv(mission, k, args.base_port, args.speedup, args.qgc, state)))
         return 0
     return _run(mission, args)
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mavproto.codec import MAV
-from mavproto.modes import px4_mode_name
+from mavproto.modes import MAV_AUTOPILOT_ARDUPILOTMEGA, MAV_AUTOPILOT_PX4, FlightMode, ModeCodec, mode_codec
 from vehicles.frames import GeoPoint, geodetic_to_ned
 
 PREARM_CHECK = 0x10000000
@@ -34,6 +34,7 @@ class VehicleState:
     mav_type: int = 0
     mode: str = "UNKNOWN"
     custom_mode: int = 0
+    codec: ModeCodec | None = None  # the dialect's mode table, from the heartbeat
     armed: bool = False
     system_status: int = 0
     landed_state: int = 0  # MAV_LANDED_STATE
@@ -54,6 +55,10 @@ class VehicleState:
     load_permille: int = 0
     status_texts: deque = field(default_factory=lambda: deque(maxlen=50))
     messages: int = 0
+
+    def mode_is(self, mode: FlightMode) -> bool:
+        """The heartbeat shows `mode` (in the vehicle's own dialect)."""
+        return self.codec is not None and self.codec.mode_from_custom_mode(self.custom_mode) is mode
 
     @property
     def yaw_rad(self) -> float:
@@ -107,8 +112,10 @@ class Fleet:
         v.custom_mode = msg.custom_mode
         v.armed = bool(msg.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
         v.system_status = msg.system_status
-        if msg.base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and msg.autopilot == MAV.MAV_AUTOPILOT_PX4:
-            v.mode = px4_mode_name((msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF)
+        known = msg.autopilot in (MAV_AUTOPILOT_PX4, MAV_AUTOPILOT_ARDUPILOTMEGA)
+        if msg.base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and known:
+            v.codec = mode_codec(msg.autopilot, msg.type)
+            v.mode = v.codec.name(msg.custom_mode)
         else:
             v.mode = f"custom {msg.custom_mode}"
 

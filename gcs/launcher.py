@@ -24,7 +24,12 @@ QGC_PORT = 14550
 
 
 def sitl_argv(
-    mission: Mission, index: int, base_port: int, speedup: float, gcs_link: bool = False
+    mission: Mission,
+    index: int,
+    base_port: int,
+    speedup: float,
+    gcs_link: bool = False,
+    state_dir: Path | None = None,
 ) -> list[str]:
     v = mission.vehicles[index]
     home = ned_to_geodetic(v.spawn_ned_m, mission.origin.geo_point())
@@ -50,6 +55,9 @@ def sitl_argv(
     ]
     if gcs_link:
         argv += ["--out", f"127.0.0.1:{QGC_PORT}"]
+    # Parameters and tlog in the run's own directory: every run starts from the defaults (the
+    # mission file says what to change) and keeps its logs.
+    argv += ["--state-dir", str(state_dir)] if state_dir is not None else ["--ephemeral"]
     wind = mission.environment.wind_ned_mps
     if any(wind):
         argv += ["--wind-ned=" + ",".join(f"{w:g}" for w in wind)]
@@ -114,7 +122,7 @@ def start_fleet(
             with open(log_path, "w", encoding="utf-8") as log:
                 procs.append(
                     subprocess.Popen(
-                        sitl_argv(mission, k, base_port, speedup, gcs_link),
+                        sitl_argv(mission, k, base_port, speedup, gcs_link, log_dir / v.id),
                         stdout=log,
                         stderr=subprocess.STDOUT,
                         stdin=subprocess.DEVNULL,

@@ -29,12 +29,13 @@ from gcs.launcher import DEFAULT_BASE_PORT, FleetProcesses, start_fleet
 from gcs.link.vehicle_link import CommandFailed, VehicleLink, open_link
 from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
-from gcs.mission.vehicle_config import fleet_limits, px4_limit_params
+from gcs.mission.vehicle_config import fleet_limits, limit_params
 from gcs.planners import make_planner
 from gcs.planners.base import SetpointCommand, VehicleObservation
 from gcs.report import Trace, compute_metrics, criteria_held
 from mavproto.codec import MAV
-from mavproto.modes import FlightMode, px4_main_sub
+from mavproto.modes import FlightMode
+from mavproto.tlog import TlogWriter
 
 LANDED_STATE_IN_AIR = 2
 HEARTBEAT_TIMEOUT_S = 3.0  # MAVSDK's default: a vehicle silent this long has lost its link
@@ -76,6 +77,7 @@ class MissionRunner:
         self.ids = mission.vehicle_ids
         self.fleet = Fleet(mission.origin.geo_point(), {vid: k + 1 for k, vid in enumerate(self.ids)})
         self.links: dict[str, VehicleLink] = {}
+        self.tlog: TlogWriter | None = None
         self.status = RunStatus()
         self.trace = Trace(self.ids)
         self.truth_source = "SIM_STATE"
@@ -173,6 +175,8 @@ class MissionRunner:
             for link in self.links.values():
                 if link.transport is not None:
                     link.transport.close()
+            if self.tlog is not None:
+                self.tlog.close()
         return self._report(error, flown, time.monotonic() - wall0)
 
     def _notify(self) -> None:
@@ -185,6 +189,8 @@ class MissionRunner:
         self._notify()
 
     async def _open_links(self) -> None:
+        # One telemetry log of everything the GCS sent and heard, as MAVProxy keeps.
+        self.tlog = TlogWriter(self.options.log_dir / "gcs.tlog", append=False)
         for k, vid in enumerate(self.ids):
             self.links[vid] = await open_link(
                 vid,
@@ -192,6 +198,7 @@ class MissionRunner:
                 self.options.base_port + k,
                 self.clock,
                 lambda v, msg: self.fleet.update(v, msg, self.clock.now_s()),
+                tlog=self.tlog,
             )
 
     async def _refuse_stale_fleet(self) -> None:
@@ -277,7 +284,7 @@ class MissionRunner:
 
         async def params(vid: str) -> None:
             vehicle = self.mission.vehicles[self.ids.index(vid)]
-            for name, value in px4_limit_params(vehicle).items():
+            for name, value in limit_params(vehicle).items():
                 await self.links[vid].set_param(name, value)
 
         await self._for_all(params)
@@ -306,14 +313,21 @@ class MissionRunner:
 
         async def takeoff(vid: str) -> None:
             v = self.fleet[vid]
-            await self.links[vid].command(
-                MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, v.home.alt_m + alt
-            )
-            # The vehicle itself decides when its takeoff is complete (PX4: TAKEOFF -> HOLD);
-            # EXTENDED_SYS_STATE says TAKEOFF until then, so a stale HOLD cannot fool us.
+            link = self.links[vid]
+            if v.codec is not None and v.codec.dialect == "ardupilot":
+                # ArduCopter takes off inside GUIDED, with param7 in metres above home.
+                await self._set_mode(vid, FlightMode.OFFBOARD)
+                await link.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, alt)
+                done = FlightMode.OFFBOARD
+            else:
+                # PX4: param7 is AMSL; the vehicle holds (TAKEOFF -> HOLD) when done.
+                await link.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, v.home.alt_m + alt)
+                done = FlightMode.HOLD
+            # EXTENDED_SYS_STATE says TAKEOFF until the vehicle itself decides the climb is over,
+            # so a stale mode in an earlier heartbeat cannot fool us.
             await self._wait_until(
                 f"{vid} to finish its takeoff to {alt:g} m",
-                lambda: v.mode == "AUTO.LOITER" and v.landed_state == LANDED_STATE_IN_AIR,
+                lambda: v.mode_is(done) and v.landed_state == LANDED_STATE_IN_AIR,
                 timeout_s=alt / 0.5 + 20.0,
             )
 
@@ -331,21 +345,26 @@ class MissionRunner:
         while self.clock.now_s() < end:
             self._send_setpoints(holds)
             await self.clock.sleep(0.1)
-        main, sub = px4_main_sub(FlightMode.OFFBOARD)
-        base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_SAFETY_ARMED
 
         async def offboard(vid: str) -> None:
-            await self.links[vid].command(MAV.MAV_CMD_DO_SET_MODE, base, main, sub)
-            v = self.fleet[vid]
-            await self._wait_until(
-                f"{vid}'s heartbeat to show OFFBOARD", lambda: v.mode == "OFFBOARD", timeout_s=3.0
-            )
+            await self._set_mode(vid, FlightMode.OFFBOARD)
 
         stream = asyncio.ensure_future(self._keep_streaming(holds))
         try:
             await self._for_all(offboard)
         finally:
             stream.cancel()
+
+    async def _set_mode(self, vid: str, mode: FlightMode) -> None:
+        """DO_SET_MODE in the vehicle's dialect, then wait for its heartbeat to show the mode."""
+        v = self.fleet[vid]
+        if v.codec is None:
+            raise MissionAborted(f"{vid} announces no known autopilot (PX4 or ArduPilot) in its heartbeat")
+        p2, p3 = v.codec.set_mode_params(mode)
+        base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_SAFETY_ARMED
+        await self.links[vid].command(MAV.MAV_CMD_DO_SET_MODE, base, p2, p3)
+        name = v.codec.name(v.codec.custom_mode(mode))
+        await self._wait_until(f"{vid}'s heartbeat to show {name}", lambda: v.mode_is(mode), timeout_s=3.0)
 
     async def _keep_streaming(self, commands: dict[str, SetpointCommand]) -> None:
         while True:
@@ -411,9 +430,9 @@ class MissionRunner:
             raise MissionAborted("landing requested by the operator")
         self._check_conflicts()
         for v in self.fleet:
-            if v.mode != "OFFBOARD":
+            if not v.mode_is(FlightMode.OFFBOARD):
                 last = v.status_texts[-1][2] if v.status_texts else ""
-                raise MissionAborted(f"{v.id} left OFFBOARD (now {v.mode}; vehicle says: {last!r})")
+                raise MissionAborted(f"{v.id} left offboard control (now {v.mode}; vehicle says: {last!r})")
             if now_s - v.last_heartbeat_s > HEARTBEAT_TIMEOUT_S:
                 raise MissionAborted(
                     f"{v.id}: link lost (no heartbeat for {now_s - v.last_heartbeat_s:.1f} s)"

@@ -2,19 +2,21 @@
 # Start SITL vehicles in the background, print their endpoints, stop them with --stop.
 #
 #   scripts/launch_fleet.sh MISSION.yaml [--speedup K] [--base-port P] [--qgc]
-#   scripts/launch_fleet.sh -n N [--vehicle quad|plane] [--speedup K] [--base-port P] [--qgc]
+#   scripts/launch_fleet.sh -n N [--vehicle quad|plane] [--dialect px4|ardupilot] [--speedup K]
+#                           [--base-port P] [--qgc]
 #   scripts/launch_fleet.sh --stop
 #
 # Vehicle k (0-based) is sysid k+1 and streams to UDP 127.0.0.1:(base+k), base 14540 like PX4
 # SITL; --qgc also streams every vehicle to 14550 for QGroundControl. Then fly the mission with
 #   python -m gcs run MISSION.yaml --attach --speedup K
-# State (pids, logs) lives in $FLEET_DIR (default: .fleet in the current directory).
+# State (pids, logs, each vehicle's parameters and telemetry logs) lives in $FLEET_DIR (default:
+# .fleet in the current directory); parameters persist there across restarts.
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
 FLEET_DIR="${FLEET_DIR:-$PWD/.fleet}"
 PIDS="$FLEET_DIR/pids"
 
-usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
+usage() { sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
 
 stop_fleet() {
   if [ ! -f "$PIDS" ]; then echo "launch_fleet: no fleet running (no $PIDS)"; return 0; fi
@@ -29,13 +31,14 @@ stop_fleet() {
   rm -f "$PIDS"
 }
 
-mission="" count="" vehicle="quad" speedup="1" base="14540" qgc=""
+mission="" count="" vehicle="quad" dialect="px4" speedup="1" base="14540" qgc=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --stop) stop_fleet; exit 0 ;;
     -h|--help) usage 0 ;;
     -n) count="${2:?-n needs a number}"; shift 2 ;;
     --vehicle) vehicle="${2:?--vehicle needs quad or plane}"; shift 2 ;;
+    --dialect) dialect="${2:?--dialect needs px4 or ardupilot}"; shift 2 ;;
     --speedup) speedup="${2:?--speedup needs a number}"; shift 2 ;;
     --base-port) base="${2:?--base-port needs a port}"; shift 2 ;;
     --qgc) qgc="--qgc"; shift ;;
@@ -50,19 +53,22 @@ if [ -f "$PIDS" ]; then echo "launch_fleet: a fleet is already running ($PIDS); 
 # One command line per vehicle: from the mission (the same mapping `gcs run` uses), or N vehicles
 # 5 m apart eastward from PX4 SITL's default home.
 if [ -n "$mission" ]; then
-  commands="$("$PY" -m gcs fleet-commands "$mission" --speedup "$speedup" --base-port "$base" $qgc)" || exit 2
+  commands="$("$PY" -m gcs fleet-commands "$mission" --speedup "$speedup" --base-port "$base" $qgc \
+    --state-root "$FLEET_DIR")" || exit 2
   names="$("$PY" -c 'import sys; from gcs.mission.loader import load_mission; print("\n".join(load_mission(sys.argv[1]).vehicle_ids))' "$mission")"
 else
   case "$count" in ''|*[!0-9]*) echo "launch_fleet: -n needs a positive number" >&2; exit 2 ;; esac
-  commands="$("$PY" - "$count" "$vehicle" "$speedup" "$base" "$qgc" <<'PYEOF'
+  commands="$("$PY" - "$count" "$vehicle" "$speedup" "$base" "$qgc" "$dialect" "$FLEET_DIR" <<'PYEOF'
 import shlex, sys
 from vehicles.frames import GeoPoint, ned_to_geodetic
 n, vehicle, speedup, base, qgc = int(sys.argv[1]), sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5]
+dialect, state_root = sys.argv[6], sys.argv[7]
 home0 = GeoPoint(47.397742, 8.545594, 488.0)
 for k in range(n):
     h = ned_to_geodetic([0.0, 5.0 * k, 0.0], home0)
     argv = [sys.executable, "-m", "sitl", "--vehicle", vehicle, "--sysid", str(k + 1), "--speedup", speedup,
-            f"--home={h.lat_deg:.9f},{h.lon_deg:.9f},{h.alt_m:.3f}", "--out", f"127.0.0.1:{base + k}"]
+            f"--home={h.lat_deg:.9f},{h.lon_deg:.9f},{h.alt_m:.3f}", "--out", f"127.0.0.1:{base + k}",
+            "--dialect", dialect, "--state-dir", f"{state_root}/vehicle{k + 1}"]
     if qgc:
         argv += ["--out", "127.0.0.1:14550"]
     print(shlex.join(argv))

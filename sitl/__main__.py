@@ -6,6 +6,8 @@ import argparse
 import math
 import signal
 import sys
+import time
+from pathlib import Path
 
 from sitl.autopilot.params import ParamError
 from sitl.mavlink.link import parse_endpoint
@@ -46,7 +48,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--vehicle", choices=["quad", "plane"], default="quad")
     ap.add_argument("--sysid", type=int, required=True, help="MAVLink system id, 1..250")
-    ap.add_argument("--dialect", choices=["px4", "ardupilot"], default="px4")
+    ap.add_argument(
+        "--dialect",
+        choices=["px4", "ardupilot"],
+        default="px4",
+        help="impersonate PX4 (autopilot 12) or ArduCopter/ArduPlane (autopilot 3)",
+    )
+    ap.add_argument(
+        "--state-dir",
+        type=Path,
+        help="where parameters persist (params.parm) and telemetry logs go (*.tlog); "
+        "default sitl-state/DIALECT-VEHICLE-SYSID in the current directory",
+    )
+    ap.add_argument(
+        "--ephemeral", action="store_true", help="keep no parameter file and write no telemetry log"
+    )
     ap.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
     ap.add_argument(
         "--home", type=lambda s: _floats(s, 3, "--home"), help="LAT,LON,ALT of home (deg, deg, m AMSL)"
@@ -84,12 +100,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.vehicle == "plane":
-        print("sitl: fixed-wing vehicles are not implemented yet (only --vehicle quad)", file=sys.stderr)
-        return 2
-    if args.dialect == "ardupilot":
-        print("sitl: the ArduPilot dialect is not implemented yet (only --dialect px4)", file=sys.stderr)
-        return 2
     if not 1 <= args.sysid <= 250:
         print(f"sitl: --sysid must be 1..250, got {args.sysid}", file=sys.stderr)
         return 2
@@ -115,7 +125,13 @@ def main(argv: list[str] | None = None) -> int:
         gps=GpsSpec(*args.gps_noise, rate_hz=args.gps_rate),
         seed=args.seed,
         param_overrides=dict(args.param),
+        vehicle=args.vehicle,
+        dialect=args.dialect,
     )
+    if not args.ephemeral:
+        state = args.state_dir or Path("sitl-state") / f"{args.dialect}-{args.vehicle}-{args.sysid}"
+        cfg.param_file = state / "params.parm"
+        cfg.tlog = state / time.strftime("flight-%Y%m%d-%H%M%S.tlog", time.gmtime())
     try:
         proc = VehicleProcess(cfg)
     except ParamError as err:
@@ -129,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     host, port = proc.link.local_address
     outs = ", ".join(f"{h}:{p}" for h, p in outputs)
     print(
-        f"sitl: sysid {args.sysid} quad px4 speedup {args.speedup:g} on {host}:{port} -> {outs}",
+        f"sitl: sysid {args.sysid} {args.vehicle} {args.dialect} speedup {args.speedup:g} on {host}:{port} "
+        f"-> {outs}" + (f", state in {cfg.param_file.parent}" if cfg.param_file else ""),
         file=sys.stderr,
         flush=True,
     )

@@ -13,13 +13,20 @@ import sys
 import time
 import traceback
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from mavproto.codec import MAV, DatagramParser, new_mavlink
-from sitl.autopilot.commander import SEV_ERROR, SEV_INFO, Autopilot
-from sitl.autopilot.params import ParamTable
+from mavproto.modes import codec_for
+from mavproto.tlog import TlogWriter, sim_time_clock_us
+from sitl.autopilot.airframes import QuadAirframe
+from sitl.autopilot.commander import SEV_ERROR, SEV_INFO, SEV_WARNING, Autopilot
+from sitl.autopilot.mission_store import MissionStore
+from sitl.autopilot.param_sets import param_definitions
+from sitl.autopilot.params import BYTEWISE, C_CAST, ParamTable
 from sitl.clock import SpeedupClock
 from sitl.mavlink.handlers import MessageHandler
 from sitl.mavlink.link import UdpLink
+from sitl.mavlink.mission_protocol import MissionServer
 from sitl.mavlink.telemetry import StreamScheduler, TelemetryEncoder
 from vehicles.environment import GpsSpec, SteadyWind
 from vehicles.frames import GeoPoint
@@ -29,6 +36,7 @@ from vehicles.simulated_quad import PHYSICS_RATE_HZ, SimulatedQuad
 TICKS_PER_FRAME = 4
 CATCH_UP_FACTOR = 4.0
 PX4_DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)  # PX4 SITL's default home (Zurich)
+STEPPED_BOOT_UNIX_US = 1_767_225_600_000_000  # 2026-01-01T00:00Z: a stepped run's fixed wall clock
 
 
 @dataclass
@@ -43,31 +51,89 @@ class VehicleConfig:
     gps: GpsSpec = field(default_factory=GpsSpec)
     seed: int = 0
     param_overrides: dict[str, float] = field(default_factory=dict)
+    vehicle: str = "quad"  # "quad" | "plane"
+    dialect: str = "px4"  # "px4" | "ardupilot"
+    param_file: Path | None = None  # where parameters persist (None: not kept)
+    tlog: Path | None = None  # telemetry log of everything sent and received
+
+
+def build_airframe(cfg: VehicleConfig):
+    wind = SteadyWind(cfg.wind_ned_mps)
+    seed = cfg.seed * 1000 + cfg.sysid
+    if cfg.vehicle == "plane":
+        from sitl.autopilot.plane_airframe import PlaneAirframe
+
+        return PlaneAirframe.create(cfg.yaw_rad, wind, cfg.gps, seed)
+    quad = SimulatedQuad(
+        QuadParams(), level_state_on_ground((0.0, 0.0, 0.0), cfg.yaw_rad), wind=wind, gps=cfg.gps, seed=seed
+    )
+    return QuadAirframe(quad)
+
+
+def build_params(cfg: VehicleConfig) -> ParamTable:
+    """The dialect's table, then the persisted file, then --param overrides (which persist)."""
+    table = ParamTable(
+        param_definitions(cfg.dialect, cfg.vehicle),
+        BYTEWISE if cfg.dialect == "px4" else C_CAST,
+        cfg.param_file,
+    )
+    if "SYSID_THISMAV" in table:
+        table.set("SYSID_THISMAV", cfg.sysid)  # --sysid wins, as with ArduPilot SITL's --sysid
+    for name, value in cfg.param_overrides.items():
+        table.set(name, value)
+    return table
+
+
+def build_autopilot(cfg: VehicleConfig, missions: MissionStore | None = None) -> Autopilot:
+    """The whole simulated vehicle without its link: airframe, parameters, autopilot."""
+    missions = missions or MissionStore(cfg.dialect)
+    missions.set_home(cfg.home)
+    return Autopilot(
+        build_airframe(cfg),
+        build_params(cfg),
+        cfg.home,
+        1.0 / PHYSICS_RATE_HZ,
+        codec_for(cfg.dialect, cfg.vehicle),
+        missions,
+        cfg.sysid,
+    )
 
 
 class VehicleProcess:
-    def __init__(self, cfg: VehicleConfig) -> None:
+    def __init__(self, cfg: VehicleConfig, link=None) -> None:
+        """`link`: a stand-in for the UDP link (sitl.stepped.SteppedLink), which also makes every
+        clock the simulated one, so a scripted scenario replays bit for bit."""
         self.cfg = cfg
         self.dt_s = 1.0 / PHYSICS_RATE_HZ
-        self.params = ParamTable()
-        for name, value in cfg.param_overrides.items():
-            self.params.set(name, value)
-        quad = SimulatedQuad(
-            QuadParams(),
-            level_state_on_ground((0.0, 0.0, 0.0), cfg.yaw_rad),
-            wind=SteadyWind(cfg.wind_ned_mps),
-            gps=cfg.gps,
-            seed=cfg.seed * 1000 + cfg.sysid,
-        )
-        self.autopilot = Autopilot(quad, self.params, cfg.home, self.dt_s)
+        self.missions = MissionStore(cfg.dialect)
+        self.autopilot = build_autopilot(cfg, self.missions)
+        self.params = self.autopilot.params
+        for problem in self.params.load_problems:
+            self.autopilot.say(SEV_WARNING, f"Parameter file: {problem}")
         self.mav = new_mavlink(cfg.sysid, 1)
         self.parser = DatagramParser(new_mavlink(cfg.sysid, 1))
         self.streams = StreamScheduler()
         self.telemetry = TelemetryEncoder(self.mav, self.autopilot, cfg.sysid)
-        self.handler = MessageHandler(
-            self.mav, self.autopilot, self.params, self.telemetry, self.streams, cfg.sysid
+        self.mission_server = MissionServer(
+            self.mav,
+            self.missions,
+            self.autopilot.say,
+            time.monotonic if link is None else (lambda: self.autopilot.t_s),
+            cfg.dialect,
         )
-        self.link = UdpLink(cfg.bind, cfg.outputs)
+        self.telemetry.mission_server = self.mission_server
+        self.autopilot.on_item_reached = self._announce_item_reached
+        self.autopilot.on_current_changed = lambda seq: self._broadcast(self.telemetry.mission_current())
+        self.handler = MessageHandler(
+            self.mav, self.autopilot, self.params, self.telemetry, self.streams, cfg.sysid,
+            missions=self.mission_server,
+        )  # fmt: skip
+        self.boot_unix_us = time.time_ns() // 1000 if link is None else STEPPED_BOOT_UNIX_US
+        self.telemetry.boot_unix_us = self.boot_unix_us
+        self.tlog = None
+        if cfg.tlog is not None:
+            self.tlog = TlogWriter(cfg.tlog, sim_time_clock_us(self.boot_unix_us, lambda: self.autopilot.t_s))
+        self.link = link if link is not None else UdpLink(cfg.bind, cfg.outputs, on_send=self._log_sent)
         self.clock = SpeedupClock(cfg.speedup)
         self._min_frame_wall_s = TICKS_PER_FRAME * self.dt_s / (cfg.speedup * CATCH_UP_FACTOR)
         self._stop = False
@@ -76,17 +142,32 @@ class VehicleProcess:
         self._busy_s = 0.0
         self._load_window_start = time.monotonic()
 
+    def _log_sent(self, data: bytes) -> None:
+        if self.tlog is not None:
+            self.tlog.write(data)
+
+    def _broadcast(self, msg) -> None:
+        if msg is not None:
+            self.link.broadcast(msg.pack(self.mav))
+
+    def _announce_item_reached(self, seq: int) -> None:
+        self._broadcast(self.mission_server.item_reached_msg(seq))
+
     def stop(self) -> None:
         self._stop = True
+
+    def step_frame(self) -> None:
+        """One frame of simulated time: all pending input, four physics ticks, due output."""
+        self._service_input()
+        for _ in range(TICKS_PER_FRAME):
+            self.autopilot.tick()
+        self._send_due()
 
     def run(self, until_sim_s: float = math.inf) -> None:
         ap = self.autopilot
         while not self._stop and ap.t_s < until_sim_s:
             start = time.monotonic()
-            self._service_input()
-            for _ in range(TICKS_PER_FRAME):
-                ap.tick()
-            self._send_due()
+            self.step_frame()
             self._account_load(start)
             wait = self.clock.wall_seconds_until(ap.t_s)
             if wait > 0.0:
@@ -100,6 +181,8 @@ class VehicleProcess:
                 if spare > 0.0:
                     self.link.wait(spare)
         self.link.close()
+        if self.tlog is not None:
+            self.tlog.close()
 
     def _account_load(self, frame_start: float) -> None:
         now = time.monotonic()
@@ -112,7 +195,12 @@ class VehicleProcess:
 
     def _service_input(self) -> None:
         counts = self.telemetry.error_counts
+        if self.autopilot.sysid != self.mav.srcSystem:  # SYSID_THISMAV changed
+            self.mav.srcSystem = self.autopilot.sysid
+            self.telemetry.sysid = self.autopilot.sysid
         for data, addr in self.link.receive():
+            if self.tlog is not None:
+                self.tlog.write_datagram(data)
             for msg in self.parser.parse(data):
                 try:
                     self.handler.handle(msg, lambda out, a=addr: self.link.send_to(out, a))
@@ -121,6 +209,7 @@ class VehicleProcess:
                     traceback.print_exc(file=sys.stderr)
                     self.autopilot.say(SEV_ERROR, f"Internal error handling {msg.get_type()} (see the log)")
         counts.invalid_frames = self.parser.bad_frames
+        self.mission_server.tick()
 
     def _send_due(self) -> None:
         ap = self.autopilot
@@ -137,4 +226,4 @@ class VehicleProcess:
             self._statustext_id = self._statustext_id % 65535 + 1
             for frame in self.telemetry.statustext(st.severity, st.text, self._statustext_id):
                 self.link.broadcast(frame)
-            print(f"sitl[{self.cfg.sysid}] t={ap.t_s:8.2f}s {st.text}", file=sys.stderr, flush=True)
+            print(f"sitl[{ap.sysid}] t={ap.t_s:8.2f}s {st.text}", file=sys.stderr, flush=True)

@@ -80,6 +80,8 @@ class Vehicle:
             "--out",
             f"127.0.0.1:{self.port}",
         ] + (extra or [])
+        if "--state-dir" not in argv:
+            argv.append("--ephemeral")  # tests keep no parameter file or log unless they ask
         self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         hb = self.conn.wait_heartbeat(timeout=20)
         if hb is None:

@@ -7,20 +7,19 @@ import pytest
 from mavproto.modes import FlightMode
 from sitl.autopilot import commander as cmdr
 from sitl.autopilot.commander import Autopilot, LandedState
+from sitl.autopilot.param_sets import PX4_COPTER_PARAMS
 from sitl.autopilot.params import MAV_PARAM_TYPE_INT32, ParamError, ParamTable, decode_value, encode_value
+from sitl.vehicle_process import VehicleConfig, build_autopilot
 from vehicles.control.setpoint import Setpoint
 from vehicles.environment import GpsSpec
 from vehicles.frames import GeoPoint
-from vehicles.quadcopter import QuadParams, level_state_on_ground
-from vehicles.simulated_quad import SimulatedQuad
 
 HOME = GeoPoint(47.397742, 8.545594, 488.0)
 DT = 1.0 / 400.0
 
 
-def make(gps=None) -> Autopilot:
-    quad = SimulatedQuad(QuadParams(), level_state_on_ground(), gps=gps or GpsSpec())
-    return Autopilot(quad, ParamTable(), HOME, DT)
+def make(gps=None, dialect: str = "px4") -> Autopilot:
+    return build_autopilot(VehicleConfig(sysid=1, home=HOME, gps=gps or GpsSpec(), dialect=dialect))
 
 
 def run(ap: Autopilot, seconds: float, setpoint: Setpoint | None = None) -> None:
@@ -149,11 +148,12 @@ def test_noisy_gps_still_takes_off_and_holds_within_noise():
     run(ap, 20.0)
     assert ap.mode is FlightMode.HOLD
     n, e, d = ap.quad.state.position_ned_m  # the truth
-    assert abs(n) < 1.5 and abs(e) < 1.5 and abs(d + 5.0) < 2.5
+    # The hold point is the (noisy) estimate at takeoff: 1 m sigma per axis plus the filter's lag.
+    assert abs(n) < 2.5 and abs(e) < 2.5 and abs(d + 5.0) < 2.5
 
 
 def test_params_validate_and_encode_like_px4():
-    table = ParamTable()
+    table = ParamTable(PX4_COPTER_PARAMS)
     with pytest.raises(ParamError, match="unknown parameter"):
         table.set("NOPE", 1.0)
     with pytest.raises(ParamError, match="outside"):

@@ -8,16 +8,19 @@ minimum separation, the virtual leader's path, and everyone landed.
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+import yaml
 from conftest import free_udp_ports, vehicle_processes_streaming_to
+from pymavlink import mavutil
 
 pytestmark = pytest.mark.integration
 SPEEDUP = 10  # 400 s of mission in about 45 s; leaves CPU headroom on a 2-core machine
 SHAPES = ["alongside", "extended_triangle", "tandem", "triangle"]
 
 
-def fly(mission: str, tmp_path) -> dict:
+def fly(mission: str | Path, tmp_path) -> dict:
     base = free_udp_ports(3)
     report_path = tmp_path / "report.json"
     cmd = [
@@ -25,7 +28,7 @@ def fly(mission: str, tmp_path) -> dict:
         "-m",
         "gcs",
         "run",
-        f"mission_files/{mission}",
+        str(mission) if isinstance(mission, Path) else f"mission_files/{mission}",
         "--headless",
         "--speedup",
         str(SPEEDUP),
@@ -71,8 +74,30 @@ def test_liao2014_reconfiguration_over_mavlink(tmp_path):
     assert report["ok"] and report["_exit"] == 0
 
 
-def test_liao2014_flight_test_with_gps_noise_and_wind(tmp_path):
-    report = fly("liao2014_flight_test.yaml", tmp_path)
+def _tlog_types(path: Path) -> set[str]:
+    log = mavutil.mavlink_connection(str(path))
+    types = set()
+    while (msg := log.recv_match(blocking=False)) is not None:
+        types.add(msg.get_type())
+    return types
+
+
+def test_liao2014_flight_test_with_gps_noise_and_wind_on_a_mixed_px4_ardupilot_fleet(tmp_path):
+    # The same GCS code flies PX4 and ArduCopter vehicles side by side (uav1, uav3: ArduPilot).
+    data = yaml.safe_load(Path("mission_files/liao2014_flight_test.yaml").read_text())
+    for v in data["vehicles"]:
+        if v["id"] in ("uav1", "uav3"):
+            v["dialect"] = "ardupilot"
+    mission = tmp_path / "mixed_flight_test.yaml"
+    mission.write_text(yaml.safe_dump(data))
+    report = fly(mission, tmp_path)
+    # Every vehicle and the GCS kept a telemetry log that pymavlink reads.
+    logs = tmp_path / "logs"
+    gcs_types = _tlog_types(logs / "gcs.tlog")
+    assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED", "COMMAND_LONG", "COMMAND_ACK"} <= gcs_types
+    for vid in ("uav1", "uav2", "uav3"):
+        (tlog,) = (logs / vid).glob("*.tlog")
+        assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "SET_POSITION_TARGET_LOCAL_NED"} <= _tlog_types(tlog)
     m = assert_flew_the_whole_mission(report)
     # The paper's flight-test figures: 2.5 m horizontal, 3 m vertical steady-state error.
     assert m["steady_horizontal_distance_error_max_m"] < 2.5

@@ -125,7 +125,18 @@ def test_vehicles_die_with_the_ground_station_that_started_them(tmp_path):
 def test_run_refuses_to_start_a_fleet_on_ports_another_fleet_uses(tmp_path):
     base = free_udp_ports(3)
     stale = subprocess.Popen(
-        [sys.executable, "-m", "sitl", "--sysid", "1", "--speedup", "5", "--out", f"127.0.0.1:{base}"],
+        [
+            sys.executable,
+            "-m",
+            "sitl",
+            "--ephemeral",
+            "--sysid",
+            "1",
+            "--speedup",
+            "5",
+            "--out",
+            f"127.0.0.1:{base}",
+        ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )

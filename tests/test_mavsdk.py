@@ -29,7 +29,18 @@ async def poll(fn, predicate, timeout_s: float, period_s: float = 0.1):
 def test_mavsdk_connects_arms_takes_off_and_flies_offboard():
     port = free_udp_ports(1)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sitl", "--sysid", "1", "--speedup", "1", "--out", f"127.0.0.1:{port}"],
+        [
+            sys.executable,
+            "-m",
+            "sitl",
+            "--ephemeral",
+            "--sysid",
+            "1",
+            "--speedup",
+            "1",
+            "--out",
+            f"127.0.0.1:{port}",
+        ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )

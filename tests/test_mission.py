@@ -267,11 +267,11 @@ def test_unknown_top_level_key(tmp_path):
 def test_plane_and_other_unimplemented_choices(tmp_path):
     data = good_data()
     data["vehicles"][0]["type"] = "plane"
-    data["vehicles"][1]["dialect"] = "ardupilot"
+    data["vehicles"][1]["dialect"] = "ardupilot"  # implemented: no problem
     data["vehicles"][2]["controller"] = "ndi"
     problems = problems_of(write(tmp_path, data))
-    assert has_problem(problems, "vehicles.0.type", "fixed-wing vehicles are not implemented yet")
-    assert has_problem(problems, "vehicles.1.dialect", "the ArduPilot dialect is not implemented yet")
+    assert has_problem(problems, "vehicles.0.type", "fixed-wing formation missions are not implemented yet")
+    assert not [p for p in problems if "vehicles.1" in p]
     assert has_problem(
         problems, "vehicles.2.controller", "onboard controller ndi is not implemented yet; available: pid"
     )

@@ -85,10 +85,10 @@ def test_every_command_is_acknowledged_with_the_right_result(vehicle):
     assert vehicle.command(31999).result == UNSUPPORTED  # no such command
     assert vehicle.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0.5).result == DENIED  # invalid param1
     assert vehicle.command(M.MAV_CMD_COMPONENT_ARM_DISARM, math.nan).result == DENIED
-    assert (
-        vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 4).result == UNSUPPORTED
-    )  # AUTO.MISSION not implemented
-    assert vehicle.recv("STATUSTEXT", 2.0, lambda m: "AUTO.MISSION is not implemented" in m.text) is not None
+    assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 8).result == UNSUPPORTED  # not implemented
+    assert vehicle.recv("STATUSTEXT", 2.0, lambda m: "AUTO.FOLLOW_TARGET is not implemented" in m.text)
+    assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 4).result == DENIED  # MISSION without a mission
+    assert vehicle.recv("STATUSTEXT", 2.0, lambda m: "no mission uploaded" in m.text) is not None
     assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 99, 0).result == UNSUPPORTED
     assert (
         vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, *OFFBOARD[1:]).result == TEMP_REJECTED
@@ -291,8 +291,10 @@ def test_home_and_autopilot_version_on_request(vehicle):
     version = vehicle.recv("AUTOPILOT_VERSION", 2.0)
     assert version.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert version.capabilities & M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    # Missions are not implemented yet, so MISSION_INT is not advertised (clients then refuse uploads).
-    assert not version.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert version.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert version.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    assert version.capabilities & M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE  # PX4's encoding
+    assert not version.capabilities & M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
 
 
 def test_message_intervals_are_honoured_on_simulated_time():
@@ -325,25 +327,19 @@ def test_speedup_runs_simulated_time_faster_than_the_wall_clock():
         assert sim / elapsed_wall == pytest.approx(10.0, rel=0.1)
 
 
-def test_missions_are_refused_explicitly(vehicle):
-    vehicle.conn.mav.mission_count_send(1, 1, 3, 0)
-    ack = vehicle.recv("MISSION_ACK", 2.0)
-    assert ack.type == M.MAV_MISSION_UNSUPPORTED
-    vehicle.conn.mav.mission_request_list_send(1, 1, 0)
-    assert vehicle.recv("MISSION_COUNT", 2.0).count == 0
-
-
 def test_bad_command_line_is_refused_with_a_clear_message():
     import subprocess
     import sys
 
     for args, words in (
         (["--sysid", "0"], "--sysid must be 1..250"),
-        (["--sysid", "1", "--vehicle", "plane"], "fixed-wing vehicles are not implemented yet"),
+        (["--sysid", "1", "--dialect", "inav"], "invalid choice"),
         (["--sysid", "1", "--out", "nowhere"], "HOST:PORT"),
         (["--sysid", "1", "--home", "1,2"], "--home"),
         (["--sysid", "1", "--param", "NOPE=1"], "unknown parameter"),
     ):
-        r = subprocess.run([sys.executable, "-m", "sitl", *args], capture_output=True, text=True, timeout=30)
+        r = subprocess.run(
+            [sys.executable, "-m", "sitl", "--ephemeral", *args], capture_output=True, text=True, timeout=30
+        )
         assert r.returncode == 2, args
         assert words in r.stderr, (args, r.stderr)

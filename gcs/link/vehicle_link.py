@@ -19,6 +19,7 @@ from gcs.clock import GcsClock
 from gcs.planners.base import SetpointCommand
 from mavproto.codec import MAV, DatagramParser, new_mavlink
 from mavproto.setpoints import type_mask_for
+from mavproto.tlog import TlogWriter
 
 GCS_SYSID = 255
 PEER_SILENCE_WALL_S = 1.0  # a vehicle silent this long may come back from a new address (restart)
@@ -50,8 +51,16 @@ class CommandFailed(Exception):
 
 
 class VehicleLink(asyncio.DatagramProtocol):
-    def __init__(self, vehicle_id: str, sysid: int, clock: GcsClock, on_message: Callable) -> None:
+    def __init__(
+        self,
+        vehicle_id: str,
+        sysid: int,
+        clock: GcsClock,
+        on_message: Callable,
+        tlog: TlogWriter | None = None,
+    ) -> None:
         self.vehicle_id = vehicle_id
+        self.tlog = tlog  # the GCS's telemetry log, shared by every link
         self.sysid = sysid
         self.clock = clock
         self.on_message = on_message
@@ -71,6 +80,8 @@ class VehicleLink(asyncio.DatagramProtocol):
         self.transport = transport
 
     def datagram_received(self, data: bytes, addr) -> None:
+        if self.tlog is not None:
+            self.tlog.write_datagram(data)
         for msg in self.parser.parse(data):
             if msg.get_srcSystem() != self.sysid:
                 self.foreign_messages += 1
@@ -119,7 +130,10 @@ class VehicleLink(asyncio.DatagramProtocol):
     def send(self, msg) -> None:
         if self.transport is None or self.peer is None:
             return
-        self.transport.sendto(msg.pack(self.mav), self.peer)
+        data = msg.pack(self.mav)
+        if self.tlog is not None:
+            self.tlog.write(data)
+        self.transport.sendto(data, self.peer)
 
     def send_heartbeat(self) -> None:
         self.send(
@@ -222,12 +236,18 @@ class VehicleLink(asyncio.DatagramProtocol):
 
 
 async def open_link(
-    vehicle_id: str, sysid: int, port: int, clock: GcsClock, on_message, host: str = "127.0.0.1"
+    vehicle_id: str,
+    sysid: int,
+    port: int,
+    clock: GcsClock,
+    on_message,
+    host: str = "127.0.0.1",
+    tlog: TlogWriter | None = None,
 ) -> VehicleLink:
     loop = asyncio.get_running_loop()
     try:
         _, protocol = await loop.create_datagram_endpoint(
-            lambda: VehicleLink(vehicle_id, sysid, clock, on_message), local_addr=(host, port)
+            lambda: VehicleLink(vehicle_id, sysid, clock, on_message, tlog), local_addr=(host, port)
         )
     except OSError as err:
         raise OSError(f"{vehicle_id}: cannot listen on UDP {host}:{port}: {err.strerror or err}") from None

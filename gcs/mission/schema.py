@@ -98,14 +98,11 @@ class Vehicle(_Strict):
     @classmethod
     def _quad_only(cls, value: str) -> str:
         if value == "plane":
-            raise PydanticCustomError("not_implemented", "fixed-wing vehicles are not implemented yet")
-        return value
-
-    @field_validator("dialect")
-    @classmethod
-    def _px4_only(cls, value: str) -> str:
-        if value == "ardupilot":
-            raise PydanticCustomError("not_implemented", "the ArduPilot dialect is not implemented yet")
+            raise PydanticCustomError(
+                "not_implemented",
+                "fixed-wing formation missions are not implemented yet "
+                "(a single plane flies with: python -m sitl --vehicle plane)",
+            )
         return value
 
     @field_validator("controller")

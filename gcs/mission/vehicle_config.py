@@ -47,8 +47,29 @@ def flight_limits(vehicle: Vehicle) -> FlightLimits:
     )
 
 
+def limit_params(vehicle: Vehicle) -> dict[str, float]:
+    """The parameters (the dialect's names and units) that put a vehicle's mission limits on board."""
+    if vehicle.dialect == "ardupilot":
+        return ardupilot_limit_params(vehicle)
+    return px4_limit_params(vehicle)
+
+
+def ardupilot_limit_params(vehicle: Vehicle) -> dict[str, float]:
+    lim = vehicle.limits
+    out: dict[str, float] = {}
+    if lim.max_speed_mps is not None:
+        out["WPNAV_SPEED"] = lim.max_speed_mps * 100.0
+    if lim.max_tilt_rad is not None:
+        out["ANGLE_MAX"] = float(round(math.degrees(lim.max_tilt_rad) * 100.0))  # an INT16 in cdeg
+    if lim.max_tilt_rate_radps is not None:
+        out["ATC_RATE_R_MAX"] = math.degrees(lim.max_tilt_rate_radps)
+        out["ATC_RATE_P_MAX"] = math.degrees(lim.max_tilt_rate_radps)
+    if lim.max_yaw_rate_radps is not None:
+        out["ATC_RATE_Y_MAX"] = math.degrees(lim.max_yaw_rate_radps)
+    return out
+
+
 def px4_limit_params(vehicle: Vehicle) -> dict[str, float]:
-    """The PX4 parameters (names and units) that put a vehicle's mission limits on board."""
     lim = vehicle.limits
     out: dict[str, float] = {}
     if lim.max_speed_mps is not None:

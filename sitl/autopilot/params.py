@@ -1,20 +1,32 @@
-"""The vehicle's parameter table (PX4 names and units).
+"""The vehicle's parameter table: typed values, limits, the dialect's wire encoding, a file.
 
-Every parameter listed here changes the behaviour it names; `limits_from_params` and the
-commander read them. Values are REAL32 or INT32; PX4 sends INT32 values bit-wise inside the
-float field of PARAM_VALUE (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), see `encode_value`.
+Which parameters exist is the dialect's business (`sitl.autopilot.param_sets`); what they do
+is read through `sitl.autopilot.settings`. On the wire PARAM_VALUE carries every value in a
+float: PX4 puts the bytes of an INT32 into it bit-wise (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_
+BYTEWISE), ArduPilot casts the integer to float (PARAM_ENCODE_C_CAST), see `encode_value`.
+
+Values persist in a MAVProxy/Mission Planner style .parm file ("NAME VALUE" per line), so a
+vehicle restarted with the same file boots with what a client set, as PX4 and ArduPilot SITL do.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import struct
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
-from vehicles.control.setpoint import FlightLimits
-
+MAV_PARAM_TYPE_UINT8 = 1
+MAV_PARAM_TYPE_INT8 = 2
+MAV_PARAM_TYPE_INT16 = 4
 MAV_PARAM_TYPE_INT32 = 6
 MAV_PARAM_TYPE_REAL32 = 9
+_INTEGER_TYPES = (MAV_PARAM_TYPE_UINT8, MAV_PARAM_TYPE_INT8, MAV_PARAM_TYPE_INT16, MAV_PARAM_TYPE_INT32)
+
+BYTEWISE = "bytewise"  # PX4
+C_CAST = "c_cast"  # ArduPilot
 
 
 @dataclass(frozen=True, slots=True)
@@ -27,51 +39,14 @@ class ParamDef:
     description: str
 
 
-PX4_PARAMS: tuple[ParamDef, ...] = (
-    ParamDef(
-        "COM_DISARM_LAND",
-        MAV_PARAM_TYPE_REAL32,
-        2.0,
-        -1.0,
-        20.0,
-        "s on the ground after landing before auto-disarm (<0: never)",
-    ),
-    ParamDef(
-        "COM_DISARM_PRFLT",
-        MAV_PARAM_TYPE_REAL32,
-        10.0,
-        -1.0,
-        20.0,
-        "s armed on the ground without takeoff before auto-disarm (<0: never)",
-    ),
-    ParamDef(
-        "COM_OF_LOSS_T",
-        MAV_PARAM_TYPE_REAL32,
-        1.0,
-        0.0,
-        60.0,
-        "s without offboard setpoints before the vehicle leaves OFFBOARD for HOLD",
-    ),
-    ParamDef("MC_PITCHRATE_MAX", MAV_PARAM_TYPE_REAL32, 220.0, 0.0, 1800.0, "deg/s max pitch rate"),
-    ParamDef("MC_ROLLRATE_MAX", MAV_PARAM_TYPE_REAL32, 220.0, 0.0, 1800.0, "deg/s max roll rate"),
-    ParamDef("MC_YAWRATE_MAX", MAV_PARAM_TYPE_REAL32, 200.0, 0.0, 1800.0, "deg/s max yaw rate"),
-    ParamDef(
-        "MIS_TAKEOFF_ALT",
-        MAV_PARAM_TYPE_REAL32,
-        2.5,
-        0.0,
-        1000.0,
-        "m takeoff height above home when NAV_TAKEOFF gives no altitude",
-    ),
-    ParamDef("MPC_LAND_SPEED", MAV_PARAM_TYPE_REAL32, 0.7, 0.3, 3.0, "m/s descent speed in LAND"),
-    ParamDef("MPC_TILTMAX_AIR", MAV_PARAM_TYPE_REAL32, 45.0, 1.0, 89.0, "deg max tilt in flight"),
-    ParamDef("MPC_TKO_SPEED", MAV_PARAM_TYPE_REAL32, 1.5, 0.2, 5.0, "m/s climb speed in TAKEOFF"),
-    ParamDef(
-        "MPC_XY_VEL_MAX", MAV_PARAM_TYPE_REAL32, 12.0, 0.0, 20.0, "m/s max horizontal speed in every mode"
-    ),
-    ParamDef("MPC_Z_VEL_MAX_DN", MAV_PARAM_TYPE_REAL32, 1.5, 0.5, 4.0, "m/s max descent speed"),
-    ParamDef("MPC_Z_VEL_MAX_UP", MAV_PARAM_TYPE_REAL32, 3.0, 0.5, 8.0, "m/s max climb speed"),
-)
+def real(name: str, default: float, lo: float, hi: float, description: str) -> ParamDef:
+    return ParamDef(name, MAV_PARAM_TYPE_REAL32, default, lo, hi, description)
+
+
+def integer(
+    name: str, default: int, lo: int, hi: int, description: str, param_type: int = MAV_PARAM_TYPE_INT32
+):
+    return ParamDef(name, param_type, float(default), float(lo), float(hi), description)
 
 
 class ParamError(ValueError):
@@ -79,11 +54,19 @@ class ParamError(ValueError):
 
 
 class ParamTable:
-    def __init__(self, definitions: tuple[ParamDef, ...] = PX4_PARAMS) -> None:
+    def __init__(self, definitions: tuple[ParamDef, ...], encoding: str = BYTEWISE, path: Path | None = None):
+        if encoding not in (BYTEWISE, C_CAST):
+            raise ValueError(f"unknown parameter encoding {encoding!r}")
+        self.encoding = encoding
         self._defs = {d.name: d for d in sorted(definitions, key=lambda d: d.name)}
         self._names = list(self._defs)
+        self._index = {n: i for i, n in enumerate(self._names)}
         self._values = {d.name: d.default for d in self._defs.values()}
         self.version = 0  # bumps on every accepted change, so users re-derive what depends on params
+        self.path = path
+        self.load_problems: list[str] = []  # lines of the file that were refused, with why
+        if path is not None and path.exists():
+            self._load(path)
 
     def __len__(self) -> int:
         return len(self._names)
@@ -91,11 +74,14 @@ class ParamTable:
     def __getitem__(self, name: str) -> float:
         return self._values[name]
 
+    def __contains__(self, name: str) -> bool:
+        return name in self._defs
+
     def names(self) -> list[str]:
         return list(self._names)
 
     def index_of(self, name: str) -> int:
-        return self._names.index(name)
+        return self._index[name]
 
     def name_at(self, index: int) -> str | None:
         return self._names[index] if 0 <= index < len(self._names) else None
@@ -103,41 +89,74 @@ class ParamTable:
     def definition(self, name: str) -> ParamDef | None:
         return self._defs.get(name)
 
-    def set(self, name: str, value: float) -> float:
+    def values(self) -> dict[str, float]:
+        return dict(self._values)
+
+    def set(self, name: str, value: float, persist: bool = True) -> float:
         """Set a parameter; raises ParamError naming the problem. Returns the stored value."""
         d = self._defs.get(name)
         if d is None:
             raise ParamError(f"unknown parameter {name!r}")
         if not math.isfinite(value):
             raise ParamError(f"{name}: value {value} is not a finite number")
-        if d.param_type == MAV_PARAM_TYPE_INT32:
+        if d.param_type in _INTEGER_TYPES:
+            if value != int(value):
+                raise ParamError(f"{name}: {value:g} is not an integer")
             value = float(int(value))
         if not d.minimum <= value <= d.maximum:
             raise ParamError(f"{name}: {value:g} is outside [{d.minimum:g}, {d.maximum:g}]")
+        changed = self._values[name] != value
         self._values[name] = value
         self.version += 1
+        if persist and changed and self.path is not None:
+            self.save()
         return value
 
+    def encode(self, name: str) -> float:
+        return encode_value(self._values[name], self._defs[name].param_type, self.encoding)
 
-def encode_value(value: float, param_type: int) -> float:
-    """PX4 bytewise encoding: an INT32 travels as the float whose bytes are the int's bytes."""
-    if param_type == MAV_PARAM_TYPE_INT32:
+    def decode(self, name: str, wire_value: float) -> float:
+        return decode_value(wire_value, self._defs[name].param_type, self.encoding)
+
+    # ------------------------------------------------------------------ file
+    def save(self) -> None:
+        """Write every value (atomically: a crash mid-write keeps the old file)."""
+        assert self.path is not None
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        lines = [f"{n} {_format(self._values[n], self._defs[n].param_type)}\n" for n in self._names]
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=self.path.name, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            f.writelines(lines)
+        os.replace(tmp, self.path)
+
+    def _load(self, path: Path) -> None:
+        for number, line in enumerate(path.read_text().splitlines(), 1):
+            text = line.split("#", 1)[0].strip()
+            if not text:
+                continue
+            parts = text.replace(",", " ").split()
+            if len(parts) != 2:
+                self.load_problems.append(f"{path.name}:{number}: expected 'NAME VALUE', got {line!r}")
+                continue
+            try:
+                self.set(parts[0], float(parts[1]), persist=False)
+            except (ParamError, ValueError) as err:
+                self.load_problems.append(f"{path.name}:{number}: {err}")
+
+
+def _format(value: float, param_type: int) -> str:
+    return str(int(value)) if param_type in _INTEGER_TYPES else repr(float(value))
+
+
+def encode_value(value: float, param_type: int, encoding: str = BYTEWISE) -> float:
+    """PX4 bytewise: an integer travels as the float whose bytes are the int's bytes.
+    ArduPilot C cast: the float is the integer's value."""
+    if param_type in _INTEGER_TYPES and encoding == BYTEWISE:
         return struct.unpack("<f", struct.pack("<i", int(value)))[0]
     return float(value)
 
 
-def decode_value(wire_value: float, param_type: int) -> float:
-    if param_type == MAV_PARAM_TYPE_INT32:
+def decode_value(wire_value: float, param_type: int, encoding: str = BYTEWISE) -> float:
+    if param_type in _INTEGER_TYPES and encoding == BYTEWISE:
         return float(struct.unpack("<i", struct.pack("<f", wire_value))[0])
     return float(wire_value)
-
-
-def limits_from_params(params: ParamTable) -> FlightLimits:
-    return FlightLimits(
-        max_speed_xy_mps=params["MPC_XY_VEL_MAX"],
-        max_climb_mps=params["MPC_Z_VEL_MAX_UP"],
-        max_descent_mps=params["MPC_Z_VEL_MAX_DN"],
-        max_tilt_rad=math.radians(params["MPC_TILTMAX_AIR"]),
-        max_roll_pitch_rate_radps=math.radians(min(params["MC_ROLLRATE_MAX"], params["MC_PITCHRATE_MAX"])),
-        max_yaw_rate_radps=math.radians(params["MC_YAWRATE_MAX"]),
-    )

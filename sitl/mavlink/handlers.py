@@ -11,7 +11,6 @@ import math
 from collections.abc import Callable
 
 from mavproto.codec import MAV
-from mavproto.modes import px4_mode_from_custom_mode, px4_mode_from_main_sub, px4_mode_name
 from mavproto.setpoints import (
     FORCE_SET,
     IGNORE_AX,
@@ -28,10 +27,10 @@ from mavproto.setpoints import (
 )
 from sitl.autopilot import commander as cmdr
 from sitl.autopilot.commander import Autopilot
-from sitl.autopilot.params import ParamError, ParamTable, decode_value, encode_value
+from sitl.autopilot.params import ParamError, ParamTable
 from sitl.mavlink.telemetry import StreamScheduler, TelemetryEncoder
 from vehicles.control.setpoint import Setpoint
-from vehicles.frames import GeoPoint, euler_from_quat, geodetic_to_ned
+from vehicles.frames import GeoPoint, euler_from_quat, geodetic_to_ned, ned_to_geodetic
 
 Reply = Callable[[bytes], None]
 _POS_BITS = (IGNORE_PX, IGNORE_PY, IGNORE_PZ)
@@ -48,6 +47,7 @@ class MessageHandler:
         streams: StreamScheduler,
         sysid: int,
         compid: int = 1,
+        missions=None,
     ) -> None:
         self.mav = mav
         self.ap = autopilot
@@ -57,7 +57,10 @@ class MessageHandler:
         self.sysid = sysid
         self.compid = compid
         self._warned: set[str] = set()
+        self.missions = missions  # sitl.mavlink.mission_protocol.MissionServer
         self._dispatch = {
+            "HEARTBEAT": self._heartbeat,
+            "REQUEST_DATA_STREAM": self._request_data_stream,
             "COMMAND_LONG": self._command_long,
             "COMMAND_INT": self._command_int,
             "SET_MODE": self._set_mode_msg,
@@ -68,16 +71,16 @@ class MessageHandler:
             "PARAM_SET": self._param_set,
             "PING": self._ping,
             "TIMESYNC": self._timesync,
-            "MISSION_REQUEST_LIST": self._mission_request_list,
-            "MISSION_COUNT": self._mission_count,
-            "MISSION_CLEAR_ALL": self._mission_clear_all,
         }
+        for name in MISSION_MESSAGES:
+            self._dispatch[name] = self._mission
 
     # ------------------------------------------------------------------ entry
     def handle(self, msg, reply: Reply) -> None:
         fn = self._dispatch.get(msg.get_type())
         if fn is None:
             return
+        self.sysid = self.ap.sysid  # SYSID_THISMAV may change it
         target = getattr(msg, "target_system", 0)
         if target not in (0, self.sysid):
             self.telemetry.error_counts.foreign_messages += 1
@@ -127,14 +130,29 @@ class MessageHandler:
             return cmdr.DENIED, followups
         if command == MAV.MAV_CMD_NAV_TAKEOFF:
             alt = p[6]
-            if frame in (
-                MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-            ) and math.isfinite(alt):
-                alt += ap.home.alt_m
+            relative = frame in (MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+            # PX4 reads COMMAND_LONG's param7 as AMSL; ArduPilot as metres above home.
+            if frame is None and ap.dialect == "ardupilot":
+                relative = True
+            if relative and math.isfinite(alt):
+                alt = alt + ap.home.alt_m if alt > 0 else math.nan
             return ap.takeoff(alt), followups
         if command == MAV.MAV_CMD_NAV_LAND:
             return ap.land(), followups
+        if command == MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return ap.return_to_launch(), followups
+        if command == MAV.MAV_CMD_DO_REPOSITION:
+            return self._reposition(p, frame), followups
+        if command == MAV.MAV_CMD_DO_CHANGE_SPEED:
+            return ap.change_speed(p[1]), followups
+        if command == MAV.MAV_CMD_MISSION_START:
+            first = int(p[0]) if math.isfinite(p[0]) and p[0] > 0 else None
+            return ap.start_mission(first), followups
+        if command == MAV.MAV_CMD_DO_SET_MISSION_CURRENT:
+            if not math.isfinite(p[0]) or not ap.set_mission_current(int(p[0])):
+                ap.say(cmdr.SEV_ERROR, f"Set mission current denied: item {p[0]} does not exist")
+                return cmdr.DENIED, followups
+            return cmdr.ACCEPTED, followups
         if command == MAV.MAV_CMD_DO_SET_MODE:
             return self._do_set_mode(p[0], p[1], p[2]), followups
         if command == MAV.MAV_CMD_SET_MESSAGE_INTERVAL:
@@ -167,33 +185,57 @@ class MessageHandler:
         followups.append(lambda: reply(data))
         return cmdr.ACCEPTED
 
-    def _do_set_mode(self, base_mode: float, main: float, sub: float) -> int:
-        if not all(math.isfinite(v) for v in (base_mode, main, sub)):
+    def _do_set_mode(self, base_mode: float, param2: float, param3: float) -> int:
+        if not all(math.isfinite(v) for v in (base_mode, param2, param3)):
             self.ap.say(cmdr.SEV_ERROR, "Mode change denied: non-finite parameters")
             return cmdr.DENIED
         if not int(base_mode) & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self.ap.say(cmdr.SEV_ERROR, "Mode change denied: only custom (PX4) modes are supported")
+            self.ap.say(cmdr.SEV_ERROR, "Mode change denied: only custom modes are supported")
             return cmdr.UNSUPPORTED
-        mode = px4_mode_from_main_sub(int(main), int(sub))
+        return self._request_custom_mode(self.ap.codec.custom_mode_from_set_mode(param2, param3))
+
+    def _request_custom_mode(self, custom_mode: int) -> int:
+        codec = self.ap.codec
+        mode = codec.mode_from_custom_mode(custom_mode)
         if mode is None:
-            self.ap.say(cmdr.SEV_ERROR, f"Mode {px4_mode_name(int(main), int(sub))} is not implemented")
+            self.ap.say(cmdr.SEV_ERROR, f"Mode {codec.name(custom_mode)} is not implemented")
             return cmdr.UNSUPPORTED
         return self.ap.request_mode(mode)
 
     def _set_mode_msg(self, msg, reply: Reply) -> None:
-        if msg.target_system not in (0, self.sysid):
-            return
-        mode = (
-            px4_mode_from_custom_mode(msg.custom_mode)
-            if msg.base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-            else None
-        )
-        if mode is None:
-            self.ap.say(cmdr.SEV_ERROR, f"SET_MODE denied: custom mode {msg.custom_mode} is not implemented")
+        if not msg.base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self.ap.say(cmdr.SEV_ERROR, f"SET_MODE denied: base mode {msg.base_mode} without custom mode")
             result = cmdr.UNSUPPORTED
         else:
-            result = self.ap.request_mode(mode)
+            result = self._request_custom_mode(msg.custom_mode)
         self._ack(msg, MAV.MAV_CMD_DO_SET_MODE, result, reply)
+
+    def _reposition(self, p, frame) -> int:
+        """DO_REPOSITION: param1 speed (-1: unchanged), param2 flags (1: change mode), param4 yaw,
+        x/y lat/lon (degrees in COMMAND_LONG, degE7 in COMMAND_INT), z altitude (frame; AMSL in
+        COMMAND_LONG). NaN lat/lon or altitude keep the current one, as in PX4."""
+        ap = self.ap
+        speed, flags, lat, lon, alt = p[0], p[1], p[4], p[5], p[6]
+        if frame is not None:
+            lat, lon = lat * 1e-7, lon * 1e-7
+        here = ap.sim.estimate().position_ned_m
+        here_geo = ned_to_geodetic(here, ap.home)
+        if math.isnan(lat) or math.isnan(lon) or (lat == 0 and lon == 0):
+            lat, lon = here_geo.lat_deg, here_geo.lon_deg
+        if math.isnan(alt):
+            alt = here_geo.alt_m
+        elif frame in (MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            alt += ap.home.alt_m
+        if (
+            not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt))
+            or abs(lat) > 90
+            or abs(lon) > 180
+        ):
+            ap.say(cmdr.SEV_ERROR, "Reposition denied: position out of range")
+            return cmdr.DENIED
+        target = tuple(float(v) for v in geodetic_to_ned(GeoPoint(lat, lon, alt), ap.home))
+        change_mode = math.isfinite(flags) and int(flags) & 1 == 1
+        return ap.reposition(target, speed if math.isfinite(speed) else -1.0, change_mode)
 
     # ------------------------------------------------------------------ setpoints
     def _set_position_target_local(self, msg, reply: Reply) -> None:
@@ -289,7 +331,7 @@ class MessageHandler:
         d = self.params.definition(name)
         return self.mav.param_value_encode(
             name.encode(),
-            encode_value(self.params[name], d.param_type),
+            self.params.encode(name),
             d.param_type,
             len(self.params),
             self.params.index_of(name),
@@ -316,7 +358,7 @@ class MessageHandler:
             self.ap.say(cmdr.SEV_ERROR, f"PARAM_SET rejected: unknown parameter {name!r}")
             return
         try:
-            self.params.set(name, decode_value(msg.param_value, d.param_type))
+            self.params.set(name, self.params.decode(name, msg.param_value))
         except ParamError as err:
             self.ap.say(cmdr.SEV_ERROR, f"PARAM_SET rejected: {err}")
         # The echo is the acknowledgement; after a rejection it carries the unchanged value.
@@ -334,23 +376,61 @@ class MessageHandler:
             out = self.mav.timesync_encode(now_ns, msg.ts1, msg.get_srcSystem(), msg.get_srcComponent())
             reply(out.pack(self.mav))
 
-    def _mission_request_list(self, msg, reply: Reply) -> None:
-        # No mission storage yet: an honest, empty mission of the asked type.
-        out = self.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type)
-        reply(out.pack(self.mav))
+    def _mission(self, msg, reply: Reply) -> None:
+        if self.missions is None or not self.missions.handle(msg, reply):
+            self._warn_once(f"mis{msg.get_type()}", f"{msg.get_type()} ignored")
 
-    def _mission_count(self, msg, reply: Reply) -> None:
-        self.ap.say(cmdr.SEV_ERROR, "Mission upload rejected: missions are not implemented yet")
-        out = self.mav.mission_ack_encode(
-            msg.get_srcSystem(), msg.get_srcComponent(), MAV.MAV_MISSION_UNSUPPORTED, msg.mission_type
-        )
-        reply(out.pack(self.mav))
+    def _heartbeat(self, msg, reply: Reply) -> None:
+        self.ap.note_heartbeat(msg.get_srcSystem(), msg.type)
 
-    def _mission_clear_all(self, msg, reply: Reply) -> None:
-        out = self.mav.mission_ack_encode(
-            msg.get_srcSystem(), msg.get_srcComponent(), MAV.MAV_MISSION_ACCEPTED, msg.mission_type
-        )
-        reply(out.pack(self.mav))
+    def _request_data_stream(self, msg, reply: Reply) -> None:
+        """REQUEST_DATA_STREAM (MAVProxy, Mission Planner): set the rate of a stream group."""
+        ids = DATA_STREAMS.get(msg.req_stream_id)
+        if ids is None:
+            self._warn_once(f"ds{msg.req_stream_id}", f"Data stream {msg.req_stream_id} is unknown")
+            return
+        for msg_id in ids:
+            if msg.start_stop == 0 or msg.req_message_rate == 0:
+                self.streams.set_interval(msg_id, -1)
+            else:
+                self.streams.set_interval(msg_id, 1e6 / msg.req_message_rate)
+
+
+# MAV_DATA_STREAM groups (ArduPilot's GCS_MAVLINK stream sets, restricted to what we send).
+_RAW_SENSORS = (MAV.MAVLINK_MSG_ID_GPS_RAW_INT,)
+_EXTENDED_STATUS = (
+    MAV.MAVLINK_MSG_ID_SYS_STATUS,
+    MAV.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+    MAV.MAVLINK_MSG_ID_BATTERY_STATUS,
+    MAV.MAVLINK_MSG_ID_MISSION_CURRENT,
+    MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+    MAV.MAVLINK_MSG_ID_SYSTEM_TIME,
+)
+_POSITION = (MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, MAV.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+_EXTRA1 = (MAV.MAVLINK_MSG_ID_ATTITUDE, MAV.MAVLINK_MSG_ID_SIM_STATE)
+_EXTRA2 = (MAV.MAVLINK_MSG_ID_VFR_HUD,)
+DATA_STREAMS = {
+    MAV.MAV_DATA_STREAM_ALL: _RAW_SENSORS + _EXTENDED_STATUS + _POSITION + _EXTRA1 + _EXTRA2,
+    MAV.MAV_DATA_STREAM_RAW_SENSORS: _RAW_SENSORS,
+    MAV.MAV_DATA_STREAM_EXTENDED_STATUS: _EXTENDED_STATUS,
+    MAV.MAV_DATA_STREAM_RC_CHANNELS: (),
+    MAV.MAV_DATA_STREAM_RAW_CONTROLLER: (),
+    MAV.MAV_DATA_STREAM_POSITION: _POSITION,
+    MAV.MAV_DATA_STREAM_EXTRA1: _EXTRA1,
+    MAV.MAV_DATA_STREAM_EXTRA2: _EXTRA2,
+    MAV.MAV_DATA_STREAM_EXTRA3: (),
+}
+MISSION_MESSAGES = (
+    "MISSION_REQUEST_LIST",
+    "MISSION_COUNT",
+    "MISSION_ITEM",
+    "MISSION_ITEM_INT",
+    "MISSION_REQUEST",
+    "MISSION_REQUEST_INT",
+    "MISSION_ACK",
+    "MISSION_CLEAR_ALL",
+    "MISSION_SET_CURRENT",
+)
 
 
 def _param_name(raw) -> str:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import select
 import socket
+from collections.abc import Callable
 
 MAX_PEERS = 16
 MAX_DATAGRAM = 65535
@@ -24,7 +25,13 @@ def parse_endpoint(text: str) -> tuple[str, int]:
 
 
 class UdpLink:
-    def __init__(self, bind: tuple[str, int], outputs: list[tuple[str, int]]) -> None:
+    def __init__(
+        self,
+        bind: tuple[str, int],
+        outputs: list[tuple[str, int]],
+        on_send: Callable[[bytes], None] | None = None,
+    ) -> None:
+        self.on_send = on_send  # sees every datagram sent once (the telemetry log)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind(bind)
@@ -44,10 +51,17 @@ class UdpLink:
                 yield addr
 
     def broadcast(self, data: bytes) -> None:
+        if self.on_send is not None:
+            self.on_send(data)
         for addr in self._destinations():
-            self.send_to(data, addr)
+            self._send(data, addr)
 
     def send_to(self, data: bytes, addr: tuple[str, int]) -> None:
+        if self.on_send is not None:
+            self.on_send(data)
+        self._send(data, addr)
+
+    def _send(self, data: bytes, addr: tuple[str, int]) -> None:
         try:
             self.sock.sendto(data, addr)
         except OSError:

@@ -11,12 +11,13 @@ import math
 from dataclasses import dataclass
 
 from mavproto.codec import MAV
-from mavproto.modes import px4_custom_mode
+from mavproto.modes import FlightMode
 from mavproto.setpoints import type_mask_for
 from sitl.autopilot.commander import Autopilot
 from vehicles.frames import euler_from_quat, ned_to_geodetic
 
 UINT16_MAX = 65535
+INT16_MAX = 32767
 
 # MAV_SYS_STATUS_SENSOR bits the vehicle has.
 SENSOR_GYRO, SENSOR_ACCEL, SENSOR_MAG, SENSOR_BARO, SENSOR_GPS = 1, 2, 4, 8, 32
@@ -27,14 +28,24 @@ SENSORS_PRESENT = (
     SENSOR_GYRO | SENSOR_ACCEL | SENSOR_MAG | SENSOR_BARO | SENSOR_GPS | CONTROL_BITS | SENSOR_AHRS
 )
 
-# MAV_PROTOCOL_CAPABILITY: exactly what is implemented.
+SENSOR_GEOFENCE = 1048576
+SENSOR_BATTERY = 33554432
+
+# MAV_PROTOCOL_CAPABILITY: exactly what is implemented; the parameter encoding is the dialect's.
 CAPABILITIES = (
-    MAV.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    MAV.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | MAV.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | MAV.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
     | MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
     | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
     | MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
+PARAM_ENCODING_CAPABILITY = {
+    "bytewise": MAV.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+    "c_cast": MAV.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
+}
 FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0 release (PX4 layout)
 
 DEFAULT_RATES_HZ = {
@@ -47,6 +58,10 @@ DEFAULT_RATES_HZ = {
     MAV.MAVLINK_MSG_ID_ATTITUDE: 20.0,
     MAV.MAVLINK_MSG_ID_SIM_STATE: 10.0,
     MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 4.0,
+    MAV.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    MAV.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    MAV.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    MAV.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
 }
 
 
@@ -84,7 +99,13 @@ class TelemetryEncoder:
             MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: self.position_target_local_ned,
             MAV.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             MAV.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+            MAV.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
+            MAV.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
+            MAV.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
+            MAV.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
         }
+        self.mission_server = None  # sitl.mavlink.mission_protocol.MissionServer, set by the process
+        self.boot_unix_us = 0  # wall time at boot; SYSTEM_TIME = boot + simulated time
 
     def can_encode(self, msg_id: int) -> bool:
         return msg_id in self._encoders
@@ -105,27 +126,89 @@ class TelemetryEncoder:
         ap = self.ap
         status = MAV.MAV_STATE_ACTIVE if ap.armed else MAV.MAV_STATE_STANDBY
         return self.mav.heartbeat_encode(
-            MAV.MAV_TYPE_QUADROTOR, MAV.MAV_AUTOPILOT_PX4, _base_mode(ap), px4_custom_mode(ap.mode), status, 3
+            ap.airframe.mav_type, ap.codec.autopilot, _base_mode(ap), ap.custom_mode, status, 3
         )
 
     def sys_status(self):
         ap = self.ap
-        health = SENSORS_PRESENT & ~SENSOR_GPS
+        present = SENSORS_PRESENT | SENSOR_BATTERY
+        fence_on = ap.settings.fence.enabled and not ap.fence.empty
+        if fence_on:
+            present |= SENSOR_GEOFENCE
+        health = present & ~SENSOR_GPS
         if ap.position_valid:
             health |= SENSOR_GPS
+        if ap.battery.remaining <= 0.0:
+            health &= ~SENSOR_BATTERY
+        if ap._fence_breached:
+            health &= ~SENSOR_GEOFENCE
         if ap.armed or not ap.prearm_problem():
             health |= PREARM_CHECK
+        batt = ap.battery
         return self.mav.sys_status_encode(
-            SENSORS_PRESENT,
-            SENSORS_PRESENT,
+            present,
+            present,
             health,
             self.load_permille,
-            UINT16_MAX,
-            -1,
-            -1,  # no battery model yet: voltage/current/remaining "unknown"
+            min(UINT16_MAX - 1, int(batt.voltage_v * 1000.0)),
+            min(32767, int(batt.current_a * 100.0)),
+            max(0, min(100, int(round(batt.remaining * 100.0)))),
             0,
             *self.error_counts.as_sys_status(),
         )
+
+    def battery_status(self):
+        batt = self.ap.battery
+        cells = self.ap.settings.battery.cells
+        cell_mv = min(UINT16_MAX - 1, int(batt.voltage_v / cells * 1000.0))
+        voltages = [cell_mv] * min(cells, 10) + [UINT16_MAX] * (10 - min(cells, 10))
+        level = self.ap._battery_level
+        charge_state = (
+            MAV.MAV_BATTERY_CHARGE_STATE_OK,
+            MAV.MAV_BATTERY_CHARGE_STATE_LOW,
+            MAV.MAV_BATTERY_CHARGE_STATE_CRITICAL,
+            MAV.MAV_BATTERY_CHARGE_STATE_EMERGENCY,
+        )[level]
+        return self.mav.battery_status_encode(
+            0,
+            MAV.MAV_BATTERY_FUNCTION_ALL,
+            MAV.MAV_BATTERY_TYPE_LIPO,
+            INT16_MAX,  # temperature unknown
+            voltages,
+            min(32767, int(batt.current_a * 100.0)),
+            int(batt.consumed_mah),
+            int(batt.consumed_energy_j / 100.0),  # hJ
+            max(0, min(100, int(round(batt.remaining * 100.0)))),
+            0,
+            charge_state,
+            [0, 0, 0, 0],
+            MAV.MAV_BATTERY_MODE_UNKNOWN,
+            0,
+        )
+
+    def vfr_hud(self):
+        ap = self.ap
+        est = ap.sim.estimate()
+        vn, ve, vd = est.velocity_ned_mps
+        yaw = euler_from_quat(est.attitude_q)[2]
+        geo = self._geodetic(est.position_ned_m)
+        return self.mav.vfr_hud_encode(
+            ap.airframe.airspeed_mps,
+            math.hypot(vn, ve),
+            int(round(math.degrees(yaw))) % 360,
+            int(round(ap.airframe.throttle_fraction * 100.0)) if ap.armed else 0,
+            geo.alt_m,
+            -vd,
+        )
+
+    def system_time(self):
+        return self.mav.system_time_encode(self.boot_unix_us + int(self.ap.t_s * 1e6), self._time_boot_ms)
+
+    def mission_current(self):
+        if self.mission_server is None:
+            return None
+        ap = self.ap
+        return self.mission_server.mission_current_msg(ap.mission_state, int(ap.mode is FlightMode.MISSION))
 
     def _geodetic(self, position_ned_m):
         return ned_to_geodetic(position_ned_m, self.ap.home)
@@ -280,7 +363,7 @@ class TelemetryEncoder:
     def autopilot_version(self):
         uid = 0x5349544C00000000 | self.sysid  # "SITL" + sysid: unique per vehicle
         return self.mav.autopilot_version_encode(
-            CAPABILITIES,
+            CAPABILITIES | PARAM_ENCODING_CAPABILITY[self.ap.params.encoding],
             FLIGHT_SW_VERSION,
             0,
             0,
