@@ -136,6 +136,7 @@ class MissionRunner:
                     self.options.gcs_link,
                 )
                 self._log(f"started {len(self.ids)} SITL vehicles (logs in {self.options.log_dir})")
+            self._start_tlog()
             heartbeat_task = asyncio.ensure_future(self._heartbeats())
             await self._connect()
             await self._preflight()
@@ -189,8 +190,6 @@ class MissionRunner:
         self._notify()
 
     async def _open_links(self) -> None:
-        # One telemetry log of everything the GCS sent and heard, as MAVProxy keeps.
-        self.tlog = TlogWriter(self.options.log_dir / "gcs.tlog", append=False)
         for k, vid in enumerate(self.ids):
             self.links[vid] = await open_link(
                 vid,
@@ -198,8 +197,14 @@ class MissionRunner:
                 self.options.base_port + k,
                 self.clock,
                 lambda v, msg: self.fleet.update(v, msg, self.clock.now_s()),
-                tlog=self.tlog,
             )
+
+    def _start_tlog(self) -> None:
+        """One telemetry log of everything the GCS sends and hears, as MAVProxy keeps (started
+        once the run is going ahead, so a refused run leaves no files)."""
+        self.tlog = TlogWriter(self.options.log_dir / "gcs.tlog", append=False)
+        for link in self.links.values():
+            link.tlog = self.tlog
 
     async def _refuse_stale_fleet(self) -> None:
         """Before starting vehicles: nobody may be talking on our ports already (a fleet left

@@ -46,6 +46,7 @@ class SimulatedPlane:
         self._last_fix_s = 0.0
         self._last_fix: GpsFix | None = None
         self._ideal_nav = self.gps_spec.noiseless
+        self._estimate: NavEstimate | None = None
 
     @property
     def position_valid(self) -> bool:
@@ -84,14 +85,21 @@ class SimulatedPlane:
         return self._last_fix
 
     def estimate(self) -> NavEstimate:
-        s = self.state
-        if self._ideal_nav:
-            return NavEstimate(s.position_ned_m, s.velocity_ned_mps, s.attitude_q, s.body_rates_radps)
-        return NavEstimate(
-            self.nav.position_ned_m, self.nav.velocity_ned_mps, s.attitude_q, s.body_rates_radps
-        )
+        """The estimate after the last step (built once per step: callers ask several times)."""
+        est = self._estimate
+        if est is None:
+            s = self.state
+            if self._ideal_nav:
+                est = NavEstimate(s.position_ned_m, s.velocity_ned_mps, s.attitude_q, s.body_rates_radps)
+            else:
+                est = NavEstimate(
+                    self.nav.position_ned_m, self.nav.velocity_ned_mps, s.attitude_q, s.body_rates_radps
+                )
+            self._estimate = est
+        return est
 
     def advance(self, command: FixedWingCommand, dt_s: float) -> None:
+        self._estimate = None
         old = self.state
         new = fixed_wing.step(old, command, self.wind.at(self.t_s), dt_s, self.params)
         self.state = new

@@ -61,6 +61,7 @@ MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT = 10, 11
 TAKEOFF_DONE_TOLERANCE_M = 0.2
 CLIMB_DONE_TOLERANCE_M = 0.5
 PLANE_ALTITUDE_TOLERANCE_M = 2.0  # a plane's altitude hold is looser than a multicopter's
+CARROT_ACCEL_MPS2 = 3.0  # how fast a fly-to target speeds up (PX4's MPC_ACC_HOR default)
 FAILSAFE_CHECK_PERIOD_S = 0.1  # battery, fence and link checks at 10 Hz, like PX4's commander
 
 
@@ -125,6 +126,7 @@ class Autopilot:
         self._legs: deque[Leg] = deque()
         self._hold_target: Setpoint | None = None
         self._carrot: list[float] | None = None
+        self._carrot_speed = 0.0
         self._takeoff_return_mode = FlightMode.HOLD
         self._offboard_sp: Setpoint | None = None
         self._offboard_sp_time_s = -math.inf
@@ -217,6 +219,8 @@ class Autopilot:
         if mode is self.mode:
             return
         previous_reported = self.reported_mode
+        if self.mode is FlightMode.MISSION:
+            self._cruise_override_mps = math.nan  # a mission's DO_CHANGE_SPEED ends with it
         self.mode = mode
         self.mode_changes += 1
         self._legs.clear()
@@ -941,9 +945,29 @@ class Autopilot:
             )
         if self._carrot is None:
             self._carrot = list(self._position())
+            # The carrot starts at the speed the vehicle already makes towards the target and
+            # speeds up no faster than the vehicle can follow: a carrot that ran ahead would make
+            # it fly faster than `speed_mps` to catch up.
+            d0 = [t - x for t, x in zip(target, self._carrot)]
+            n0 = math.sqrt(sum(x * x for x in d0)) or 1.0
+            vel = self.sim.estimate().velocity_ned_mps
+            self._carrot_speed = max(0.0, sum(a * b for a, b in zip(vel, d0)) / n0)
         c = self._carrot
         d = [t - x for t, x in zip(target, c)]
         dist = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        # Speed up at CARROT_ACCEL_MPS2 up to the cruise speed, and slow down at the same rate so
+        # that the carrot stops on the target: a carrot stopping dead would be overshot.
+        braking_speed = math.sqrt(2.0 * CARROT_ACCEL_MPS2 * dist)
+        accel = 0.0
+        if self._carrot_speed > braking_speed:
+            self._carrot_speed = braking_speed
+            accel = -CARROT_ACCEL_MPS2
+        elif self._carrot_speed < speed_mps:
+            self._carrot_speed = min(speed_mps, self._carrot_speed + CARROT_ACCEL_MPS2 * self.dt_s)
+            accel = CARROT_ACCEL_MPS2
+        else:
+            self._carrot_speed = speed_mps
+        speed_mps = self._carrot_speed
         step = speed_mps * self.dt_s
         if dist <= step or dist == 0.0:
             self._carrot = list(target)
@@ -953,8 +977,10 @@ class Autopilot:
             c[i] += d[i] * k
         v = speed_mps / dist
         yaw = math.atan2(d[1], d[0]) if math.hypot(d[0], d[1]) > 1.0 else math.nan
+        a = accel / dist
         return Setpoint(
             position_ned_m=(c[0], c[1], c[2]),
             velocity_ned_mps=(d[0] * v, d[1] * v, d[2] * v),
+            acceleration_ned_mps2=(d[0] * a, d[1] * a, d[2] * a),
             yaw_rad=yaw if self.vehicle == "quad" and math.isfinite(yaw) else math.nan,
         )

@@ -183,6 +183,9 @@ DEFAULT_CAPACITY = 500  # items per mission type (PX4's default mission size is 
 DIALECTS = ("px4", "ardupilot")
 _LAT_MAX_E7 = 900_000_000
 _LON_MAX_E7 = 1_800_000_000
+# ArduPilot's largest |altitude| in m (LOCATION_ALT_MAX_M: a Location's 24-bit cm field);
+# AP_Mission refuses located items at or beyond it, ArduCopter's DO_REPOSITION beyond it.
+LOCATION_ALT_MAX_M = 83000.0
 
 
 def command_name(command: int) -> str:
@@ -211,8 +214,10 @@ def xy_scale(frame: int) -> float:
 
 
 def _float_to_int32(v: float, scale: float) -> int:
-    if not math.isfinite(v):
+    if math.isnan(v):
         return 0  # the integer fields cannot carry NaN; 0 is "unset" there
+    if math.isinf(v):
+        return 2**31 - 1 if v > 0 else -(2**31)  # saturates, so the range checks refuse it
     return max(-(2**31), min(2**31 - 1, round(v * scale)))
 
 
@@ -404,6 +409,8 @@ def validate_item(item: MissionItem, mission_type: int, dialect: str = "px4") ->
         uses_altitude = cmd not in POLYGON_COMMANDS | CIRCLE_COMMANDS
         if uses_altitude and not math.isfinite(item.z):
             return INVALID_PARAM7, f"{where}: altitude z is {item.z}; {command_name(cmd)} needs a number"
+        if uses_altitude and dialect == "ardupilot" and abs(item.z) >= LOCATION_ALT_MAX_M:
+            return INVALID_PARAM7, f"{where}: altitude z {item.z:g} m is beyond +-{LOCATION_ALT_MAX_M:g} m"
     return _check_ranges(item, where)
 
 

@@ -52,6 +52,8 @@ class PlaneAirframe:
         self._runway_heading_rad = math.nan
         self._approach_heading_rad = math.nan
         self._phase = Phase.IDLE
+        self._clockwise = True
+        self._guidance_key = None
 
     @classmethod
     def create(cls, heading_rad: float, wind: SteadyWind, gps: GpsSpec, seed: int) -> PlaneAirframe:
@@ -78,12 +80,16 @@ class PlaneAirframe:
         self._guidance_for(params)
 
     def _guidance_for(self, params: FixedWingParams) -> None:
+        """Rebuild the guidance when its airframe or loiter circle changed (cheap when not)."""
         radius = self.leg_loiter_radius_m or self.loiter_radius_m
+        key = (radius, self._clockwise)
+        if params is self.guidance.params and key == self._guidance_key:
+            return
+        self._guidance_key = key
         config = dataclasses.replace(
-            DEFAULT_GUIDANCE, loiter_radius_m=radius, loiter_clockwise=getattr(self, "_clockwise", True)
+            DEFAULT_GUIDANCE, loiter_radius_m=radius, loiter_clockwise=self._clockwise
         )
-        if self.guidance.params is not params or self.guidance.config != config:
-            self.guidance = FixedWingGuidance(params, config)
+        self.guidance = FixedWingGuidance(params, config)
 
     def reset(self, yaw_rad: float) -> None:
         self.guidance.reset()

@@ -27,6 +27,7 @@ from mavproto.setpoints import (
 )
 from sitl.autopilot import commander as cmdr
 from sitl.autopilot.commander import Autopilot
+from sitl.autopilot.mission_items import LOCATION_ALT_MAX_M
 from sitl.autopilot.params import ParamError, ParamTable
 from sitl.mavlink.telemetry import StreamScheduler, TelemetryEncoder
 from vehicles.control.setpoint import Setpoint
@@ -35,6 +36,8 @@ from vehicles.frames import GeoPoint, euler_from_quat, geodetic_to_ned, ned_to_g
 Reply = Callable[[bytes], None]
 _POS_BITS = (IGNORE_PX, IGNORE_PY, IGNORE_PZ)
 FORCE_DISARM_MAGIC = 21196
+MAVLINK_IFLAG_SIGNED = 0x01
+_TIMESYNC_HAS_TARGET = "target_system" in MAV.MAVLink_timesync_message.fieldnames
 
 
 class MessageHandler:
@@ -79,6 +82,11 @@ class MessageHandler:
     def handle(self, msg, reply: Reply) -> None:
         fn = self._dispatch.get(msg.get_type())
         if fn is None:
+            return
+        if msg.get_header().incompat_flags & MAVLINK_IFLAG_SIGNED:
+            # No signing key here, so no signature can be checked: a library that does not
+            # support signing must drop signed packets (mavlink.io message signing).
+            self._warn_once("signed", "Signed MAVLink frames ignored: this vehicle has no signing key")
             return
         self.sysid = self.ap.sysid  # SYSID_THISMAV may change it
         target = getattr(msg, "target_system", 0)
@@ -162,7 +170,7 @@ class MessageHandler:
             ):
                 ap.say(cmdr.SEV_ERROR, f"SET_MESSAGE_INTERVAL denied: message id {msg_id} is not available")
                 return cmdr.DENIED, followups
-            self.streams.set_interval(int(msg_id), interval)
+            self._set_interval(int(msg_id), interval)
             return cmdr.ACCEPTED, followups
         if command == MAV.MAV_CMD_REQUEST_MESSAGE:
             return self._request_message(p[0], reply, followups), followups
@@ -230,6 +238,7 @@ class MessageHandler:
             not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt))
             or abs(lat) > 90
             or abs(lon) > 180
+            or (ap.dialect == "ardupilot" and abs(p[6]) > LOCATION_ALT_MAX_M)  # ArduCopter denies these
         ):
             ap.say(cmdr.SEV_ERROR, "Reposition denied: position out of range")
             return cmdr.DENIED
@@ -359,6 +368,7 @@ class MessageHandler:
             return
         try:
             self.params.set(name, self.params.decode(name, msg.param_value))
+            self.ap.settings  # noqa: B018 - takes effect before the echo (SYSID_THISMAV: the next message)
         except ParamError as err:
             self.ap.say(cmdr.SEV_ERROR, f"PARAM_SET rejected: {err}")
         # The echo is the acknowledgement; after a rejection it carries the unchanged value.
@@ -373,10 +383,14 @@ class MessageHandler:
     def _timesync(self, msg, reply: Reply) -> None:
         if msg.tc1 == 0:
             now_ns = int(self.ap.t_s * 1e9)
-            out = self.mav.timesync_encode(now_ns, msg.ts1, msg.get_srcSystem(), msg.get_srcComponent())
+            # TIMESYNC's target_system/component are a newer extension some pymavlink releases lack.
+            to = (msg.get_srcSystem(), msg.get_srcComponent()) if _TIMESYNC_HAS_TARGET else ()
+            out = self.mav.timesync_encode(now_ns, msg.ts1, *to)
             reply(out.pack(self.mav))
 
     def _mission(self, msg, reply: Reply) -> None:
+        if self.missions is not None:
+            self.missions.sysid = self.sysid  # SYSID_THISMAV may have changed it
         if self.missions is None or not self.missions.handle(msg, reply):
             self._warn_once(f"mis{msg.get_type()}", f"{msg.get_type()} ignored")
 
@@ -393,7 +407,13 @@ class MessageHandler:
             if msg.start_stop == 0 or msg.req_message_rate == 0:
                 self.streams.set_interval(msg_id, -1)
             else:
-                self.streams.set_interval(msg_id, 1e6 / msg.req_message_rate)
+                self._set_interval(msg_id, 1e6 / msg.req_message_rate)
+
+    def _set_interval(self, msg_id: int, interval_us: float) -> None:
+        """A new interval takes effect now: the schedule restarts (else the message would first wait
+        out the old interval, which after a huge one is forever)."""
+        self.streams.set_interval(msg_id, -1)
+        self.streams.set_interval(msg_id, interval_us)
 
 
 # MAV_DATA_STREAM groups (ArduPilot's GCS_MAVLINK stream sets, restricted to what we send).
