@@ -171,7 +171,16 @@ class VehicleProcess:
             self._account_load(start)
             wait = self.clock.wall_seconds_until(ap.t_s)
             if wait > 0.0:
-                self.link.wait(wait)
+                # Input that arrives while we wait is answered at once, but the clock still
+                # waits: a burst of datagrams must not run simulated time ahead.
+                deadline = time.monotonic() + wait
+                while True:
+                    self.link.wait(wait)
+                    wait = deadline - time.monotonic()
+                    if wait <= 0.0 or self._stop:
+                        break
+                    self._service_input()
+                    self._send_due()
             else:
                 # Behind the wall clock (the OS held us off the CPU): catch up, but at most
                 # CATCH_UP_FACTOR x the speed-up. Flat out, the ground station's setpoints (sent

@@ -6,6 +6,7 @@ import os
 import signal
 import socket
 import subprocess
+import tempfile
 import sys
 import time
 from contextlib import contextmanager
@@ -82,7 +83,9 @@ class Vehicle:
         ] + (extra or [])
         if "--state-dir" not in argv:
             argv.append("--ephemeral")  # tests keep no parameter file or log unless they ask
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        # Output to a file, not a pipe: a vehicle printing more than a pipe holds would block.
+        self._log = tempfile.TemporaryFile(mode="w+")
+        self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT, text=True)
         hb = self.conn.wait_heartbeat(timeout=20)
         if hb is None:
             self.close()
@@ -118,12 +121,15 @@ class Vehicle:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
         try:
-            out, _ = self.proc.communicate(timeout=10)
+            self.proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             self.proc.kill()
-            out, _ = self.proc.communicate()
+            self.proc.wait()
         self.conn.close()
-        return out or ""
+        self._log.seek(0)
+        out = self._log.read()
+        self._log.close()
+        return out
 
 
 @contextmanager

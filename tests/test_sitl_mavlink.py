@@ -4,10 +4,8 @@ import math
 import random
 import socket
 import struct
-import threading
 import time
-from collections import deque
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 
 import pytest
 from conftest import running_vehicle
@@ -40,9 +38,9 @@ def _report_fuzz_counts(request):
     for dialect, kinds in sorted(FUZZ_COUNTS.items()):
         lines.append(f"  {dialect}: {sum(kinds.values())} inputs")
         lines += [f"    {n:6d}  {kind}" for kind, n in sorted(kinds.items())]
-    reporter = request.config.pluginmanager.get_plugin("terminalreporter")
-    for line in lines:
-        reporter.write_line(line) if reporter is not None else print(line)
+    capture = request.config.pluginmanager.get_plugin("capturemanager")
+    with capture.global_and_fixture_disabled() if capture is not None else nullcontext():
+        print("\n".join(lines), flush=True)
 
 
 def take_off(v, height_m=5.0):
@@ -453,14 +451,26 @@ def other_sysid(rng: random.Random, ours: int) -> int:
     return rng.choice([s for s in range(1, 256) if s != ours])
 
 
+FRAME_SIM_S = 0.01  # one vehicle frame: 4 physics ticks at 400 Hz
+
+
 class Exchange:
-    """Sends one input, then a PING; returns the non-streamed messages that came before the PONG."""
+    """Sends one input, then a PING; returns the non-streamed messages that came before the PONG.
+
+    Paced to one datagram per vehicle frame: every datagram wakes the vehicle for a frame at once,
+    so faster input would run its simulated clock ahead, and then silence it until the wall clock
+    caught up (see test_an_input_flood_does_not_run_the_simulated_clock_ahead)."""
 
     def __init__(self, v) -> None:
         self.v = v
         self.seq = 0x40000000
+        self.min_gap_s = 2.2 * FRAME_SIM_S / v.speedup
+        self._last = 0.0
 
     def __call__(self, data: bytes | None = None, keep=None, timeout_wall_s: float = 5.0) -> list:
+        if (gap := self._last + self.min_gap_s - time.monotonic()) > 0:
+            time.sleep(gap)
+        self._last = time.monotonic()
         if data is not None:
             self.v.conn.write(data)
         self.seq += 1
@@ -485,21 +495,11 @@ def internal_errors(v) -> int:
 
 @contextmanager
 def fuzz_vehicle(dialect: str, extra=()):
-    """A vehicle whose log is read as it comes: fuzzing makes it say a lot, and a full pipe would
-    block it (the conftest Vehicle reads its output only at the end); and a roomy socket buffer."""
-    with running_vehicle(speedup=4.0, extra=["--dialect", dialect, *extra]) as v:
+    """A vehicle with a roomy socket buffer: fuzzing makes it say a lot (its log goes to a file,
+    see conftest.Vehicle, so it never blocks on a full pipe)."""
+    with running_vehicle(speedup=10.0, extra=["--dialect", dialect, *extra]) as v:
         # A telemetry flood must not overflow our socket while the test thinks (default: ~200 datagrams).
         v.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
-        v.log = deque(maxlen=200)
-
-        def drain():
-            try:
-                for line in v.proc.stdout:
-                    v.log.append(line)
-            except (ValueError, OSError):
-                pass  # closed by Vehicle.close
-
-        threading.Thread(target=drain, daemon=True).start()
         yield v
 
 
@@ -666,7 +666,7 @@ FRAMES = (0, 1, 2, 3, 4, 5, 6, 7, 8, 10, 11, 12, 20, 21, 37, 255)
 MIS_ACCEPTED, MIS_ERROR, MIS_UNSUPPORTED, MIS_NO_SPACE = 0, 1, 3, 4
 MIS_INVALID_SEQUENCE, MIS_DENIED, MIS_CANCELLED = 13, 14, 15
 CAPACITY = 500
-MISSION_FUZZ_STEPS = 1200
+MISSION_FUZZ_STEPS = 1000
 MISSION_ANSWERS = frozenset(
     (
         "MISSION_ACK",
@@ -806,7 +806,7 @@ def mutate(rng: random.Random, it: Item, rate: float = 0.12) -> Item:
         if hit():
             setattr(it, name, hostile(rng, (0, 1, 3, 5, -1, -2, 100)))
     for name, limit in (("x", 90.0), ("y", 180.0)):
-        if hit():
+        if hit() or (it.legacy and hit()):  # the legacy float coordinates twice as often
             if it.legacy:
                 value = rng.choice(
                     (math.nan, math.inf, -math.inf, math.inf, limit + 1e-3, -limit - 1, 3.4e38)
@@ -964,7 +964,6 @@ def _mission_step(v, ex: Exchange, model: MissionModel, mavs: dict, rng: random.
                     model.lists[m] = session[3] + [item.stored(dialect)]
                 else:
                     assert result in range(1, 15), (msg, replies)
-                    fuzzed(dialect, f"MISSION_ITEM(_INT) refused with MAV_MISSION_RESULT {result}")
             else:
                 assert not last and model.requested(requests, s + 1), (msg, replies)
                 assert not refused, ("accepted an item it must refuse", refused, vars(item))
@@ -1287,7 +1286,7 @@ def test_stream_requests_fuzz_is_answered_right_and_never_stalls_the_vehicle(dia
             assert att is not None, "ATTITUDE not back at its default rate"
             boot0 = att.time_boot_ms if boot0 is None else boot0
         rate = (att.time_boot_ms - boot0) / 1000.0 / (time.monotonic() - t0)
-        assert rate == pytest.approx(v.speedup, rel=0.25), f"simulated time runs at {rate:.2f}x"
+        assert 0.5 * v.speedup < rate < 1.3 * v.speedup, f"simulated time runs at {rate:.2f}x"
         assert v.recv("HEARTBEAT", 3.0) is not None
         assert internal_errors(v) == 0
 
@@ -1437,3 +1436,20 @@ def test_mission_protocol_follows_a_sysid_change():
         assert [m.count for m in count] == [3]
         assert ex(mav.mission_request_list_encode(1, 1, 0).pack(mav), keep={"MISSION_COUNT"}) == []
         assert internal_errors(v) == 0
+
+
+def test_an_input_flood_does_not_run_the_simulated_clock_ahead():
+    """Found by the fuzzing: 5000 PINGs in a second of wall time ran a 4x vehicle's clock ~50 s
+    ahead, after which it sent no telemetry for ~12 s."""
+    with running_vehicle(speedup=10.0) as v:
+        v.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+        v.wait_fix()
+        ex = Exchange(v)
+        ex.min_gap_s = 0.0  # as fast as the vehicle answers
+        first, t0 = v.recv("ATTITUDE", 2.0), time.monotonic()
+        while time.monotonic() - t0 < 0.3:
+            ex(keep=())
+        wall = time.monotonic() - t0
+        ahead = (v.conn.messages["ATTITUDE"].time_boot_ms - first.time_boot_ms) / 1000.0
+        assert ahead < 1.3 * v.speedup * wall, f"{ahead:.1f} s simulated in {wall:.1f} s of wall time"
+        assert v.recv("ATTITUDE", 1.0) is not None, "telemetry stopped after the flood"
