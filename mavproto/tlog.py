@@ -14,7 +14,9 @@ exactly the length the frame's header announces), so every record must hold one 
 from __future__ import annotations
 
 import os
+import queue
 import struct
+import threading
 import time
 from collections.abc import Callable
 
@@ -149,11 +151,26 @@ class TlogWriter:
         parent = os.path.dirname(self.path)
         if parent:
             os.makedirs(parent, exist_ok=True)
-        self._file = open(self.path, "ab" if append else "wb", buffering=_BUFFER_BYTES)
+        self._file = open(self.path, "ab" if append else "wb")
         self._clock_us = clock_us if clock_us is not None else _wall_clock_us
         self._last_flush_s = _monotonic_s()
         self.records_written = 0
         self.dropped_bytes = 0
+        # Records collect in memory; a writer thread puts them on disk about once a second.
+        # A disk that stalls (page-cache writeback on a busy machine takes tens of ms) then
+        # stalls that thread, never the caller's 10 Hz planner loop or 400 Hz physics.
+        self._pending = bytearray()
+        self._chunks: queue.Queue[bytes | None] = queue.Queue()
+        self._writer = threading.Thread(target=self._write_chunks, name=f"tlog {self.path}", daemon=True)
+        self._writer.start()
+        self._closed = False
+
+    def _write_chunks(self) -> None:
+        while (chunk := self._chunks.get()) is not None:
+            self._file.write(chunk)
+            self._file.flush()
+            self._chunks.task_done()
+        self._chunks.task_done()
 
     def write(self, frame: bytes | bytearray | memoryview, time_us: int | None = None) -> None:
         """Write one record holding `frame`, which must be exactly one MAVLink frame (not checked:
@@ -181,30 +198,47 @@ class TlogWriter:
         return len(frames)
 
     def _write(self, frame, time_us: int) -> None:
+        if self._closed:
+            raise ValueError(f"write to a closed tlog ({self.path})")
         try:
             stamp = _TIMESTAMP.pack(time_us)
         except struct.error:
             raise ValueError(f"time_us must be an integer in [0, 2**64), got {time_us!r}") from None
-        f = self._file
-        f.write(stamp)
-        f.write(frame)
+        pending = self._pending
+        pending += stamp
+        pending += frame
         self.records_written += 1
         now = _monotonic_s()
-        if now - self._last_flush_s >= _FLUSH_INTERVAL_S:
-            f.flush()
+        if now - self._last_flush_s >= _FLUSH_INTERVAL_S or len(pending) >= _BUFFER_BYTES:
+            self._hand_over()
             self._last_flush_s = now
 
+    def _hand_over(self) -> None:
+        if self._pending:
+            self._chunks.put(bytes(self._pending))
+            self._pending = bytearray()
+
     def flush(self) -> None:
-        self._file.flush()
+        """Everything written so far is on disk when this returns."""
+        if self._closed:
+            return
+        self._hand_over()
+        self._chunks.join()
         self._last_flush_s = _monotonic_s()
 
     def close(self) -> None:
         """Flush and close; closing twice is harmless, writing after close raises ValueError."""
+        if self._closed:
+            return
+        self.flush()
+        self._closed = True
+        self._chunks.put(None)
+        self._writer.join()
         self._file.close()
 
     @property
     def closed(self) -> bool:
-        return self._file.closed
+        return self._closed
 
     def __enter__(self) -> TlogWriter:
         return self

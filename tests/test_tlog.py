@@ -243,6 +243,7 @@ def test_no_flush_per_write_but_about_once_a_second_of_wall_time(tmp_path, monke
     assert path.stat().st_size == 0  # all 50 records still in the buffer after 0.5 s
     now_s[0] += 0.6
     log.write(hb, time_us=T0_US)
+    log._chunks.join()  # the writer thread has put the handed-over records on disk
     assert path.stat().st_size == 51 * (8 + len(hb))
     log.write(hb, time_us=T0_US)
     assert path.stat().st_size == 51 * (8 + len(hb))
