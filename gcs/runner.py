@@ -340,6 +340,11 @@ class MissionRunner:
 
     async def _start_offboard(self) -> None:
         self._set_phase("starting formation")
+        # What exists now is never garbage: keep collector pauses out of the 10 Hz loop. Done
+        # while the vehicles still hold on their own: a full collection in a big process (a
+        # test run, a notebook) takes long enough to starve an offboard stream.
+        gc.collect()
+        gc.freeze()
         holds = {
             vid: SetpointCommand(
                 position_ned_m=self.fleet[vid].position_ned_m.copy(), yaw_rad=self.fleet[vid].yaw_rad
@@ -404,8 +409,6 @@ class MissionRunner:
     async def _fly_formation(self) -> None:
         self._set_phase("formation")
         planner = make_planner(self.ids, self.mission.planner, limits=fleet_limits(self.mission))
-        gc.collect()
-        gc.freeze()  # what exists now is never garbage: keep collector pauses out of the 10 Hz loop
         period_s = 1.0 / planner.rate_hz
         duration = self.mission.duration_s
         t0 = self.clock.now_s()
