@@ -95,6 +95,7 @@ class TelemetryEncoder:
             MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
             MAV.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position_ned,
             MAV.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            MAV.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
             MAV.MAVLINK_MSG_ID_SIM_STATE: self.sim_state,
             MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: self.position_target_local_ned,
             MAV.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
@@ -243,6 +244,13 @@ class TelemetryEncoder:
         roll, pitch, yaw = euler_from_quat(s.attitude_q)
         p, q, r = s.body_rates_radps
         return self.mav.attitude_encode(self._time_boot_ms, roll, pitch, yaw, p, q, r)
+
+    def attitude_quaternion(self):
+        """On request or SET_MESSAGE_INTERVAL only (MAVSDK's attitude_quaternion telemetry)."""
+        s = self.ap.sim.state
+        w, x, y, z = s.attitude_q
+        p, q, r = s.body_rates_radps
+        return self.mav.attitude_quaternion_encode(self._time_boot_ms, w, x, y, z, p, q, r, [0.0] * 4)
 
     def gps_raw_int(self):
         ap = self.ap
