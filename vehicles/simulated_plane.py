@@ -19,10 +19,10 @@ from __future__ import annotations
 import math
 
 from vehicles import fixed_wing
-from vehicles.environment import GpsFix, GpsReceiver, GpsSpec, SteadyWind
-from vehicles.estimator import NavigationFilter
+from vehicles.environment import GpsFix, GpsSpec, SteadyWind
 from vehicles.fixed_wing import FixedWingCommand, FixedWingParams, FixedWingState
-from vehicles.simulated_quad import PHYSICS_RATE_HZ, NavEstimate
+from vehicles.onboard_navigation import NavEstimate, OnboardNavigation
+from vehicles.simulated_quad import PHYSICS_RATE_HZ
 
 __all__ = ["PHYSICS_RATE_HZ", "NavEstimate", "SimulatedPlane"]
 
@@ -39,18 +39,13 @@ class SimulatedPlane:
         self.params = params
         self.state = initial_state
         self.wind = wind or SteadyWind()
-        self.gps_spec = gps or GpsSpec()
-        self.gps = GpsReceiver(self.gps_spec, seed)
-        self.nav = NavigationFilter(initial_state.position_ned_m, initial_state.velocity_ned_mps)
+        self.navigation = OnboardNavigation(gps or GpsSpec(), seed, initial_state)
+        self.gps_spec = self.navigation.gps_spec
         self.t_s = 0.0
-        self._last_fix_s = 0.0
-        self._last_fix: GpsFix | None = None
-        self._ideal_nav = self.gps_spec.noiseless
-        self._estimate: NavEstimate | None = None
 
     @property
     def position_valid(self) -> bool:
-        return self.gps.has_fix(self.t_s)
+        return self.navigation.has_fix(self.t_s)
 
     @property
     def airspeed_mps(self) -> float:
@@ -78,39 +73,14 @@ class SimulatedPlane:
         return fixed_wing.electrical_power_w(self.state, self.params)
 
     def latest_gps_fix(self) -> GpsFix:
-        """The receiver's last raw fix (a perfect receiver reports the truth)."""
-        if self._last_fix is None:
-            s = self.state
-            return GpsFix(s.position_ned_m, s.velocity_ned_mps)
-        return self._last_fix
+        return self.navigation.latest_fix(self.state)
 
     def estimate(self) -> NavEstimate:
-        """The estimate after the last step (built once per step: callers ask several times)."""
-        est = self._estimate
-        if est is None:
-            s = self.state
-            if self._ideal_nav:
-                est = NavEstimate(s.position_ned_m, s.velocity_ned_mps, s.attitude_q, s.body_rates_radps)
-            else:
-                est = NavEstimate(
-                    self.nav.position_ned_m, self.nav.velocity_ned_mps, s.attitude_q, s.body_rates_radps
-                )
-            self._estimate = est
-        return est
+        return self.navigation.estimate(self.state)
 
     def advance(self, command: FixedWingCommand, dt_s: float) -> None:
-        self._estimate = None
         old = self.state
         new = fixed_wing.step(old, command, self.wind.at(self.t_s), dt_s, self.params)
         self.state = new
         self.t_s += dt_s
-        if self._ideal_nav:
-            return
-        # What an IMU integrates, touchdown and lift-off included.
-        acc = tuple((b - a) / dt_s for a, b in zip(old.velocity_ned_mps, new.velocity_ned_mps))
-        self.nav.propagate(acc, dt_s)
-        fix = self.gps.poll(self.t_s, new.position_ned_m, new.velocity_ned_mps)
-        if fix is not None:
-            self.nav.correct(fix, self.t_s - self._last_fix_s)
-            self._last_fix_s = self.t_s
-            self._last_fix = fix
+        self.navigation.step(old, new, self.t_s, dt_s)

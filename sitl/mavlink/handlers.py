@@ -170,7 +170,7 @@ class MessageHandler:
             ):
                 ap.say(cmdr.SEV_ERROR, f"SET_MESSAGE_INTERVAL denied: message id {msg_id} is not available")
                 return cmdr.DENIED, followups
-            self._set_interval(int(msg_id), interval)
+            self.streams.set_interval(int(msg_id), interval)
             return cmdr.ACCEPTED, followups
         if command == MAV.MAV_CMD_REQUEST_MESSAGE:
             return self._request_message(p[0], reply, followups), followups
@@ -407,14 +407,7 @@ class MessageHandler:
             if msg.start_stop == 0 or msg.req_message_rate == 0:
                 self.streams.set_interval(msg_id, -1)
             else:
-                self._set_interval(msg_id, 1e6 / msg.req_message_rate)
-
-    def _set_interval(self, msg_id: int, interval_us: float) -> None:
-        """A new interval takes effect now: the schedule restarts (else the message would first wait
-        out the old interval, which after a huge one is forever)."""
-        self.streams.set_interval(msg_id, -1)
-        self.streams.set_interval(msg_id, interval_us)
-
+                self.streams.set_interval(msg_id, 1e6 / msg.req_message_rate)
 
 # MAV_DATA_STREAM groups (ArduPilot's GCS_MAVLINK stream sets, restricted to what we send).
 _RAW_SENSORS = (MAV.MAVLINK_MSG_ID_GPS_RAW_INT,)

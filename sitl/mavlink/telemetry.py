@@ -440,7 +440,7 @@ class StreamScheduler:
         else:
             interval_s = interval_us * 1e-6
         self._interval_s[msg_id] = interval_s
-        self._next_s.setdefault(msg_id, 0.0)
+        self._next_s[msg_id] = 0.0  # the new interval starts now, not after the old one
 
     def due(self, t_s: float) -> list[int]:
         out = []
