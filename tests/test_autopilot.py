@@ -55,10 +55,10 @@ def test_refuses_to_arm_without_a_position_fix_and_says_why():
 
 def test_takeoff_climbs_to_the_asked_altitude_then_holds():
     ap = airborne(5.0)
-    assert ap.quad.state.position_ned_m[2] == pytest.approx(-5.0, abs=0.25)
+    assert ap.sim.state.position_ned_m[2] == pytest.approx(-5.0, abs=0.25)
     assert ap.landed_state is LandedState.IN_AIR
     run(ap, 10.0)
-    assert ap.quad.state.position_ned_m == pytest.approx((0.0, 0.0, -5.0), abs=0.05)
+    assert ap.sim.state.position_ned_m == pytest.approx((0.0, 0.0, -5.0), abs=0.05)
     assert "Takeoff complete" in texts(ap)
 
 
@@ -69,7 +69,7 @@ def test_takeoff_without_altitude_uses_mis_takeoff_alt():
     ap.arm()
     assert ap.takeoff(math.nan) == cmdr.ACCEPTED
     run(ap, 6.0)
-    assert ap.quad.state.position_ned_m[2] == pytest.approx(-3.0, abs=0.25)
+    assert ap.sim.state.position_ned_m[2] == pytest.approx(-3.0, abs=0.25)
 
 
 def test_bad_takeoff_requests_are_refused():
@@ -89,7 +89,7 @@ def test_offboard_needs_a_setpoint_stream_first():
     ap.set_offboard_setpoint(Setpoint(position_ned_m=(3.0, 0.0, -5.0), yaw_rad=0.0))
     assert ap.request_mode(FlightMode.OFFBOARD) == cmdr.ACCEPTED
     run(ap, 8.0, Setpoint(position_ned_m=(3.0, 0.0, -5.0), yaw_rad=0.0))
-    assert ap.quad.state.position_ned_m == pytest.approx((3.0, 0.0, -5.0), abs=0.05)
+    assert ap.sim.state.position_ned_m == pytest.approx((3.0, 0.0, -5.0), abs=0.05)
 
 
 def test_offboard_setpoint_loss_falls_back_to_hold_after_com_of_loss_t():
@@ -106,7 +106,7 @@ def test_offboard_setpoint_loss_falls_back_to_hold_after_com_of_loss_t():
     assert ap.t_s - last_setpoint_s == pytest.approx(ap.params["COM_OF_LOSS_T"], abs=2 * DT)
     assert any("offboard lost" in t for t in texts(ap))
     run(ap, 8.0)
-    speed = math.hypot(*ap.quad.state.velocity_ned_mps[:2])
+    speed = math.hypot(*ap.sim.state.velocity_ned_mps[:2])
     assert speed < 0.05  # it stopped and holds
 
 
@@ -115,7 +115,7 @@ def test_land_then_auto_disarm_then_hold():
     assert ap.land() == cmdr.ACCEPTED
     assert ap.landed_state is LandedState.LANDING
     run(ap, 5.0 / 0.7 + 1.0)
-    assert ap.landed and ap.quad.state.on_ground
+    assert ap.landed and ap.sim.state.on_ground
     assert ap.armed  # COM_DISARM_LAND = 2 s
     run(ap, 2.1)
     assert not ap.armed and ap.mode is FlightMode.HOLD
@@ -127,7 +127,7 @@ def test_disarm_refused_in_the_air_unless_forced():
     assert ap.disarm() == cmdr.TEMPORARILY_REJECTED and ap.armed
     assert ap.disarm(force=True) == cmdr.ACCEPTED and not ap.armed
     run(ap, 3.0)
-    assert ap.quad.state.on_ground  # it fell
+    assert ap.sim.state.on_ground  # it fell
 
 
 def test_armed_vehicle_left_on_the_ground_disarms_after_com_disarm_prflt():
@@ -147,7 +147,7 @@ def test_noisy_gps_still_takes_off_and_holds_within_noise():
     ap.takeoff(HOME.alt_m + 5.0)
     run(ap, 20.0)
     assert ap.mode is FlightMode.HOLD
-    n, e, d = ap.quad.state.position_ned_m  # the truth
+    n, e, d = ap.sim.state.position_ned_m  # the truth
     # The hold point is the (noisy) estimate at takeoff: 1 m sigma per axis plus the filter's lag.
     assert abs(n) < 2.5 and abs(e) < 2.5 and abs(d + 5.0) < 2.5
 
@@ -175,21 +175,21 @@ def test_param_changes_reach_the_controller_limits():
     fastest = 0.0
     for _ in range(100):
         run(ap, 0.1, sp)
-        fastest = max(fastest, math.hypot(*ap.quad.state.velocity_ned_mps[:2]))
+        fastest = max(fastest, math.hypot(*ap.sim.state.velocity_ned_mps[:2]))
     assert 1.9 < fastest < 2.1
 
 
 def test_gps_reports_its_raw_fix_while_the_vehicle_flies_on_the_filtered_estimate():
     quiet = make()
     run(quiet, 3.5)
-    assert quiet.quad.latest_gps_fix().position_ned_m == quiet.quad.state.position_ned_m
+    assert quiet.sim.latest_gps_fix().position_ned_m == quiet.sim.state.position_ned_m
     noisy = make(GpsSpec(1.0, 3.0, 0.1))
     errors_raw, errors_est = [], []
     for _ in range(50):
         run(noisy, 0.2)
-        truth_down = noisy.quad.state.position_ned_m[2]
-        errors_raw.append(abs(noisy.quad.latest_gps_fix().position_ned_m[2] - truth_down))
-        errors_est.append(abs(noisy.quad.estimate().position_ned_m[2] - truth_down))
+        truth_down = noisy.sim.state.position_ned_m[2]
+        errors_raw.append(abs(noisy.sim.latest_gps_fix().position_ned_m[2] - truth_down))
+        errors_est.append(abs(noisy.sim.estimate().position_ned_m[2] - truth_down))
     # 3 m vertical noise per fix; the 3 s filter leaves a fraction of it.
     assert 1.5 < sum(errors_raw) / 50 < 4.0
     assert sum(errors_est) / 50 < 0.5 * sum(errors_raw) / 50

@@ -120,8 +120,8 @@ def test_mavutil_modes_params_arming_and_waypoints(dialect, vehicle):
             )  # fmt: skip
 
         v.conn.arducopter_arm()
-        assert v.conn.motors_armed_wait is not None
         assert v.recv("HEARTBEAT", 3.0, lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+        assert v.conn.motors_armed()  # mavutil's own reading of the heartbeat
         if vehicle == "plane":  # planes take off in TAKEOFF mode, to the takeoff altitude parameter
             v.conn.param_set_send("TKOFF_ALT" if dialect == "ardupilot" else "MIS_TAKEOFF_ALT", 30.0)
             assert v.recv("PARAM_VALUE", 2.0, lambda m: m.param_value == 30.0)

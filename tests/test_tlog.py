@@ -1,12 +1,10 @@
 """Telemetry logs (mavproto/tlog.py), read back by pymavlink and its mavlogdump.py."""
 
 import os
-import shutil
 import struct
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 from pymavlink import mavutil  # MAVLink 2 parsing: conftest sets MAVLINK20=1 before this import
@@ -77,13 +75,8 @@ def test_frames_read_back_by_pymavlink_with_their_types_fields_and_timestamps(tm
 
 
 def mavlogdump_command() -> list[str]:
-    script = Path(sys.executable).parent / "mavlogdump.py"
-    if not script.exists():
-        found = shutil.which("mavlogdump.py")
-        if found is None:
-            pytest.skip("mavlogdump.py is not installed")
-        script = Path(found)
-    return [sys.executable, str(script)]
+    """pymavlink's mavlogdump, run as the module it ships as (always there with pymavlink)."""
+    return [sys.executable, "-m", "pymavlink.tools.mavlogdump"]
 
 
 def test_mavlogdump_lists_the_logged_messages(tmp_path):

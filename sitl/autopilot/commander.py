@@ -122,7 +122,6 @@ class Autopilot:
         self.status_texts: deque[StatusText] = deque(maxlen=64)
         self.mode_changes = 0
         self.active_setpoint: Setpoint | None = None
-        self.phase = Phase.IDLE
         self._legs: deque[Leg] = deque()
         self._hold_target: Setpoint | None = None
         self._carrot: list[float] | None = None
@@ -143,11 +142,11 @@ class Autopilot:
         self._jumps_done: dict[int, int] = {}  # DO_JUMP seq -> jumps made
         self._last_gcs_heartbeat_s = math.nan
         self._gcs_lost = False
-        self._battery_level = 0  # 0 ok, 1 low, 2 critical, 3 emergency
+        self.battery_level = 0  # 0 ok, 1 low, 2 critical, 3 emergency (BATTERY_STATUS shows it)
         self._battery_low_since_s = math.nan
         self.fence = Geofence.from_items([], home)
         self._fence_version = -1
-        self._fence_breached = False
+        self.fence_breached = False  # SYS_STATUS clears the geofence health bit meanwhile
         self._next_check_s = 0.0
 
     # ------------------------------------------------------------------ state
@@ -161,11 +160,6 @@ class Autopilot:
     @property
     def t_s(self) -> float:
         return self.sim.t_s
-
-    @property
-    def quad(self):
-        """The simulated vehicle (named for the multicopter that came first)."""
-        return self.sim
 
     @property
     def landed(self) -> bool:
@@ -268,7 +262,7 @@ class Autopilot:
             return "OFFBOARD without a setpoint stream"
         if self.mode is FlightMode.MISSION and not self._mission_nav_items():
             return "no mission to fly"
-        if self._battery_level >= 1 or self.battery.depleted:
+        if self.battery_level >= 1 or self.battery.depleted:
             return f"battery low ({self.battery.remaining * 100:.0f} %, {self.battery.voltage_v:.2f} V)"
         if self.settings.fence.enabled:
             breach = self.fence.breach(self._position())
@@ -374,10 +368,14 @@ class Autopilot:
         return ACCEPTED
 
     def change_speed(self, speed_mps: float) -> int:
+        """DO_CHANGE_SPEED param2: a speed in m/s; -1 keeps the current one, -2 restores the default
+        (MAVLink's conventions)."""
+        if speed_mps == -1:
+            return ACCEPTED
+        if speed_mps == -2:
+            self._cruise_override_mps = math.nan
+            return ACCEPTED
         if not (math.isfinite(speed_mps) and speed_mps > 0):
-            if speed_mps == -1 or speed_mps == -2:  # "no change" / "default" by MAVLink convention
-                self._cruise_override_mps = math.nan if speed_mps == -2 else self._cruise_override_mps
-                return ACCEPTED
             self.say(SEV_ERROR, f"Speed change denied: {speed_mps} m/s is not a positive speed")
             return DENIED
         self._cruise_override_mps = speed_mps
@@ -637,7 +635,6 @@ class Autopilot:
 
         sp, phase = self._mode_setpoint() if self.armed else (None, Phase.IDLE)
         self.active_setpoint = sp
-        self.phase = phase
         self.airframe.step(sp, phase, self.armed, self.dt_s)
         self.battery.step(self.airframe.electrical_power_w() if self.armed else 0.0, self.dt_s)
         event = self.airframe.update_landed(self.armed, sp is not None, self.dt_s)
@@ -765,9 +762,9 @@ class Autopilot:
             self._battery_low_since_s = math.nan
         if batt.depleted:
             level = 3 if b.emergency_remaining else max(level, 2)
-        if level <= self._battery_level:
+        if level <= self.battery_level:
             return
-        self._battery_level = level
+        self.battery_level = level
         name = ("", "low", "critical", "emergency")[level]
         action = (Action.NONE, b.low_action, b.critical_action, b.emergency_action)[level]
         self.say(
@@ -795,12 +792,12 @@ class Autopilot:
         if not f.enabled or f.action is Action.NONE:
             return
         breach = self.fence.breach(self._position())
-        if breach and not self._fence_breached:
-            self._fence_breached = True
+        if breach and not self.fence_breached:
+            self.fence_breached = True
             self.say(SEV_CRITICAL, f"Geofence breached: {breach}: {f.action.value}")
             self._failsafe(f.action, "geofence breach")
         elif not breach:
-            self._fence_breached = False
+            self.fence_breached = False
 
     def _auto_disarm(self) -> None:
         if not (self.armed and self.landed) or self.mode is FlightMode.TAKEOFF:
@@ -863,8 +860,6 @@ class Autopilot:
             self._item_reached(leg.item_seq)
             if not self._legs:
                 self._load_current_item()
-        if self.mode is FlightMode.RTL and not self._legs and leg.kind == "land":
-            pass  # landed at home: auto-disarm follows
 
     def _leg_setpoint(self, leg: Leg) -> tuple[Setpoint | None, Phase]:
         if math.isnan(leg.started_s):

@@ -269,7 +269,7 @@ class MessageHandler:
         if sp is None:
             return
         if frame == MAV.MAV_FRAME_BODY_NED:
-            sp = _rotate_heading_frame(sp, euler_from_quat(self.ap.quad.state.attitude_q)[2])
+            sp = _rotate_heading_frame(sp, euler_from_quat(self.ap.sim.state.attitude_q)[2])
         self.ap.set_offboard_setpoint(sp)
 
     def _set_position_target_global(self, msg, reply: Reply) -> None:
@@ -408,6 +408,7 @@ class MessageHandler:
                 self.streams.set_interval(msg_id, -1)
             else:
                 self.streams.set_interval(msg_id, 1e6 / msg.req_message_rate)
+
 
 # MAV_DATA_STREAM groups (ArduPilot's GCS_MAVLINK stream sets, restricted to what we send).
 _RAW_SENSORS = (MAV.MAVLINK_MSG_ID_GPS_RAW_INT,)

@@ -141,7 +141,7 @@ class TelemetryEncoder:
             health |= SENSOR_GPS
         if ap.battery.remaining <= 0.0:
             health &= ~SENSOR_BATTERY
-        if ap._fence_breached:
+        if ap.fence_breached:
             health &= ~SENSOR_GEOFENCE
         if ap.armed or not ap.prearm_problem():
             health |= PREARM_CHECK
@@ -163,7 +163,7 @@ class TelemetryEncoder:
         cells = self.ap.settings.battery.cells
         cell_mv = min(UINT16_MAX - 1, int(batt.voltage_v / cells * 1000.0))
         voltages = [cell_mv] * min(cells, 10) + [UINT16_MAX] * (10 - min(cells, 10))
-        level = self.ap._battery_level
+        level = self.ap.battery_level
         charge_state = (
             MAV.MAV_BATTERY_CHARGE_STATE_OK,
             MAV.MAV_BATTERY_CHARGE_STATE_LOW,
@@ -216,7 +216,7 @@ class TelemetryEncoder:
 
     def global_position_int(self):
         ap = self.ap
-        est = ap.quad.estimate()
+        est = ap.sim.estimate()
         geo = self._geodetic(est.position_ned_m)
         vn, ve, vd = est.velocity_ned_mps
         yaw = euler_from_quat(est.attitude_q)[2]
@@ -234,13 +234,13 @@ class TelemetryEncoder:
         )
 
     def local_position_ned(self):
-        est = self.ap.quad.estimate()
+        est = self.ap.sim.estimate()
         x, y, z = est.position_ned_m
         vx, vy, vz = est.velocity_ned_mps
         return self.mav.local_position_ned_encode(self._time_boot_ms, x, y, z, vx, vy, vz)
 
     def attitude(self):
-        s = self.ap.quad.state
+        s = self.ap.sim.state
         roll, pitch, yaw = euler_from_quat(s.attitude_q)
         p, q, r = s.body_rates_radps
         return self.mav.attitude_encode(self._time_boot_ms, roll, pitch, yaw, p, q, r)
@@ -254,9 +254,9 @@ class TelemetryEncoder:
 
     def gps_raw_int(self):
         ap = self.ap
-        spec = ap.quad.gps_spec
+        spec = ap.sim.gps_spec
         fix = ap.position_valid
-        raw = ap.quad.latest_gps_fix()  # the receiver's own fix, not the filtered estimate
+        raw = ap.sim.latest_gps_fix()  # the receiver's own fix, not the filtered estimate
         geo = self._geodetic(raw.position_ned_m)
         vn, ve, _ = raw.velocity_ned_mps
         speed = math.hypot(vn, ve)
@@ -289,12 +289,12 @@ class TelemetryEncoder:
         """Ground truth (position, velocity, attitude) for metrics: SIM_STATE is the standard
         message for "the simulation's state", distinct from what the vehicle estimates."""
         ap = self.ap
-        s = ap.quad.state
+        s = ap.sim.state
         geo = self._geodetic(s.position_ned_m)
         roll, pitch, yaw = euler_from_quat(s.attitude_q)
         p, q, r = s.body_rates_radps
         an, ae, ad = s.acceleration_ned_mps2
-        spec = ap.quad.gps_spec
+        spec = ap.sim.gps_spec
         return self.mav.sim_state_encode(
             s.attitude_q[0],
             s.attitude_q[1],
