@@ -141,12 +141,18 @@ _PX4_ENCODING = {
     FlightMode.MISSION: _px4(PX4_MAIN_AUTO, PX4_SUB_AUTO_MISSION),
     FlightMode.RTL: _px4(PX4_MAIN_AUTO, PX4_SUB_AUTO_RTL),
 }
-PX4_COPTER = ModeCodec(
-    "px4", "copter", MAV_AUTOPILOT_PX4, _PX4_ENCODING, {v: k for k, v in _PX4_ENCODING.items()}
-)
-PX4_PLANE = ModeCodec(
-    "px4", "plane", MAV_AUTOPILOT_PX4, _PX4_ENCODING, {v: k for k, v in _PX4_ENCODING.items()}
-)
+
+
+def _codec(dialect: str, vehicle: str, encoding: dict[FlightMode, int], shown_only=()) -> ModeCodec:
+    """A table whose requests decode as the inverse of its encoding; `shown_only` behaviours
+    share another one's number and are never asked for (ArduCopter's takeoff shows as GUIDED)."""
+    autopilot = MAV_AUTOPILOT_PX4 if dialect == "px4" else MAV_AUTOPILOT_ARDUPILOTMEGA
+    decoding = {custom: mode for mode, custom in encoding.items() if mode not in shown_only}
+    return ModeCodec(dialect, vehicle, autopilot, encoding, decoding)
+
+
+PX4_COPTER = _codec("px4", "copter", _PX4_ENCODING)
+PX4_PLANE = _codec("px4", "plane", _PX4_ENCODING)
 
 _COPTER_ENCODING = {
     FlightMode.POSCTL: 16,  # POSHOLD
@@ -158,14 +164,7 @@ _COPTER_ENCODING = {
     FlightMode.RTL: 6,
     FlightMode.BRAKE: 17,
 }
-ARDUCOPTER = ModeCodec(
-    "ardupilot",
-    "copter",
-    MAV_AUTOPILOT_ARDUPILOTMEGA,
-    _COPTER_ENCODING,
-    {16: FlightMode.POSCTL, 5: FlightMode.HOLD, 9: FlightMode.LAND, 4: FlightMode.OFFBOARD,
-     3: FlightMode.MISSION, 6: FlightMode.RTL, 17: FlightMode.BRAKE},
-)  # fmt: skip
+ARDUCOPTER = _codec("ardupilot", "copter", _COPTER_ENCODING, shown_only=(FlightMode.TAKEOFF,))
 
 _PLANE_ENCODING = {
     FlightMode.HOLD: 12,  # LOITER
@@ -176,14 +175,7 @@ _PLANE_ENCODING = {
     FlightMode.RTL: 11,
     FlightMode.FBWA: 5,
 }
-ARDUPLANE = ModeCodec(
-    "ardupilot",
-    "plane",
-    MAV_AUTOPILOT_ARDUPILOTMEGA,
-    _PLANE_ENCODING,
-    {12: FlightMode.HOLD, 13: FlightMode.TAKEOFF, 15: FlightMode.OFFBOARD, 10: FlightMode.MISSION,
-     11: FlightMode.RTL, 5: FlightMode.FBWA},
-)  # fmt: skip
+ARDUPLANE = _codec("ardupilot", "plane", _PLANE_ENCODING, shown_only=(FlightMode.LAND,))
 
 
 def mode_codec(autopilot: int, mav_type: int) -> ModeCodec:

@@ -280,27 +280,18 @@ class MissionItem:
     def to_item_int(self, mav, target_system: int, target_component: int, current: int | None = None):
         """The MISSION_ITEM_INT message (encoded, not packed); `current` overrides the flag."""
         return mav.mission_item_int_encode(
-            target_system,
-            target_component,
-            self.seq,
-            self.frame,
-            self.command,
-            self.current if current is None else current,
-            self.autocontinue,
-            self.param1,
-            self.param2,
-            self.param3,
-            self.param4,
-            self.x,
-            self.y,
-            self.z,
-            self.mission_type,
+            *self._fields(target_system, target_component, current, self.x, self.y)
         )
 
     def to_item(self, mav, target_system: int, target_component: int, current: int | None = None):
         """The legacy MISSION_ITEM message (float x/y, degrees for global frames)."""
         scale = xy_scale(self.frame)
-        return mav.mission_item_encode(
+        fields = self._fields(target_system, target_component, current, self.x / scale, self.y / scale)
+        return mav.mission_item_encode(*fields)
+
+    def _fields(self, target_system, target_component, current, x, y) -> tuple:
+        """The fields both item messages share, in their order."""
+        return (
             target_system,
             target_component,
             self.seq,
@@ -312,8 +303,8 @@ class MissionItem:
             self.param2,
             self.param3,
             self.param4,
-            self.x / scale,
-            self.y / scale,
+            x,
+            y,
             self.z,
             self.mission_type,
         )

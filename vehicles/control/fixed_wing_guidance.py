@@ -385,19 +385,7 @@ class FixedWingGuidance:
         if _isfinite(px) and _isfinite(py):
             self.mode = "loiter"
             self._hold_center = None
-            va = p.cruise_airspeed_mps
-            heading, reachable = _orbit(
-                position_ned_m,
-                (px, py, 0.0),
-                cfg.loiter_radius_m,
-                cfg.loiter_clockwise,
-                _horizontal(va, climb),
-                wind,
-                p,
-                cfg,
-            )
-            self.course_unreachable = not reachable
-            return FixedWingCommand(va, heading, climb)
+            return self._loiter(position_ned_m, (px, py, 0.0), climb, wind)
         if _isfinite(vx) and _isfinite(vy):
             self.mode = "velocity"
             self._hold_center = None
@@ -423,10 +411,15 @@ class FixedWingGuidance:
         self.mode = "hold"
         if self._hold_center is None:
             self._hold_center = (float(position_ned_m[0]), float(position_ned_m[1]), 0.0)
+        return self._loiter(position_ned_m, self._hold_center, climb, wind)
+
+    def _loiter(self, position_ned_m, center, climb: float, wind) -> FixedWingCommand:
+        """Circle `center` at the loiter radius and cruise airspeed."""
+        p, cfg = self.params, self.config
         va = p.cruise_airspeed_mps
         heading, reachable = _orbit(
             position_ned_m,
-            self._hold_center,
+            center,
             cfg.loiter_radius_m,
             cfg.loiter_clockwise,
             _horizontal(va, climb),
