@@ -113,7 +113,7 @@ class VehicleProcess:
         self.mav = new_mavlink(cfg.sysid, 1)
         self.parser = DatagramParser(new_mavlink(cfg.sysid, 1))
         self.streams = StreamScheduler()
-        self.telemetry = TelemetryEncoder(self.mav, self.autopilot, cfg.sysid)
+        self.telemetry = TelemetryEncoder(self.mav, self.autopilot)
         self.mission_server = MissionServer(
             self.mav,
             self.missions,
@@ -125,8 +125,7 @@ class VehicleProcess:
         self.autopilot.on_item_reached = self._announce_item_reached
         self.autopilot.on_current_changed = lambda seq: self._broadcast(self.telemetry.mission_current())
         self.handler = MessageHandler(
-            self.mav, self.autopilot, self.params, self.telemetry, self.streams, cfg.sysid,
-            missions=self.mission_server,
+            self.mav, self.autopilot, self.params, self.telemetry, self.streams, missions=self.mission_server,
         )  # fmt: skip
         self.boot_unix_us = time.time_ns() // 1000 if link is None else STEPPED_BOOT_UNIX_US
         self.telemetry.boot_unix_us = self.boot_unix_us
@@ -204,9 +203,6 @@ class VehicleProcess:
 
     def _service_input(self) -> None:
         counts = self.telemetry.error_counts
-        if self.autopilot.sysid != self.mav.srcSystem:  # SYSID_THISMAV changed
-            self.mav.srcSystem = self.autopilot.sysid
-            self.telemetry.sysid = self.autopilot.sysid
         for data, addr in self.link.receive():
             if self.tlog is not None:
                 self.tlog.write_datagram(data)

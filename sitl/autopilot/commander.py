@@ -111,7 +111,7 @@ class Autopilot:
         self.codec = codec
         self.dialect = codec.dialect
         self.vehicle = airframe.vehicle
-        self.sysid = sysid
+        self._boot_sysid = sysid  # --sysid; ArduPilot's SYSID_THISMAV replaces it once set
         self.missions = missions or MissionStore(self.dialect)
         self._settings: AutopilotSettings = settings_from_params(params, self.dialect, self.vehicle)
         self._params_version = params.version
@@ -156,6 +156,12 @@ class Autopilot:
         if self.params.version != self._params_version:
             self._apply_params()
         return self._settings
+
+    @property
+    def sysid(self) -> int:
+        """The MAVLink system id this vehicle speaks and answers to."""
+        s = self.settings.sysid
+        return self._boot_sysid if s is None else s
 
     @property
     def t_s(self) -> float:
@@ -656,9 +662,8 @@ class Autopilot:
             self.battery = self._new_battery(self.battery.consumed_mah)
         if new.fence != old.fence:
             self._fence_version = -1
-        if new.sysid is not None and new.sysid != self.sysid:
+        if new.sysid != old.sysid:
             self.say(SEV_INFO, f"System id is now {new.sysid}")
-            self.sysid = new.sysid
 
     def _new_battery(self, consumed_mah: float = 0.0) -> Battery:
         b = self.settings.battery

@@ -48,7 +48,6 @@ class MessageHandler:
         params: ParamTable,
         telemetry: TelemetryEncoder,
         streams: StreamScheduler,
-        sysid: int,
         compid: int = 1,
         missions=None,
     ) -> None:
@@ -57,7 +56,6 @@ class MessageHandler:
         self.params = params
         self.telemetry = telemetry
         self.streams = streams
-        self.sysid = sysid
         self.compid = compid
         self._warned: set[str] = set()
         self.missions = missions  # sitl.mavlink.mission_protocol.MissionServer
@@ -78,6 +76,10 @@ class MessageHandler:
         for name in MISSION_MESSAGES:
             self._dispatch[name] = self._mission
 
+    @property
+    def sysid(self) -> int:
+        return self.ap.sysid  # follows SYSID_THISMAV from the message after the change
+
     # ------------------------------------------------------------------ entry
     def handle(self, msg, reply: Reply) -> None:
         fn = self._dispatch.get(msg.get_type())
@@ -88,7 +90,6 @@ class MessageHandler:
             # support signing must drop signed packets (mavlink.io message signing).
             self._warn_once("signed", "Signed MAVLink frames ignored: this vehicle has no signing key")
             return
-        self.sysid = self.ap.sysid  # SYSID_THISMAV may change it
         target = getattr(msg, "target_system", 0)
         if target not in (0, self.sysid):
             self.telemetry.error_counts.foreign_messages += 1
@@ -368,11 +369,12 @@ class MessageHandler:
             return
         try:
             self.params.set(name, self.params.decode(name, msg.param_value))
-            self.ap.settings  # noqa: B018 - takes effect before the echo (SYSID_THISMAV: the next message)
         except ParamError as err:
             self.ap.say(cmdr.SEV_ERROR, f"PARAM_SET rejected: {err}")
         # The echo is the acknowledgement; after a rejection it carries the unchanged value.
         reply(self._param_value(name))
+        # SYSID_THISMAV: every message after the echo is sent from, and answered for, the new id.
+        self.mav.srcSystem = self.ap.sysid
 
     # ------------------------------------------------------------------ misc
     def _ping(self, msg, reply: Reply) -> None:
@@ -389,8 +391,6 @@ class MessageHandler:
             reply(out.pack(self.mav))
 
     def _mission(self, msg, reply: Reply) -> None:
-        if self.missions is not None:
-            self.missions.sysid = self.sysid  # SYSID_THISMAV may have changed it
         if self.missions is None or not self.missions.handle(msg, reply):
             self._warn_once(f"mis{msg.get_type()}", f"{msg.get_type()} ignored")
 

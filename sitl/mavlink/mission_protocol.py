@@ -134,7 +134,6 @@ class MissionServer:
         self.dialect = dialect
         self._validate = validate
         self._validate_item = validate_item
-        self.sysid = mav.srcSystem
         self.compid = mav.srcComponent
         self._upload: _Upload | None = None
         self._finished: _Finished | None = None
@@ -150,6 +149,10 @@ class MissionServer:
             "MISSION_CLEAR_ALL": self._clear_all,
             "MISSION_SET_CURRENT": self._set_current,
         }
+
+    @property
+    def sysid(self) -> int:
+        return self.mav.srcSystem  # the vehicle's id, SYSID_THISMAV changes included
 
     # ------------------------------------------------------------------ entry
     def handle(self, msg, reply: Reply) -> bool:

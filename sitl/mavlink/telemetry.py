@@ -80,10 +80,9 @@ def _finite_or_zero(x: float) -> float:
 class TelemetryEncoder:
     """Builds each message from the autopilot's current state."""
 
-    def __init__(self, mav, autopilot: Autopilot, sysid: int) -> None:
+    def __init__(self, mav, autopilot: Autopilot) -> None:
         self.mav = mav
         self.ap = autopilot
-        self.sysid = sysid
         self.load_permille = 0
         # Bad-input counters the process fills in, reported in SYS_STATUS (see sys_status).
         self.error_counts = ErrorCounts()
@@ -369,7 +368,7 @@ class TelemetryEncoder:
         )
 
     def autopilot_version(self):
-        uid = 0x5349544C00000000 | self.sysid  # "SITL" + sysid: unique per vehicle
+        uid = 0x5349544C00000000 | self.ap.sysid  # "SITL" + sysid: unique per vehicle
         return self.mav.autopilot_version_encode(
             CAPABILITIES | PARAM_ENCODING_CAPABILITY[self.ap.params.encoding],
             FLIGHT_SW_VERSION,
