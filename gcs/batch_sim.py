@@ -88,21 +88,31 @@ class _SimVehicle:
         return np.array(s.position_ned_m) + self.offset_ned_m, np.array(s.velocity_ned_mps)
 
 
+def _make_vehicle(vehicle: Vehicle, mission: Mission, index: int):
+    if vehicle.type == "plane":
+        from gcs.batch_plane import SimPlaneVehicle  # the fixed-wing twin of _SimVehicle
+
+        return SimPlaneVehicle(vehicle, mission, index)
+    return _SimVehicle(vehicle, mission, index)
+
+
 def simulate(
     mission: Mission, duration_s: float | None = None, record_hz: float = 10.0
 ) -> tuple[Trace, dict]:
     """Fly the mission in-process; returns the trace and its metrics (report.compute_metrics)."""
     timeline = MissionTimeline(mission)
     ids = mission.vehicle_ids
-    vehicles = [_SimVehicle(v, mission, k) for k, v in enumerate(mission.vehicles)]
+    vehicles = [_make_vehicle(v, mission, k) for k, v in enumerate(mission.vehicles)]
     planner = make_planner(ids, mission.planner, limits=fleet_limits(mission))
     dt = 1.0 / PHYSICS_RATE_HZ
     gps = gps_spec(mission)
 
-    # Takeoff and hover at the spawn points (what the GCS does before "start formation").
+    # Takeoff and hover at the spawn points (what the GCS does before "start formation"); planes
+    # start airborne (gcs/batch_plane.py) and are left on their own guidance meanwhile.
     for v in vehicles:
-        yaw = euler_from_quat(v.quad.state.attitude_q)[2]
-        v.setpoint = Setpoint(position_ned_m=(0.0, 0.0, -mission.takeoff_alt_m), yaw_rad=yaw)
+        if isinstance(v, _SimVehicle):
+            yaw = euler_from_quat(v.quad.state.attitude_q)[2]
+            v.setpoint = Setpoint(position_ned_m=(0.0, 0.0, -mission.takeoff_alt_m), yaw_rad=yaw)
     warmup_s = gps.fix_delay_s + mission.takeoff_alt_m / CLIMB_MPS + HOVER_SETTLE_S
     for _ in range(int(round(warmup_s / dt))):
         for v in vehicles:
@@ -123,7 +133,9 @@ def simulate(
         if k % ticks_per_plan == 0:
             obs = {v.id: v.observation() for v in vehicles}
             commands = planner.step(t, obs, timeline.reference(t))
-            trace.solve_ms.append(planner.last_info.solve_ms)
+            if planner.last_info.solve_ms > 0:  # a stream tick between solves solved nothing
+                trace.solve_ms.append(planner.last_info.solve_ms)
+            trace.count_fallbacks(planner.last_info.fallbacks)
             for v in vehicles:
                 if v.id in commands:
                     v.setpoint = to_setpoint(commands[v.id], v.offset_ned_m)

@@ -34,9 +34,11 @@ import numpy as np
 
 from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
+from gcs.planners.base import FALLBACK_KINDS
 
 # Two Hummingbird-size quads touch when their centres are 2 x (0.17 m arm + 0.10 m prop radius) apart.
 COLLISION_DISTANCE_M = 0.54
+VEHICLE_RADIUS_M = COLLISION_DISTANCE_M / 2  # an airframe touches an obstacle this close to it
 
 
 @dataclass
@@ -46,6 +48,12 @@ class Trace:
     truth_ned_m: list[np.ndarray] = field(default_factory=list)  # each (n, 3)
     truth_velocity_ned_mps: list[np.ndarray] = field(default_factory=list)
     solve_ms: list[float] = field(default_factory=list)
+    # Planner fallbacks over the run, by kind (gcs.planners.base.FALLBACK_KINDS).
+    fallbacks: dict[str, int] = field(default_factory=dict)
+
+    def count_fallbacks(self, step_fallbacks: dict[str, str]) -> None:
+        for kind in step_fallbacks.values():
+            self.fallbacks[kind] = self.fallbacks.get(kind, 0) + 1
 
     def add(self, t_s: float, positions_ned_m: np.ndarray, velocities_ned_mps: np.ndarray) -> None:
         self.t_s.append(float(t_s))
@@ -104,26 +112,52 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
         metrics["min_separation_m"] = math.inf
         metrics["collisions"] = 0
     metrics["max_speed_mps"] = float(np.max(np.linalg.norm(vel, axis=2)))
-    # DESIGN's report field. Mission files cannot hold obstacles yet (they arrive with the MPC
-    # planners), so there is nothing to violate: 0 by construction, not by measurement.
-    metrics["obstacle_violations"] = 0
+    metrics.update(_obstacle_metrics(t, pos, ids, timeline))
 
-    # Desired relative geometry at every sample.
+    # Desired relative geometry at every sample; pairs count only while in the same group.
     slot_stack = np.empty_like(pos)
-    leader_ref = np.empty((len(t), 3))
+    same_group = np.ones((len(t), len(pairs)), dtype=bool)
+    desired = np.empty_like(pos)  # where each vehicle should be (the slot error)
     for k, tk in enumerate(t):
         ref = timeline.reference(tk)
         slot_stack[k] = np.stack([ref.slots_ned_m[v] for v in ids])
-        leader_ref[k] = ref.leader_position_ned_m
+        group_of = timeline.same_group(tk)
+        if pairs:
+            same_group[k] = [group_of[ids[a]] == group_of[ids[b]] for a, b in pairs]
+        for g in ref.groups:
+            if g.leader_id is None:  # virtual leader: the slot offset from the leader itself
+                anchor = ref.leader_position_ned_m - ref.leader_slot_ned_m
+            else:  # a vehicle leader: the slot offset from where that leader actually is
+                anchor = pos[k, ids.index(g.leader_id)] - ref.slots_ned_m[g.leader_id]
+            for vid in g.member_ids:
+                desired[k, ids.index(vid)] = anchor + ref.slots_ned_m[vid]
 
     shape_err_rms = np.zeros(len(t))
     dist_err = horiz_err = vert_err = np.zeros((len(t), 0))
     if pairs:
         rel_des = slot_stack[:, pi, :] - slot_stack[:, pj, :]
-        shape_err_rms = np.sqrt(np.mean(np.sum((rel - rel_des) ** 2, axis=2), axis=1))
-        dist_err = np.abs(np.linalg.norm(rel, axis=2) - np.linalg.norm(rel_des, axis=2))
-        horiz_err = np.abs(np.linalg.norm(rel[:, :, :2], axis=2) - np.linalg.norm(rel_des[:, :, :2], axis=2))
-        vert_err = np.abs(rel[:, :, 2] - rel_des[:, :, 2])
+        sq = np.where(same_group, np.sum((rel - rel_des) ** 2, axis=2), 0.0)
+        shape_err_rms = np.sqrt(np.sum(sq, axis=1) / np.maximum(same_group.sum(axis=1), 1))
+        dist_err = np.where(
+            same_group, np.abs(np.linalg.norm(rel, axis=2) - np.linalg.norm(rel_des, axis=2)), 0.0
+        )
+        horiz_err = np.where(
+            same_group,
+            np.abs(np.linalg.norm(rel[:, :, :2], axis=2) - np.linalg.norm(rel_des[:, :, :2], axis=2)),
+            0.0,
+        )
+        vert_err = np.where(same_group, np.abs(rel[:, :, 2] - rel_des[:, :, 2]), 0.0)
+    # Slot error: each vehicle against its slot relative to its group's leader (the leader of a
+    # vehicle-led group has none: its own error is its distance to the target, reported below).
+    slot_err = np.linalg.norm(pos - desired, axis=2)
+    follower = np.array([not any(g.leader_id == v for g in timeline.reference(0.0).groups) for v in ids])
+    settled = t >= mission.criteria.steady_state_settle_s
+    followers_err = slot_err[:, follower] if follower.any() else np.zeros((len(t), 0))
+    if followers_err.size and settled.any():
+        metrics["slot_error_rms_m"] = float(np.sqrt(np.mean(followers_err[settled] ** 2)))
+        metrics["slot_error_max_m"] = float(np.max(followers_err[settled]))
+    else:
+        metrics["slot_error_rms_m"] = metrics["slot_error_max_m"] = math.nan
 
     windows = timeline.steady_windows(mission.criteria.steady_state_settle_s)
     in_steady = np.zeros(len(t), dtype=bool)
@@ -175,20 +209,29 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     )
     metrics["formation_error_final_m"] = float(shape_err_rms[-1])
 
-    on_leader_slot = pos[:, ids.index(mission.leader.slot_of), :]
-    waypoints = np.array([w.ned_m for w in mission.leader.waypoints], dtype=float)
+    # Leader path: the vehicle on a step-moving virtual leader's slot, against the polyline of
+    # its waypoints (from the first steady window on); targets: how close each vehicle that should
+    # reach a point (that vehicle at each waypoint, or each vehicle leader at its target) came to
+    # it while it was active.
     first_steady = windows[0][0] if windows else t[-1]
     after = t >= first_steady
-    metrics["leader_path_deviation_max_m"] = (
-        max(_point_to_polyline_m(p, waypoints) for p in on_leader_slot[after]) if after.any() else math.nan
-    )
-    wp_times = [w.t_s for w in mission.leader.waypoints] + [math.inf]
+    leader = mission.leader
+    if leader.type == "virtual" and leader.slot_of is not None and after.any():
+        on_leader_slot = pos[:, ids.index(leader.slot_of), :]
+        waypoints = np.array([w.ned_m for w in leader.waypoints], dtype=float)
+        metrics["leader_path_deviation_max_m"] = max(
+            _point_to_polyline_m(p, waypoints) for p in on_leader_slot[after]
+        )
+    else:
+        metrics["leader_path_deviation_max_m"] = math.nan
     misses = []
-    for k in range(len(waypoints)):
-        sel = (t >= wp_times[k]) & (t < wp_times[k + 1])
+    for vid, target, t0, t1 in timeline.leader_targets():
+        sel = (t >= t0) & (t < t1)
         if sel.any():
-            misses.append(float(np.min(np.linalg.norm(on_leader_slot[sel] - waypoints[k], axis=1))))
+            misses.append(float(np.min(np.linalg.norm(pos[sel, ids.index(vid)] - target, axis=1))))
     metrics["waypoint_miss_max_m"] = max(misses) if misses else math.nan
+    metrics["planner_fallbacks"] = {**dict.fromkeys(FALLBACK_KINDS, 0), **trace.fallbacks}
+    metrics["planner_fallbacks"]["total"] = sum(trace.fallbacks.values())
     metrics["planner_solve_ms"] = {
         "median": _percentile(trace.solve_ms, 50),
         "p95": _percentile(trace.solve_ms, 95),
@@ -226,8 +269,25 @@ def evaluate_criteria(metrics: dict, mission: Mission, timeline: MissionTimeline
             v,
             math.isfinite(v) and v <= c.leader_path_error_max_m,
         )
-    v = metrics["waypoint_miss_max_m"]
-    check("waypoints_reached", c.waypoint_tolerance_m, v, math.isfinite(v) and v <= c.waypoint_tolerance_m)
+    if timeline.leader_targets():
+        v = metrics["waypoint_miss_max_m"]
+        check(
+            "waypoints_reached", c.waypoint_tolerance_m, v, math.isfinite(v) and v <= c.waypoint_tolerance_m
+        )
+    for key, measured in (
+        ("slot_error_rms_max_m", "slot_error_rms_m"),
+        ("slot_error_max_m", "slot_error_max_m"),
+    ):
+        limit = getattr(c, key)
+        if limit is not None:
+            v = metrics[measured]
+            check(key, limit, v, math.isfinite(v) and v <= limit)
+    if c.planner_fallbacks_max is not None:
+        v = metrics["planner_fallbacks"]["total"]
+        check("planner_fallbacks_max", c.planner_fallbacks_max, v, v <= c.planner_fallbacks_max)
+    if mission.obstacles:
+        v = metrics["obstacle_violations"]
+        check("no_obstacle_violations", 0, v, v == 0)
     expected_shapes = sorted({name for _, _, name in timeline.steady_windows(c.steady_state_settle_s)})
     check(
         "all_formations_reached",
@@ -237,6 +297,35 @@ def evaluate_criteria(metrics: dict, mission: Mission, timeline: MissionTimeline
     )
     check("no_collisions", 0, metrics["collisions"], metrics["collisions"] == 0)
     return out
+
+
+def _obstacle_metrics(t: np.ndarray, pos: np.ndarray, ids: list[str], timeline: MissionTimeline) -> dict:
+    """Violations: straight segments between consecutive samples of a vehicle that pass through an
+    obstacle (while it exists) grown by the vehicle's radius, i.e. the airframe touches it; the
+    clearance: the least horizontal distance from a vehicle centre to an obstacle within its
+    altitude range, minus nothing (compare with VEHICLE_RADIUS_M)."""
+    violations, touched = 0, set()
+    clearance = math.inf
+    for obstacle in timeline.obstacles:
+        grown = obstacle.shape.inflated(VEHICLE_RADIUS_M)
+        exists = t >= obstacle.appears_s
+        for n, vid in enumerate(ids):
+            track = pos[:, n, :]
+            for k in range(len(t) - 1):
+                if not exists[k + 1]:
+                    continue
+                if grown.segment_intersects(track[k], track[k + 1]):
+                    violations += 1
+                    touched.add(f"{vid}:{obstacle.id}")
+            alt = -track[exists, 2]
+            near = (alt > obstacle.shape.alt_min_m) & (alt < obstacle.shape.alt_max_m)
+            for p in track[exists][near]:
+                clearance = min(clearance, obstacle.shape.horizontal_distance_m(p))
+    return {
+        "obstacle_violations": violations,
+        "obstacle_violations_by_vehicle": sorted(touched),
+        "obstacle_clearance_min_m": clearance,
+    }
 
 
 def criteria_held(metrics: dict) -> bool:

@@ -31,7 +31,7 @@ from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
 from gcs.mission.vehicle_config import fleet_limits, limit_params
 from gcs.planners import make_planner
-from gcs.planners.base import SetpointCommand, VehicleObservation
+from gcs.planners.base import PlannerStepInfo, SetpointCommand, VehicleObservation
 from gcs.report import Trace, compute_metrics, criteria_held
 from mavproto.codec import MAV
 from mavproto.modes import FlightMode
@@ -87,6 +87,8 @@ class MissionRunner:
         self._land_now = asyncio.Event()
         self._armed_by_us = False
         self.planner_tick_late_max_s = 0.0
+        self.planner_info: PlannerStepInfo | None = None  # the last step's plans and fallbacks (dashboard)
+        self._fallbacks_logged: dict[str, int] = {}
         self.on_update: Callable[[], None] | None = None
 
     # ------------------------------------------------------------------ operator hooks
@@ -433,11 +435,24 @@ class MissionRunner:
                 break
             obs = self._observations(now)
             commands = planner.step(t_mission, obs, self.timeline.reference(t_mission))
-            self.trace.solve_ms.append(planner.last_info.solve_ms)
+            self.planner_info = planner.last_info
+            if planner.last_info.solve_ms > 0:  # a stream tick between solves solved nothing
+                self.trace.solve_ms.append(planner.last_info.solve_ms)
+            self.trace.count_fallbacks(planner.last_info.fallbacks)
+            for vid, kind in planner.last_info.fallbacks.items():
+                self._log_fallback(vid, kind)
             self._send_setpoints(commands)
             if k % max(1, int(planner.rate_hz)) == 0:
                 self._notify()
         self._log(f"formation phase complete (t = {duration:g} s)")
+
+    def _log_fallback(self, vid: str, kind: str) -> None:
+        """Say when a vehicle's plan falls back (the first few times, then every 50th: a solver
+        that keeps failing must be visible without flooding the log)."""
+        n = self._fallbacks_logged.get(vid, 0) + 1
+        self._fallbacks_logged[vid] = n
+        if n <= 3 or n % 50 == 0:
+            self._log(f"{vid}: planner fell back to {kind.replace('_', ' ')} (fallback {n} for {vid})")
 
     def _check_vehicles(self, now_s: float) -> None:
         if self._land_now.is_set():

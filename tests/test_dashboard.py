@@ -16,11 +16,14 @@ import numpy as np
 import pytest
 import viser
 import websockets
+import yaml
 import zstandard
 
-from gcs.mission.loader import load_mission
+from gcs.mission.loader import load_mission, parse_mission
+from gcs.obstacles import Prism
+from gcs.planners.base import PlannerStepInfo
 from gcs.runner import MissionRunner, RunOptions
-from gcs.web.dashboard import Dashboard
+from gcs.web.dashboard import Dashboard, prism_mesh_enu
 from mavproto.codec import MAV, new_mavlink
 from mavproto.modes import FlightMode, px4_custom_mode
 from vehicles.frames import ned_to_geodetic, rotation_matrix_from_quat
@@ -91,8 +94,8 @@ class Feeder:
         self.send(vid, mav.attitude_encode(boot_ms, 0.0, 0.0, yaw_rad, 0.0, 0.0, 0.0))
 
 
-def make_runner() -> tuple[MissionRunner, Feeder]:
-    runner = MissionRunner(load_mission(MISSION), RunOptions())
+def make_runner(mission=None) -> tuple[MissionRunner, Feeder]:
+    runner = MissionRunner(mission or load_mission(MISSION), RunOptions())
     runner.clock = ManualClock()
     feeder = Feeder(runner)
     for vid, (*_, position_ned_m, yaw_rad) in FLEET.items():
@@ -425,6 +428,300 @@ def test_table_shows_a_lost_link(fleet):
                 await client.until(lambda: "lost" in client.table_row("uav2"), "uav2's link as lost")
                 assert "lost (3.5 s)" in client.table_row("uav2")
                 assert "lost" not in client.table_row("uav1") + client.table_row("uav3")
+        finally:
+            dashboard.stop()
+
+    asyncio.run(scenario())
+
+
+# ---------------------------------------------------------------------------------------------
+# Issue 5: predicted trajectories, obstacles and groups. The same fleet, flying the Liao mission
+# turned into a Zhao 2012 ch. 4 one: uav2 leads (a vehicle leader), an obstacle known a priori,
+# a sensed pop-up, and a split of {uav1 leading uav2} and {uav3 alone} from SPLIT_S to REJOIN_S.
+
+SPLIT_S, REJOIN_S, POP_UP_S = 6.0, 20.0, 4.0
+TARGET_A_NED_M, TARGET_B_NED_M = (50.0, 0.0, -5.0), (50.0, -15.0, -5.0)
+# North of everything in the Liao mission (waypoints and spawns end at 14 m north): the grid
+# must grow to cover it.
+TOWER_NE_M = ((40.0, -3.0), (44.0, -3.0), (42.0, 1.5))  # area 9 m^2
+
+
+def issue5_mission():
+    data = yaml.safe_load(MISSION.read_text())
+    data["planner"] = {"type": "mmpc"}
+    data["leader"] = {
+        "type": "vehicle",
+        "vehicle": "uav2",
+        "waypoints": [{"t_s": 0, "ned_m": [0.0, 0.0, -5.0]}, {"t_s": 3, "ned_m": [-20.0, 5.0, -5.0]}],
+    }
+    data["events"] = [
+        {"type": "formation", "t_s": 0, "formation": "triangle"},
+        {
+            "type": "split",
+            "t_s": SPLIT_S,
+            "groups": [
+                {
+                    "leader": "uav1",
+                    "target_ned_m": list(TARGET_A_NED_M),
+                    "slots_m": {"uav1": [0, 0, 0], "uav2": [-2, 2, 0]},
+                },
+                {"leader": "uav3", "target_ned_m": list(TARGET_B_NED_M), "slots_m": {"uav3": [0, 0, 0]}},
+            ],
+        },
+        {"type": "rejoin", "t_s": REJOIN_S, "formation": "triangle"},
+    ]
+    data["obstacles"] = [
+        {
+            "id": "tower",
+            "type": "prism",
+            "vertices_ne_m": [list(v) for v in TOWER_NE_M],
+            "alt_range_m": [0, 30],
+        },
+        {
+            "id": "pole",
+            "type": "cylinder",
+            "center_ne_m": [12.0, 0.0],
+            "radius_m": 0.4,
+            "alt_range_m": [0, 8],
+            "appears_s": POP_UP_S,
+            "sensed": True,
+            "margin_m": 0.2,
+        },
+    ]
+    return parse_mission(yaml.safe_dump(data), "issue5 test mission")
+
+
+def issue5_runner() -> tuple[MissionRunner, Feeder]:
+    return make_runner(issue5_mission())
+
+
+def mesh_of(node: dict) -> tuple[np.ndarray, np.ndarray]:
+    return (
+        np.asarray(node["props"]["vertices"]).reshape(-1, 3),
+        np.asarray(node["props"]["faces"]).reshape(-1, 3).astype(int),
+    )
+
+
+def check_closed_outward_mesh(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Every edge shared by exactly two faces walking it in opposite directions (watertight and
+    consistently wound); returns the enclosed volume (divergence theorem), > 0 iff wound outward."""
+    edges = [(int(f[i]), int(f[(i + 1) % 3])) for f in faces for i in range(3)]
+    assert len(set(edges)) == len(edges)
+    assert all((b, a) in set(edges) for a, b in edges)
+    a, b, c = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+    return float(np.sum(np.einsum("ij,ij->i", a, np.cross(b, c))) / 6.0)
+
+
+def test_prism_mesh_is_closed_and_outward_for_either_winding():
+    triangle_ne_m = np.array([[40.0, -3.0], [44.0, -3.0], [42.0, 1.5]])  # area 9 m^2
+    for footprint in (triangle_ne_m, triangle_ne_m[::-1]):
+        vertices, faces = prism_mesh_enu(footprint, -2.0, 8.0)
+        assert vertices.shape == (6, 3) and faces.shape == (8, 3)
+        assert check_closed_outward_mesh(vertices.astype(float), faces.astype(int)) == pytest.approx(90.0)
+        # ENU: x = east, y = north, z = altitude.
+        assert {tuple(v) for v in vertices[:, :2].tolist()} == {(-3.0, 40.0), (-3.0, 44.0), (1.5, 42.0)}
+        assert sorted(set(vertices[:, 2].tolist())) == [-2.0, 8.0]
+    for bad in (
+        (triangle_ne_m, 5.0, 5.0),
+        (triangle_ne_m[:2], 0.0, 1.0),
+        ([[0, 0], [1, 0], [0, math.nan]], 0, 1),
+    ):
+        with pytest.raises(ValueError):
+            prism_mesh_enu(*bad)
+
+
+def test_obstacles_are_extruded_meshes_and_a_pop_up_appears_at_its_time():
+    runner, _ = issue5_runner()
+    tower = Prism(np.array(TOWER_NE_M), 0.0, 30.0)
+
+    async def scenario() -> None:
+        dashboard = Dashboard(runner, port=free_port())
+        try:
+            async with viewer(dashboard) as client:
+                scene = client.scene
+                assert scene["/obstacles/tower"]["visible"] and not scene["/obstacles/pole"]["visible"]
+
+                vertices, faces = mesh_of(scene["/obstacles/tower/solid"])
+                tower_enu = {tuple(enu((n, e, 0.0))[:2]) for n, e in TOWER_NE_M}
+                assert {tuple(v) for v in vertices[:, :2].tolist()} == tower_enu
+                assert sorted(set(vertices[:, 2].tolist())) == [0.0, 30.0]
+                assert check_closed_outward_mesh(vertices, faces) == pytest.approx(9.0 * 30.0, rel=1e-5)
+                assert 0.0 < scene["/obstacles/tower/solid"]["props"]["opacity"] < 1.0
+
+                vertices, faces = mesh_of(scene["/obstacles/pole/solid"])
+                radii = np.hypot(vertices[:, 0] - 0.0, vertices[:, 1] - 12.0)  # centre: 12 m north
+                np.testing.assert_allclose(radii, 0.4, rtol=1e-5)
+                volume = check_closed_outward_mesh(vertices, faces)
+                assert volume == pytest.approx(math.pi * 0.4**2 * 8.0, rel=0.01)  # a 32-gon
+                sensed_color = scene["/obstacles/pole/solid"]["props"]["color"]
+                assert tuple(sensed_color) != tuple(scene["/obstacles/tower/solid"]["props"]["color"])
+                assert "pop-up at 4 s" in scene["/obstacles/pole/label"]["props"]["text"]
+
+                # The planners' margin: a loop at the grown bottom and top, 0.3 m out of every face.
+                loops = np.asarray(scene["/obstacles/tower/margin"]["props"]["points"]).reshape(-1, 3)
+                assert sorted(set(np.round(loops[:, 2].astype(float), 4).tolist())) == [-0.3, 30.3]
+                distances = [tower.horizontal_distance_m((p[1], p[0], -p[2])) for p in loops]
+                assert min(distances) >= 0.3 - 1e-6
+
+                (grid,) = [node for node in scene.values() if node["type"] == "GridMessage"]
+                north_max = grid["position"][1] + grid["props"]["height"] / 2
+                assert north_max >= 44.0
+
+                runner.status.mission_time_s = POP_UP_S
+                dashboard.refresh()
+                await client.until(lambda: scene["/obstacles/pole"]["visible"], "the pop-up obstacle")
+                assert scene["/obstacles/tower"]["visible"]
+        finally:
+            dashboard.stop()
+
+    asyncio.run(scenario())
+
+
+def test_a_pop_up_stays_hidden_before_its_time():
+    runner, _ = issue5_runner()
+    runner.status.mission_time_s = POP_UP_S - 0.1
+
+    async def scenario() -> None:
+        dashboard = Dashboard(runner, port=free_port())
+        try:
+            async with viewer(dashboard) as client:
+                assert not client.scene["/obstacles/pole"]["visible"]
+                runner.status.mission_time_s = POP_UP_S
+                dashboard.refresh()
+                await client.until(lambda: client.scene["/obstacles/pole"]["visible"], "the pop-up obstacle")
+        finally:
+            dashboard.stop()
+
+    asyncio.run(scenario())
+
+
+def test_predicted_paths_follow_the_planner():
+    runner, _ = issue5_runner()
+    steps = np.arange(6)[:, None] * 0.5
+    plan1 = np.array([3.0, 4.0, -5.0]) + steps * np.array([1.0, 0.5, 0.0])
+    plan2 = np.array([-4.0, 3.0, -2.5]) + steps * np.array([0.0, 0.0, -0.4])
+
+    def segments_of(client, vid) -> np.ndarray:
+        return np.asarray(client.scene[f"/plans/{vid}"]["props"]["points"]).reshape(-1, 2, 3)
+
+    def plan_cell(client, vid) -> str:
+        return client.table_row(vid).strip("|").split("|")[6].strip()
+
+    async def scenario() -> None:
+        dashboard = Dashboard(runner, port=free_port())
+        try:
+            async with viewer(dashboard) as client:
+                assert runner.planner_info is None  # before the planner's first step
+                assert not any(client.scene[f"/plans/{vid}"]["visible"] for vid in FLEET)
+                assert plan_cell(client, "uav1") == "-"
+
+                runner.planner_info = PlannerStepInfo(
+                    solve_ms=0.8,
+                    predicted_ned_m={"uav1": plan1, "uav2": plan2},
+                    fallbacks={"uav2": "previous_plan"},
+                )
+                dashboard.refresh()
+                await client.until(lambda: client.scene["/plans/uav1"]["visible"], "uav1's plan")
+                for vid, plan in (("uav1", plan1), ("uav2", plan2)):
+                    segments = segments_of(client, vid)
+                    np.testing.assert_allclose(segments[:, 0], [enu(p) for p in plan[:-1]], atol=1e-5)
+                    np.testing.assert_allclose(segments[:, 1], [enu(p) for p in plan[1:]], atol=1e-5)
+                assert not client.scene["/plans/uav3"]["visible"]
+                assert plan_cell(client, "uav2") == "previous_plan" and plan_cell(client, "uav1") == "ok"
+                assert any("0.80 ms" in md for md in client.markdowns())
+
+                # The next step: a longer plan for uav1, a NaN row in uav2's (dropped), uav3 holds.
+                longer = np.vstack([plan1 + 1.0, plan1[-1] + 2.0])
+                broken = plan2.copy()
+                broken[2] = math.nan
+                runner.planner_info = PlannerStepInfo(
+                    solve_ms=1.1,
+                    predicted_ned_m={"uav1": longer, "uav2": broken, "uav3": np.array([[2.0, -12.0, -5.0]])},
+                    fallbacks={"uav3": "hold"},
+                )
+                dashboard.refresh()
+                await client.until(lambda: len(segments_of(client, "uav1")) == 6, "uav1's new plan")
+                np.testing.assert_allclose(
+                    segments_of(client, "uav1")[-1, 1], enu(plan1[-1] + 2.0), atol=1e-5
+                )
+                uav2 = segments_of(client, "uav2")
+                assert len(uav2) == 4 and np.all(np.isfinite(uav2))
+                np.testing.assert_allclose(uav2[1], [enu(plan2[1]), enu(plan2[3])], atol=1e-5)
+                assert not client.scene["/plans/uav3"]["visible"]  # one point is no path
+                assert plan_cell(client, "uav3") == "hold" and plan_cell(client, "uav2") == "ok"
+
+                # A planner's malformed prediction (N-E only) hides that plan, the rest stay.
+                runner.planner_info = PlannerStepInfo(predicted_ned_m={"uav1": plan1[:, :2], "uav2": plan2})
+                dashboard.refresh()
+                await client.until(lambda: not client.scene["/plans/uav1"]["visible"], "uav1's plan hidden")
+                assert client.scene["/plans/uav2"]["visible"] and len(segments_of(client, "uav2")) == 5
+        finally:
+            dashboard.stop()
+
+    asyncio.run(scenario())
+
+
+def test_groups_after_a_split_recolour_the_fleet_and_mark_their_targets():
+    runner, _ = issue5_runner()
+    runner.planner_info = PlannerStepInfo(
+        predicted_ned_m={vid: np.zeros((3, 3)) + k for k, vid in enumerate(FLEET)}
+    )
+
+    def color(client, name: str, key: str = "color") -> tuple:
+        return tuple(np.asarray(client.scene[name]["props"][key]).tolist())
+
+    def colors(client, vid: str) -> set:
+        names = (f"/fleet/{vid}/body", f"/slots/{vid}")
+        return {color(client, n) for n in names} | {color(client, f"/plans/{vid}", "colors")}
+
+    def groups_line(client) -> str:
+        (line,) = [ln for md in client.markdowns() for ln in md.split("  \n") if ln.startswith("**Groups")]
+        return line
+
+    async def scenario() -> None:
+        dashboard = Dashboard(runner, port=free_port())
+        try:
+            async with viewer(dashboard) as client:
+                own = {vid: colors(client, vid) for vid in FLEET}
+                assert all(len(c) == 1 for c in own.values()) and len(set.union(*own.values())) == 3
+                assert groups_line(client) == "**Groups (1):** uav2: uav1, uav2, uav3"
+                assert client.scene["/groups/0"]["visible"] and not client.scene["/groups/1"]["visible"]
+                assert client.scene["/groups/0/label"]["props"]["text"] == "group 1 target (uav2)"
+                assert client.scene["/leader/position/label"]["props"]["text"] == "uav2 target"
+
+                runner.status.mission_time_s = 10.0
+                dashboard.refresh()
+                await client.until(lambda: "(2)" in groups_line(client), "the split")
+                assert groups_line(client) == "**Groups (2):** uav1: uav1, uav2; uav3: uav3"
+                split = {vid: colors(client, vid) for vid in FLEET}
+                assert all(len(c) == 1 for c in split.values())
+                assert split["uav1"] == split["uav2"] != split["uav3"]
+                assert split["uav1"] != own["uav1"] or split["uav3"] != own["uav3"]
+                trail = color(client, "/trails/uav2", "colors")
+                assert {trail} == split["uav2"]
+                for k, (leader, target) in enumerate((("uav1", TARGET_A_NED_M), ("uav3", TARGET_B_NED_M))):
+                    marker = client.scene[f"/groups/{k}"]
+                    assert marker["visible"]
+                    np.testing.assert_allclose(marker["position"], enu(target), atol=1e-5)
+                    assert (
+                        client.scene[f"/groups/{k}/label"]["props"]["text"]
+                        == f"group {k + 1} target ({leader})"
+                    )
+                assert not client.scene["/groups/2"]["visible"]
+                # uav2 flies its slot in uav1's group: 2 m behind and 2 m right of uav1's target.
+                np.testing.assert_allclose(
+                    client.scene["/slots/uav2"]["position"], enu((48.0, 2.0, -5.0)), atol=1e-5
+                )
+
+                runner.status.mission_time_s = REJOIN_S
+                dashboard.refresh()
+                await client.until(lambda: "(1)" in groups_line(client), "the re-join")
+                assert {vid: colors(client, vid) for vid in FLEET} == own
+                assert not client.scene["/groups/1"]["visible"]
+                leader_ned_m = runner.timeline.leader_position_ned_m(REJOIN_S)
+                np.testing.assert_allclose(
+                    client.scene["/groups/0"]["position"], enu(leader_ned_m), atol=1e-5
+                )
         finally:
             dashboard.stop()
 

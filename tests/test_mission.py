@@ -267,14 +267,15 @@ def test_unknown_top_level_key(tmp_path):
     assert "duration_s" in problems[0]  # a spelling suggestion
 
 
-def test_plane_and_other_unimplemented_choices(tmp_path):
+def test_a_planner_refuses_vehicles_it_cannot_fly(tmp_path):
     data = good_data()
     data["vehicles"][0]["type"] = "plane"
     data["vehicles"][1]["dialect"] = "ardupilot"  # implemented: no problem
     data["vehicles"][2]["controller"] = "ndi"
     data["vehicles"][1]["controller"] = "nn_adaptive"  # implemented: no problem
     problems = problems_of(write(tmp_path, data))
-    assert has_problem(problems, "vehicles.0.type", "fixed-wing formation missions are not implemented yet")
+    # The potential field drives multicopter velocity/acceleration loops; planes fly pair_mpc.
+    assert has_problem(problems, "vehicles.0.type", "planner potential_field flies quads, not planes")
     assert not [p for p in problems if "vehicles.1" in p]
     assert has_problem(
         problems,

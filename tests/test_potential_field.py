@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from gcs.planners import PLANNERS, make_planner
+from gcs.planners import make_planner, planner_class
 from gcs.planners.base import FormationReference, VehicleObservation
 from gcs.planners.potential_field import (
     GRAVITY_MPS2,
@@ -358,7 +358,7 @@ def planner_config(**overrides):
 
 
 def test_make_planner_from_config_and_limits():
-    assert PLANNERS["potential_field"] is PotentialFieldPlanner
+    assert planner_class("potential_field") is PotentialFieldPlanner
     planner = make_planner(IDS, planner_config())
     assert planner.rate_hz == 10.0 and planner.gains == GAINS
     np.testing.assert_array_equal(planner.adjacency, complete_graph(3))

@@ -153,7 +153,9 @@ def _data_path(loc: tuple, data: Any) -> Loc:
         if node is absent:
             path.append(part)
         elif isinstance(node, Mapping):
-            if k < len(loc) - 1 and node.get("type") == part:
+            # A tag, unless it is the last part and a real key (a model-level error of a union
+            # member ends in its tag: `planner.mmpc` means the planner itself).
+            if node.get("type") == part and (k < len(loc) - 1 or part not in node):
                 continue
             path.append(part)
             node = node[part] if part in node else absent

@@ -29,6 +29,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from gcs.obstacles import Cylinder, Prism, convex_polygon
 from vehicles.control.registry import CONTROLLERS
 from vehicles.frames import GeoPoint
 from vehicles.quad_airframes import AirframeError, available_quad_airframes, load_quad_airframe
@@ -109,17 +110,6 @@ class Vehicle(_Strict):
     spawn_yaw_rad: float = 0.0
     limits: VehicleLimits = VehicleLimits()
 
-    @field_validator("type")
-    @classmethod
-    def _quad_only(cls, value: str) -> str:
-        if value == "plane":
-            raise PydanticCustomError(
-                "not_implemented",
-                "fixed-wing formation missions are not implemented yet "
-                "(a single plane flies with: python -m sitl --vehicle plane)",
-            )
-        return value
-
     @field_validator("airframe")
     @classmethod
     def _known_airframe(cls, value: str, info: ValidationInfo) -> str:
@@ -165,12 +155,44 @@ class YawSegment(_Strict):
 
 
 class VirtualLeader(_Strict):
-    """Virtual leader: piecewise-constant position, piecewise-linear yaw (Liao 2014, Table II)."""
+    """Virtual leader: waypoints (held, or flown through at constant speed per leg), piecewise-linear
+    yaw (Liao 2014, Table II; Zhao 2012 ch. 5's hand-held wand)."""
 
     type: Literal["virtual"]
-    slot_of: str = Field(description="vehicle whose slot is the leader's slot p_fv (Liao: p_fv = p_fr2)")
+    slot_of: str | None = Field(
+        None,
+        description="vehicle whose slot is the leader's slot p_fv (Liao: p_fv = p_fr2); omitted: the "
+        "leader itself is the formation origin, slots are offsets from it (Zhao 2012 ch. 5: L)",
+    )
+    motion: Literal["steps", "linear"] = Field(
+        "steps",
+        description="steps: each waypoint is held from its time on (Liao's Table II); linear: the leader "
+        "moves in a straight line at constant speed from each waypoint to the next (a wand moved by hand)",
+    )
     waypoints: list[Waypoint] = Field(min_length=1)
-    yaw: list[YawSegment] = Field(min_length=1)
+    yaw: list[YawSegment] = Field(default_factory=lambda: [YawSegment(t_s=0.0, yaw_rad=0.0)], min_length=1)
+
+
+class HeadingCommand(_Strict):
+    t_s: NonNegative
+    yaw_rad: float
+
+
+class VehicleLeader(_Strict):
+    """A real vehicle leads, commanded by the ground station (Zhao 2012: only the leader knows the
+    manoeuvre): `waypoints` are its targets y_f (mmpc, central_mpc), `heading` and `speed_mps` its
+    speed/heading commands (pair_mpc)."""
+
+    type: Literal["vehicle"]
+    vehicle: str = Field(description="id of the leading vehicle")
+    waypoints: list[Waypoint] = Field(default_factory=list, description="targets, each from its time on")
+    heading: list[HeadingCommand] = Field(
+        default_factory=list, description="heading commands, each from its time on"
+    )
+    speed_mps: Positive | None = Field(None, description="commanded speed of the leader (pair_mpc)")
+
+
+Leader = Annotated[VirtualLeader | VehicleLeader, Field(discriminator="type")]
 
 
 class EdgeList(_Strict):
@@ -227,7 +249,186 @@ class PotentialFieldPlanner(_Strict):
         return {vid: float(self.leader_access.get(vid, 0.0)) for vid in vehicle_ids}
 
 
-Planner = Annotated[PotentialFieldPlanner, Field(discriminator="type")]
+class PairMpcPlanner(_Strict):
+    """Zhao 2012 ch. 3: each wingman's pair MPC on its leader (speed/heading of a fixed-wing)."""
+
+    type: Literal["pair_mpc"]
+    rate_hz: Positive = Field(5.0, description="1 / Ts (thesis Ts = 0.2 s)")
+    tau_v_s: Positive = Field(5.0, description="speed autopilot time constant (3.13)")
+    tau_psi_s: Positive = Field(0.75, description="heading autopilot time constant (3.14)")
+    horizon_steps: int = Field(20, ge=1, le=200, description="N2, prediction horizon in samples")
+    control_horizon_steps: int = Field(3, ge=1, le=50, description="Nu")
+    effort_weight: Positive = Field(0.5, description="lambda of (3.21) (not given in the thesis)")
+    max_delta_speed_mps: Positive = Field(0.2, description="|dV_c| per sample")
+    max_delta_heading_rad: Positive = Field(0.07, description="|dpsi_c| per sample")
+    min_separation_x_m: float = Field(1.0, description="x >= x_min: the leader at least this far ahead")
+    min_separation_y_m: float = Field(
+        1.0, description="y >= y_min: the leader at least this far to the right"
+    )
+    terminal_constraint: bool = Field(False, description="terminal equality constraint (§3.2.4)")
+    max_speed_mps: Positive | None = None
+    min_speed_mps: Positive | None = None
+
+    @model_validator(mode="after")
+    def _horizons(self) -> PairMpcPlanner:
+        if self.control_horizon_steps > self.horizon_steps:
+            raise PydanticCustomError(
+                "horizon", "control_horizon_steps ({nu}) must not exceed horizon_steps ({n})",
+                {"nu": self.control_horizon_steps, "n": self.horizon_steps},
+            )  # fmt: skip
+        return self
+
+
+class MmpcPlanner(_Strict):
+    """Zhao 2012 ch. 4: multiplexed robust decentralized MPC with obstacles and splits."""
+
+    type: Literal["mmpc"]
+    slot_s: Positive = Field(0.1, description="MMPC update slot: one vehicle (or all, synchronous) per slot")
+    sample_time_s: Positive = Field(0.3, description="model sample time Ts")
+    horizon_steps: int = Field(3, ge=1, le=50, description="N")
+    schedule: list[str] | None = Field(
+        None, description="update sequence of vehicle ids, e.g. [uav1, uav2, uav1, uav3]; null = round robin"
+    )
+    synchronous: bool = Field(False, description="Scheme 1 baseline: every vehicle updates together every Ts")
+    robust: bool = Field(True, description="constraint tightening and the stabilising terminal law")
+    disturbance_m: NonNegative = Field(
+        0.1, description="inf-norm bound of the position disturbance per sample"
+    )
+    uncertainty: float = Field(0.1, ge=0, lt=1, description="model uncertainty epsilon (4.4)")
+    target_weight: Positive = Field(1.0, description="Q_f")
+    formation_weight: Positive = Field(1.0, description="Q_l")
+    input_weight: Positive = Field(0.1, description="R")
+    max_speed_mps: Positive = 5.0
+    d_safe_m: Positive = Field(0.5, description="inf-norm separation between neighbours (4.11)")
+    d_com_m: Positive = Field(10.0, description="inf-norm communication range (4.12)")
+    neighbours: int = Field(2, ge=1, le=6, description="closest neighbours each vehicle considers")
+    sensor_range_m: Positive = Field(3.0, description="spatial horizon H_i for sensed obstacles")
+    step_constraint: bool = Field(True, description="the spatial-horizon step constraint (4.20)")
+    dims: Literal[2, 3] = 2
+    model_omega_xy_radps: Positive | None = None
+    model_zeta_xy: Positive | None = None
+    model_omega_z_radps: Positive | None = None
+    model_zeta_z: Positive | None = None
+
+    @property
+    def rate_hz(self) -> float:
+        return 1.0 / self.slot_s
+
+    @model_validator(mode="after")
+    def _timing(self) -> MmpcPlanner:
+        ratio = self.sample_time_s / self.slot_s
+        if self.d_com_m <= self.d_safe_m:
+            raise PydanticCustomError("range", "d_com_m must exceed d_safe_m", {})
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise PydanticCustomError(
+                "slot", "sample_time_s ({ts}) must be a whole number of slots ({slot})",
+                {"ts": self.sample_time_s, "slot": self.slot_s},
+            )  # fmt: skip
+        return self
+
+
+class HoldMpcPlanner(_Strict):
+    """Zhao 2012 ch. 5: input-hold, variable-horizon MPC over a fast onboard loop."""
+
+    type: Literal["hold_mpc"]
+    rate_hz: Positive = Field(50.0, description="setpoint stream (position + velocity)")
+    hold_steps: int = Field(5, ge=1, le=20, description="N: the input is held over N model steps")
+    model_step_s: Positive = Field(0.04, description="Td")
+    max_horizon_blocks: int = Field(20, ge=1, le=100, description="largest H (in hold blocks)")
+    fixed_horizon_steps: int | None = Field(
+        None, ge=1, le=200, description="conventional MPC: no hold, this fixed horizon (Table 5.4)"
+    )
+    max_horizontal_speed_mps: Positive = 2.0
+    max_vertical_speed_mps: Positive = 1.2
+    target_position_m: Positive = Field(0.1, description="formation target set Q_f: position box half-width")
+    target_velocity_mps: Positive = Field(0.2, description="Q_f: velocity box half-width")
+    disturbance_mps2: NonNegative = Field(
+        0.5, description="disturbance acceleration bound for the tightening"
+    )
+    time_weight: Positive = Field(1.0, description="cost per hold block (the +H term)")
+
+
+class CentralMpcPlanner(_Strict):
+    """A centralized formation MPC over the stacked fleet (the baseline Zhao decentralizes)."""
+
+    type: Literal["central_mpc"]
+    rate_hz: Positive = 5.0
+    sample_time_s: Positive = 0.2
+    horizon_steps: int = Field(10, ge=1, le=50)
+    target_weight: Positive = 1.0
+    formation_weight: Positive = 1.0
+    input_weight: Positive = 0.1
+    max_speed_mps: Positive = 5.0
+    d_safe_m: Positive = 0.5
+    dims: Literal[2, 3] = 3
+
+
+Planner = Annotated[
+    PotentialFieldPlanner | PairMpcPlanner | MmpcPlanner | HoldMpcPlanner | CentralMpcPlanner,
+    Field(discriminator="type"),
+]
+VEHICLE_LEADER_PLANNERS = ("pair_mpc", "mmpc", "central_mpc")
+
+
+# ---------------------------------------------------------------------------------------------
+# Obstacles
+
+AltRange = Annotated[tuple[float, float], _fixed_length(2, "a list of 2 numbers [alt_min, alt_max]")]
+Vec2 = Annotated[tuple[float, float], _fixed_length(2, "a list of 2 numbers [north, east]")]
+
+
+class _Obstacle(_Strict):
+    id: FormationName
+    alt_range_m: AltRange = Field(description="[bottom, top] altitude above the mission origin, m")
+    appears_s: NonNegative = Field(
+        0.0, description="pop-up time on the mission clock (0: there from the start)"
+    )
+    sensed: bool = Field(
+        False, description="a small/pop-up obstacle the vehicles only see within the planner's sensor range"
+    )
+    margin_m: NonNegative = Field(0.3, description="planners inflate it by this (vehicle radius + safety)")
+
+    @field_validator("alt_range_m")
+    @classmethod
+    def _ordered(cls, value: tuple[float, float]) -> tuple[float, float]:
+        if value[1] <= value[0]:
+            raise PydanticCustomError("alt_range", "the top ({top}) must be above the bottom ({bottom})",
+                                      {"top": value[1], "bottom": value[0]})  # fmt: skip
+        return value
+
+    def shape(self):
+        raise NotImplementedError
+
+
+class PrismObstacle(_Obstacle):
+    """A convex polygon (north, east vertices, either winding) extruded over alt_range_m."""
+
+    type: Literal["prism"]
+    vertices_ne_m: list[Vec2] = Field(min_length=3)
+
+    @field_validator("vertices_ne_m")
+    @classmethod
+    def _convex(cls, value: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        try:
+            convex_polygon(value)
+        except ValueError as err:
+            raise PydanticCustomError("polygon", "{problem}", {"problem": str(err)}) from None
+        return value
+
+    def shape(self) -> Prism:
+        return Prism(np.array(self.vertices_ne_m), *self.alt_range_m)
+
+
+class CylinderObstacle(_Obstacle):
+    type: Literal["cylinder"]
+    center_ne_m: Vec2
+    radius_m: Positive
+
+    def shape(self) -> Cylinder:
+        return Cylinder(np.array(self.center_ne_m), self.radius_m, *self.alt_range_m)
+
+
+Obstacle = Annotated[PrismObstacle | CylinderObstacle, Field(discriminator="type")]
 
 
 class FormationEvent(_Strict):
@@ -236,7 +437,29 @@ class FormationEvent(_Strict):
     formation: str
 
 
-Event = Annotated[FormationEvent, Field(discriminator="type")]
+class SplitGroup(_Strict):
+    leader: str = Field(description="the group's leader (the mission leader, or a new sub-leader)")
+    target_ned_m: Vec3 = Field(description="where the group leader goes")
+    slots_m: dict[str, Vec3] = Field(min_length=1, description="members -> slot, relative within the group")
+
+
+class SplitEvent(_Strict):
+    """The fleet splits into groups with their own leaders and targets (Zhao 2012 §4.6 case 2)."""
+
+    type: Literal["split"]
+    t_s: NonNegative
+    groups: list[SplitGroup] = Field(min_length=2)
+
+
+class RejoinEvent(_Strict):
+    """The groups merge again into one formation behind the mission leader."""
+
+    type: Literal["rejoin"]
+    t_s: NonNegative
+    formation: str
+
+
+Event = Annotated[FormationEvent | SplitEvent | RejoinEvent, Field(discriminator="type")]
 
 
 class GpsNoise(_Strict):
@@ -302,6 +525,13 @@ class Criteria(_Strict):
     shape_reached_rms_m: Positive = Field(
         1.0, description="a formation counts as reached when its steady-state RMS shape error is below this"
     )
+    slot_error_rms_max_m: Positive | None = Field(
+        None,
+        description="RMS distance of the followers from their slots (relative to their group leader) "
+        "after steady_state_settle_s",
+    )
+    slot_error_max_m: Positive | None = Field(None, description="the same, largest")
+    planner_fallbacks_max: int | None = Field(None, ge=0, description="at most this many planner fallbacks")
 
 
 class Mission(_Strict):
@@ -313,8 +543,9 @@ class Mission(_Strict):
     takeoff_alt_m: Positive = 5.0
     vehicles: list[Vehicle] = Field(min_length=1, max_length=MAX_VEHICLES)
     formations: dict[FormationName, Formation] = Field(min_length=1)
-    leader: VirtualLeader
+    leader: Leader
     planner: Planner
+    obstacles: list[Obstacle] = []
     events: list[Event]
     environment: Environment = Environment()
     criteria: Criteria = Criteria()
@@ -443,11 +674,13 @@ def _check_times(items: Any, loc: Loc):
 
 def _check_leader(leader: Any, ids: list[str] | None):
     leader = _map(leader)
-    slot_of = leader.get("slot_of")
-    if ids is not None and isinstance(slot_of, str) and slot_of not in ids:
-        yield ("leader", "slot_of"), _unknown(slot_of, ids)
+    key = "vehicle" if leader.get("type") == "vehicle" else "slot_of"
+    who = leader.get(key)
+    if ids is not None and isinstance(who, str) and who not in ids:
+        yield ("leader", key), _unknown(who, ids)
     yield from _check_times(leader.get("waypoints"), ("leader", "waypoints"))
     yield from _check_times(leader.get("yaw"), ("leader", "yaw"))
+    yield from _check_times(leader.get("heading"), ("leader", "heading"))
 
 
 def _disconnected_part(ids: list[str], edges: list[tuple[str, str]]) -> list[str]:
@@ -463,8 +696,62 @@ def _disconnected_part(ids: list[str], edges: list[tuple[str, str]]) -> list[str
     return [vid for vid in ids if vid not in reached]
 
 
+# What each planner flies and how it is led.
+PLANNER_VEHICLE_TYPE = {
+    "potential_field": "quad", "pair_mpc": "plane", "mmpc": "quad", "hold_mpc": "quad", "central_mpc": "quad",
+}  # fmt: skip
+SPLIT_PLANNERS = ("mmpc", "central_mpc")
+
+
+def _check_planner_fleet(planner: Any, leader: Any, vehicles: Any, events: Any):
+    """The planner, the leader kind, the vehicle types and the events must go together."""
+    kind = _map(planner).get("type")
+    if kind not in PLANNER_VEHICLE_TYPE:
+        return
+    leader = _map(leader)
+    wanted = "vehicle" if kind in VEHICLE_LEADER_PLANNERS else "virtual"
+    if leader.get("type") in ("vehicle", "virtual") and leader.get("type") != wanted:
+        yield ("leader", "type"), f"planner {kind} needs a {wanted} leader (leader.type: {wanted})"
+    elif wanted == "vehicle":
+        if kind == "pair_mpc":
+            if not _seq(leader.get("heading")):
+                yield ("leader", "heading"), "pair_mpc needs the leader's heading commands"
+            if leader.get("speed_mps") is None:
+                yield ("leader", "speed_mps"), "pair_mpc needs the leader's commanded speed"
+        elif not _seq(leader.get("waypoints")):
+            yield ("leader", "waypoints"), f"{kind} needs at least one target for the leader"
+    vehicle_type = PLANNER_VEHICLE_TYPE[kind]
+    for k, v in enumerate(_seq(vehicles)):
+        t = _map(v).get("type")
+        if t in ("quad", "plane") and t != vehicle_type:
+            yield ("vehicles", k, "type"), f"planner {kind} flies {vehicle_type}s, not {t}s"
+    if kind not in SPLIT_PLANNERS:
+        for k, e in enumerate(_seq(events)):
+            if _map(e).get("type") in ("split", "rejoin"):
+                yield (
+                    ("events", k, "type"),
+                    f"planner {kind} cannot split a formation (mmpc, central_mpc can)",
+                )
+
+
+def _check_schedule(planner: Any, ids: list[str] | None):
+    schedule = _map(planner).get("schedule")
+    if ids is None or not isinstance(schedule, (list, tuple)):
+        return
+    if not schedule:
+        yield ("planner", "schedule"), "an empty schedule updates nobody (omit it for round robin)"
+        return
+    for k, vid in enumerate(schedule):
+        if isinstance(vid, str) and vid not in ids:
+            yield ("planner", "schedule", k), _unknown(vid, ids)
+    missing = [vid for vid in ids if vid not in schedule]
+    if missing:
+        yield ("planner", "schedule"), f"never updates {', '.join(missing)}: every vehicle needs a slot"
+
+
 def _check_planner(planner: Any, ids: list[str] | None):
     planner = _map(planner)
+    yield from _check_schedule(planner, ids)
     if planner.get("type") != "potential_field":
         return
     defaults = PotentialFieldPlanner.model_fields
@@ -509,8 +796,38 @@ def _check_planner(planner: Any, ids: list[str] | None):
             )
 
 
-def _check_events(events: Any, formation_names: list[str] | None, duration_s: float | None):
-    previous, initial = None, False
+def _check_split(event: Mapping, k: int, ids: list[str] | None):
+    owner: dict[str, int] = {}
+    for g, group in enumerate(_seq(event.get("groups"))):
+        group = _map(group)
+        loc = ("events", k, "groups", g)
+        slots = _map(group.get("slots_m"))
+        leader = group.get("leader")
+        if isinstance(leader, str) and slots and leader not in slots:
+            yield (*loc, "leader"), f"the group leader {leader!r} must be one of the group's slots_m"
+        for vid in slots:
+            if ids is not None and vid not in ids:
+                yield (*loc, "slots_m", vid), _unknown(vid, ids)
+            elif vid in owner:
+                yield (*loc, "slots_m", vid), f"{vid} is already in group {owner[vid]}"
+            owner.setdefault(vid, g)
+        placed = {vid: p for vid, p in ((vid, _vec3(slot)) for vid, slot in slots.items()) if p is not None}
+        for vid, other_id, gap_m in _too_close(placed):
+            yield (
+                (*loc, "slots_m", vid),
+                f"{gap_m:.2f} m from the slot of {other_id}; slots must be at least "
+                f"{MIN_SPACING_M:g} m apart",
+            )
+    if ids is not None and owner:
+        left = [vid for vid in ids if vid not in owner]
+        if left:
+            yield ("events", k, "groups"), f"every vehicle must be in a group: {', '.join(left)} is in none"
+
+
+def _check_events(
+    events: Any, formation_names: list[str] | None, duration_s: float | None, ids: list[str] | None = None
+):
+    previous, initial, split = None, False, False
     for k, event in enumerate(_seq(events)):
         event = _map(event)
         t_s = _num(event.get("t_s"))
@@ -520,7 +837,14 @@ def _check_events(events: Any, formation_names: list[str] | None, duration_s: fl
             if previous is not None and t_s < previous:
                 yield ("events", k, "t_s"), f"events must be in time order: {t_s:g} after {previous:g}"
             previous = t_s
-        if event.get("type") != "formation":
+        if event.get("type") == "split":
+            yield from _check_split(event, k, ids)
+            split = True
+        if event.get("type") == "rejoin":
+            if not split:
+                yield ("events", k, "type"), "a rejoin needs an earlier split"
+            split = False
+        if event.get("type") not in ("formation", "rejoin"):
             continue
         initial = initial or t_s == 0.0
         name = event.get("formation")
@@ -531,6 +855,117 @@ def _check_events(events: Any, formation_names: list[str] | None, duration_s: fl
             )
     if isinstance(events, (list, tuple)) and not initial:
         yield ("events",), "no formation event at t_s = 0: the initial shape must be set at t_s = 0"
+
+
+def _obstacle_shapes(obstacles: Any) -> list[tuple[int, str, Any]]:
+    """(index, id, inflated shape) of every well-formed obstacle (malformed ones: pydantic reports them)."""
+    shapes = []
+    for k, o in enumerate(_seq(obstacles)):
+        o = _map(o)
+        alt = o.get("alt_range_m")
+        margin = _num(o.get("margin_m", 0.3))
+        if not (isinstance(alt, (list, tuple)) and len(alt) == 2) or margin is None or margin < 0:
+            continue
+        try:
+            if o.get("type") == "prism":
+                shape = Prism(np.array(o.get("vertices_ne_m"), dtype=float), float(alt[0]), float(alt[1]))
+            elif o.get("type") == "cylinder":
+                shape = Cylinder(
+                    np.array(o.get("center_ne_m"), dtype=float), float(o.get("radius_m")), *map(float, alt)
+                )
+            else:
+                continue
+        except (TypeError, ValueError):
+            continue
+        shapes.append((k, str(o.get("id")), shape.inflated(margin)))
+    return shapes
+
+
+def _mission_points(data: Mapping) -> list[tuple[Loc, str, np.ndarray, np.ndarray | None]]:
+    """(field path, what, point, end of segment or None) of every start and target of the mission."""
+    points: list = []
+    takeoff = _num(data.get("takeoff_alt_m", 5.0)) or 5.0
+    for k, v in enumerate(_seq(data.get("vehicles"))):
+        spawn = _vec3(_map(v).get("spawn_ned_m"))
+        if spawn is not None:
+            top = spawn + np.array([0.0, 0.0, -takeoff])
+            points.append(
+                (
+                    ("vehicles", k, "spawn_ned_m"),
+                    f"the start (and takeoff column) of {_map(v).get('id')}",
+                    spawn,
+                    top,
+                )
+            )
+    leader = _map(data.get("leader"))
+    formations = _map(data.get("formations"))
+    slots_by_formation = {
+        name: {
+            vid: p
+            for vid, p in ((vid, _vec3(x)) for vid, x in _map(_map(f).get("slots_m")).items())
+            if p is not None
+        }
+        for name, f in formations.items()
+    }
+    origin_id = leader.get("vehicle") if leader.get("type") == "vehicle" else leader.get("slot_of")
+    for k, w in enumerate(_seq(leader.get("waypoints"))):
+        target = _vec3(_map(w).get("ned_m"))
+        if target is None:
+            continue
+        points.append((("leader", "waypoints", k, "ned_m"), "a leader waypoint", target, None))
+        for name, slots in slots_by_formation.items():
+            base = slots.get(origin_id, np.zeros(3)) if isinstance(origin_id, str) else np.zeros(3)
+            for vid, slot in slots.items():
+                if vid != origin_id:
+                    # Unrotated slots: the formations of the target-led planners do not turn.
+                    points.append(
+                        (
+                            ("leader", "waypoints", k, "ned_m"),
+                            f"{vid}'s target in formation {name}",
+                            target + slot - base,
+                            None,
+                        )
+                    )
+    for k, e in enumerate(_seq(data.get("events"))):
+        for g, group in enumerate(_seq(_map(e).get("groups"))):
+            group = _map(group)
+            target = _vec3(group.get("target_ned_m"))
+            slots = {
+                vid: p
+                for vid, p in ((vid, _vec3(x)) for vid, x in _map(group.get("slots_m")).items())
+                if p is not None
+            }
+            if target is None:
+                continue
+            base = slots.get(group.get("leader"), np.zeros(3))
+            for vid, slot in slots.items():
+                points.append(
+                    (
+                        ("events", k, "groups", g, "target_ned_m"),
+                        f"{vid}'s target in this group",
+                        target + slot - base,
+                        None,
+                    )
+                )
+    return points
+
+
+def _check_obstacles(data: Mapping):
+    seen: dict[str, int] = {}
+    for k, o in enumerate(_seq(data.get("obstacles"))):
+        oid = _map(o).get("id")
+        if isinstance(oid, str):
+            if oid in seen:
+                yield ("obstacles", k, "id"), f"duplicate obstacle id {oid!r} (also obstacles.{seen[oid]})"
+            seen.setdefault(oid, k)
+    shapes = _obstacle_shapes(data.get("obstacles"))
+    if not shapes:
+        return
+    for loc, what, p0, p1 in _mission_points(data):
+        for k, oid, shape in shapes:
+            hit = shape.segment_intersects(p0, p1) if p1 is not None else shape.contains(p0)
+            if hit:
+                yield loc, f"{what} lies inside obstacle {oid!r} (obstacles.{k}, grown by its margin_m)"
 
 
 def cross_field_problems(data: Mapping) -> list[tuple[Loc, str]]:
@@ -546,5 +981,9 @@ def cross_field_problems(data: Mapping) -> list[tuple[Loc, str]]:
         *_check_formations(formations, ids),
         *_check_leader(data.get("leader"), ids),
         *_check_planner(data.get("planner"), ids),
-        *_check_events(data.get("events"), names, duration_s),
+        *_check_planner_fleet(
+            data.get("planner"), data.get("leader"), data.get("vehicles"), data.get("events")
+        ),
+        *_check_events(data.get("events"), names, duration_s, ids),
+        *_check_obstacles(data),
     ]

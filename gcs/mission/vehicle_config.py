@@ -50,7 +50,10 @@ def flight_limits(vehicle: Vehicle) -> FlightLimits:
 
 
 def limit_params(vehicle: Vehicle) -> dict[str, float]:
-    """The parameters (the dialect's names and units) that put a vehicle's mission limits on board."""
+    """The parameters (the dialect's names and units) that put a vehicle's mission limits on board.
+    A plane flies its own envelope (airspeeds, bank): the multicopter limits do not apply."""
+    if vehicle.type == "plane":
+        return {}
     if vehicle.dialect == "ardupilot":
         return ardupilot_limit_params(vehicle)
     return px4_limit_params(vehicle)

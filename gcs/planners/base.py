@@ -7,8 +7,9 @@ All vectors are in the mission's shared NED frame.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -26,11 +27,44 @@ class VehicleObservation:
 
 
 @dataclass(frozen=True, slots=True)
+class Group:
+    """Vehicles flying one formation together: the whole fleet, or one part after a split.
+
+    leader_id: the vehicle that leads the group (None: the mission's virtual leader leads it).
+    target_ned_m: where the group leader goes (for a vehicle leader, its current target y_f).
+    The desired relative position of two members i, j is slots_ned_m[i] - slots_ned_m[j].
+    """
+
+    leader_id: str | None
+    member_ids: tuple[str, ...]
+    target_ned_m: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class ActiveObstacle:
+    """An obstacle that exists at this instant (a pop-up only from its time on).
+
+    sensed: a small or pop-up obstacle the vehicles see only within their sensor range
+    (Zhao 2012 (4.20)); otherwise known a priori. margin_m: how much planners inflate it.
+    """
+
+    id: str
+    shape: Any  # gcs.obstacles.Prism | gcs.obstacles.Cylinder
+    sensed: bool = False
+    margin_m: float = 0.3
+
+
+@dataclass(frozen=True, slots=True)
 class FormationReference:
     """The mission's reference at one instant.
 
     slots_ned_m: each vehicle's slot p_fi, already rotated from the formation frame into NED.
-    leader_slot_ned_m: the virtual leader's own slot p_fv, rotated likewise.
+    leader_slot_ned_m: the virtual leader's own slot p_fv, rotated likewise (zero when the leader
+    is the formation origin or a vehicle).
+    leader_position_ned_m: the virtual leader's position, or a vehicle leader's current target.
+    leader_velocity_ned_mps: the virtual leader's velocity (zero between step waypoints).
+    leader_speed_mps: the commanded speed of a vehicle leader (pair_mpc), NaN when not given.
+    groups: one Group, or one per part after a split.
     """
 
     leader_position_ned_m: np.ndarray
@@ -38,6 +72,10 @@ class FormationReference:
     slots_ned_m: dict[str, np.ndarray]
     leader_slot_ned_m: np.ndarray
     formation_name: str = ""
+    leader_velocity_ned_mps: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    leader_speed_mps: float = math.nan
+    groups: tuple[Group, ...] = ()
+    obstacles: tuple[ActiveObstacle, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,6 +98,13 @@ class PlannerStepInfo:
 
     solve_ms: float = 0.0
     extra: dict = field(default_factory=dict)
+    # The plan each vehicle flies, (T, 3) in the shared NED frame (drawn on the dashboard).
+    predicted_ned_m: dict[str, np.ndarray] = field(default_factory=dict)
+    # This step's fallbacks: vehicle -> "previous_plan" | "terminal_law" | "hold" (counted in the report).
+    fallbacks: dict[str, str] = field(default_factory=dict)
+
+
+FALLBACK_KINDS = ("previous_plan", "terminal_law", "hold")
 
 
 class Planner(Protocol):

@@ -7,12 +7,36 @@ Every scene node and GUI element is created once and then updated in place insid
 almost nothing to keep on screen.
 
 Scene tree:
-  /ground               grid sized to the mission
+  /ground               grid sized to the mission (and its obstacles)
   /fleet/<id>           vehicle position (estimate); children: body (attitude, nose = heading), label
   /trails/<id>          last TRAIL_WINDOW_S simulated seconds of positions, as line segments
+  /plans/<id>           the trajectory the planner predicts for the vehicle (runner.planner_info.
+                        predicted_ned_m, shared NED frame like the fleet), assigned every refresh
+                        (viser sends only a changed array); hidden while the vehicle has no
+                        prediction (a planner without one, no step yet, a lost link); the panel's
+                        vehicle table shows this step's fallback ("previous_plan", ...) or "ok"
   /slots/<id>           the vehicle's formation slot at the current mission time
-  /leader/path          polyline through the virtual leader's waypoints
-  /leader/position      where the virtual leader is now
+  /leader/path          polyline through the virtual leader's waypoints (a vehicle leader's targets)
+  /leader/position      where the virtual leader is now (a vehicle leader's current target)
+  /obstacles/<id>       one per mission obstacle, hidden until mission time >= appears_s (a pop-up);
+                        children: solid (the footprint extruded over [alt_min_m, alt_max_m], semi-
+                        transparent), margin (shape.inflated(margin_m) at its bottom and top: thin
+                        loops; the planners keep out of this, a cylinder through the circumscribed
+                        8-gon of this circle), label
+  /groups/<k>           group k's target (a wireframe cube) with a label naming its leader; one
+                        node per possible group (at most one per vehicle), created at start and
+                        shown while the mission has that many groups
+
+Colours: while the fleet flies as one group every vehicle has its own colour (PALETTE_RGB);
+after a split each vehicle, its slot, trail and plan take its group's colour (GROUP_PALETTE_RGB),
+so the groups are seen at a glance; a re-join gives the vehicles their own colours back.
+
+Obstacle meshes: a footprint is convex (gcs.obstacles checks it), so each cap is a triangle fan
+and each side a quad of two triangles; the faces wind outward and are drawn double-sided (the
+inside of a semi-transparent obstacle is seen through its walls). A cylinder is drawn from its
+32-point circle (Cylinder.footprint_ne_m), inside the true circle by r (1 - cos(pi/32)) = 0.5 %.
+A prediction row that is not finite is dropped before drawing (a planner's NaN never reaches the
+browser); fewer than two finite rows, or an array not shaped (T, 3), hide the plan.
 """
 
 from __future__ import annotations
@@ -54,6 +78,14 @@ PALETTE_RGB = (
     (127, 127, 127),
 )
 LEADER_RGB = (20, 20, 20)
+# Group colours: distinct from each other and strong on the white background (project choice;
+# a split shows at most a handful of groups, more repeat the list).
+GROUP_PALETTE_RGB = ((230, 25, 75), (0, 130, 200), (60, 180, 75), (245, 130, 48), (145, 30, 180))
+OBSTACLE_RGB = (110, 110, 120)  # known a priori
+SENSED_OBSTACLE_RGB = (240, 160, 30)  # sensed / pop-up (Zhao 2012 (4.20)): seen only near it
+OBSTACLE_OPACITY = 0.35  # the vehicles and plans behind an obstacle stay visible
+PLAN_THICKNESS_PX = 3.0  # a plan is drawn thicker than a trail (2 px): it is what happens next
+GROUP_MARKER_M = 1.0
 
 # A flat dart in the body frame (FLU: x forward, y left, z up), about a quad's size:
 # the nose shows the heading, the raised tail shows which side is up.
@@ -68,6 +100,58 @@ def _segments(points_enu_m: np.ndarray) -> np.ndarray:
     if len(points_enu_m) < 2:
         points_enu_m = np.repeat(points_enu_m.reshape(-1, 3)[:1], 2, axis=0)
     return np.stack([points_enu_m[:-1], points_enu_m[1:]], axis=1)
+
+
+def _loop_segments(points_enu_m: np.ndarray) -> np.ndarray:
+    """A closed polygon (k, 3) as its k edges, (k, 2, 3)."""
+    return np.stack([points_enu_m, np.roll(points_enu_m, -1, axis=0)], axis=1)
+
+
+def prism_mesh_enu(footprint_ne_m, alt_min_m: float, alt_max_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """A convex (north, east) footprint extruded from alt_min_m to alt_max_m, as a triangle mesh in ENU.
+
+    Returns (vertices (2k, 3) float32: the bottom ring then the top ring, faces (4k - 4, 3) uint32):
+    2k side triangles and a (k - 2)-triangle fan per cap, every face wound counter-clockwise seen
+    from outside. ValueError on fewer than 3 vertices, non-finite numbers or alt_max_m <= alt_min_m.
+    """
+    ne = np.asarray(footprint_ne_m, dtype=float)
+    if ne.ndim != 2 or ne.shape[1] != 2 or len(ne) < 3 or not np.all(np.isfinite(ne)):
+        raise ValueError(f"a footprint needs at least 3 finite [north, east] vertices, got {ne!r}")
+    if not (math.isfinite(alt_min_m) and math.isfinite(alt_max_m)) or alt_max_m <= alt_min_m:
+        raise ValueError(f"need alt_min_m < alt_max_m, got [{alt_min_m}, {alt_max_m}]")
+    xy = ne[:, ::-1]  # ENU x = east, y = north
+    x, y = xy[:, 0], xy[:, 1]
+    if np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) < 0:
+        xy = xy[::-1]  # counter-clockwise seen from above (+z)
+    k = len(xy)
+    vertices = np.vstack(
+        [np.column_stack([xy, np.full(k, alt_min_m)]), np.column_stack([xy, np.full(k, alt_max_m)])]
+    )
+    i = np.arange(k)
+    j = (i + 1) % k
+    sides = np.concatenate([np.column_stack([i, j, k + j]), np.column_stack([i, k + j, k + i])])
+    fan = np.arange(1, k - 1)
+    bottom = np.column_stack([np.zeros(k - 2, dtype=int), fan + 1, fan])  # seen from below: CCW
+    top = np.column_stack([np.full(k - 2, k), k + fan, k + fan + 1])
+    return vertices.astype(np.float32), np.vstack([sides, bottom, top]).astype(np.uint32)
+
+
+def _ne_to_enu(points_ne_m, up_m: float) -> np.ndarray:
+    """(north, east) points at one altitude as ENU (k, 3)."""
+    ne = np.asarray(points_ne_m, dtype=float)
+    return np.column_stack([ne[:, 1], ne[:, 0], np.full(len(ne), up_m)])
+
+
+def _finite_rows(points) -> np.ndarray:
+    """The finite rows of a (T, 3) prediction; anything not shaped (T, 3) gives none."""
+    a = np.asarray(points, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 3:
+        return np.zeros((0, 3))
+    return a[np.all(np.isfinite(a), axis=1)]
+
+
+def _group_key(groups) -> tuple:
+    return tuple((g.leader_id, tuple(g.member_ids)) for g in groups)
 
 
 def _cell(value: object) -> str:
@@ -92,6 +176,7 @@ class Dashboard:
         self._lock = threading.Lock()  # refresh() runs from the thread and from callers
         self._trails: dict[str, deque] = {vid: deque(maxlen=TRAIL_MAX_POINTS) for vid in runner.ids}
         self._last_error = ""
+        self._groups_key: tuple | None = None  # the group split the colours were set for
         try:
             with self.server.atomic():
                 self._build_scene()
@@ -114,7 +199,8 @@ class Dashboard:
         scene, mission = self.server.scene, self.runner.mission
         waypoints_enu_m = ned_to_enu([w.ned_m for w in mission.leader.waypoints])
         spawns_enu_m = ned_to_enu([v.spawn_ned_m for v in mission.vehicles])
-        known = np.vstack([waypoints_enu_m, spawns_enu_m])
+        footprints_enu_m = [_ne_to_enu(o.shape.footprint_ne_m(), 0.0) for o in self.runner.timeline.obstacles]
+        known = np.vstack([waypoints_enu_m, spawns_enu_m, *footprints_enu_m])
         low, high = known.min(axis=0) - GRID_MARGIN_M, known.max(axis=0) + GRID_MARGIN_M
         center = (low + high) / 2
         scene.add_grid(
@@ -133,8 +219,10 @@ class Dashboard:
             "/leader/path", _segments(waypoints_enu_m), LEADER_RGB, thickness=2.0, thickness_units="screen"
         )
         self._leader = scene.add_icosphere("/leader/position", radius=0.4, color=LEADER_RGB)
-        scene.add_label("/leader/position/label", "leader", position=(0.0, 0.0, 0.6))
-        self._vehicles, self._bodies, self._trail_lines, self._slots = {}, {}, {}, {}
+        leader_vehicle = self.runner.timeline.leader_vehicle  # None: a virtual leader
+        leader_text = "leader" if leader_vehicle is None else f"{leader_vehicle} target"
+        scene.add_label("/leader/position/label", leader_text, position=(0.0, 0.0, 0.6))
+        self._vehicles, self._bodies, self._trail_lines, self._slots, self._plans = {}, {}, {}, {}, {}
         for vid in self.runner.ids:
             color = self._color(vid)
             self._vehicles[vid] = scene.add_frame(f"/fleet/{vid}", show_axes=False, visible=False)
@@ -150,10 +238,72 @@ class Dashboard:
                 thickness_units="screen",
                 visible=False,
             )
+            self._plans[vid] = scene.add_line_segments(
+                f"/plans/{vid}",
+                np.zeros((1, 2, 3)),
+                np.array(color, dtype=np.uint8),
+                thickness=PLAN_THICKNESS_PX,
+                thickness_units="screen",
+                visible=False,
+            )
             # Wireframe: a slot is a place to be, not a thing; same colour as its vehicle.
             self._slots[vid] = scene.add_icosphere(
                 f"/slots/{vid}", radius=0.5, color=color, subdivisions=1, wireframe=True
             )
+        self._obstacle_nodes = [self._add_obstacle(o) for o in self.runner.timeline.obstacles]
+        # At most one group per vehicle: every marker exists from the start, unused ones hidden.
+        self._group_markers, self._group_labels = [], []
+        for k in range(len(self.runner.ids)):
+            color = GROUP_PALETTE_RGB[k % len(GROUP_PALETTE_RGB)]
+            self._group_markers.append(
+                scene.add_box(
+                    f"/groups/{k}",
+                    color=color,
+                    dimensions=(GROUP_MARKER_M,) * 3,
+                    wireframe=True,
+                    visible=False,
+                )
+            )
+            self._group_labels.append(
+                scene.add_label(f"/groups/{k}/label", f"group {k + 1}", position=(0.0, 0.0, GROUP_MARKER_M))
+            )
+
+    def _add_obstacle(self, obstacle):
+        """The obstacle's nodes under /obstacles/<id>; returns the parent (its visibility = existence)."""
+        scene, shape, name = self.server.scene, obstacle.shape, f"/obstacles/{obstacle.id}"
+        node = scene.add_frame(name, show_axes=False, visible=obstacle.appears_s <= 0.0)
+        vertices, faces = prism_mesh_enu(shape.footprint_ne_m(), shape.alt_min_m, shape.alt_max_m)
+        scene.add_mesh_simple(
+            f"{name}/solid",
+            vertices,
+            faces,
+            color=SENSED_OBSTACLE_RGB if obstacle.sensed else OBSTACLE_RGB,
+            opacity=OBSTACLE_OPACITY,
+            flat_shading=True,
+            side="double",
+        )
+        grown = shape.inflated(obstacle.margin_m)
+        outline_ne_m = grown.footprint_ne_m()
+        loops = np.concatenate(
+            [_loop_segments(_ne_to_enu(outline_ne_m, alt_m)) for alt_m in (grown.alt_min_m, grown.alt_max_m)]
+        )
+        scene.add_line_segments(
+            f"{name}/margin",
+            loops,
+            np.array(OBSTACLE_RGB, dtype=np.uint8),
+            thickness=1.0,
+            thickness_units="screen",
+        )
+        center_ne_m = np.mean(shape.footprint_ne_m(), axis=0)
+        text = (
+            obstacle.id
+            if obstacle.appears_s <= 0.0
+            else f"{obstacle.id} (pop-up at {obstacle.appears_s:g} s)"
+        )
+        scene.add_label(
+            f"{name}/label", text, position=tuple(_ne_to_enu([center_ne_m], shape.alt_max_m + 0.5)[0])
+        )
+        return node
 
     def _build_gui(self) -> None:
         gui = self.server.gui
@@ -202,17 +352,57 @@ class Dashboard:
         runner = self.runner
         now_s = runner.clock.now_s()
         t_mission_s = runner.status.mission_time_s
+        info = runner.planner_info  # None until the planner's first step
+        groups = tuple(runner.timeline.reference(t_mission_s).groups)
         with self._lock, self.server.atomic():
+            self._refresh_groups(groups)
             for v in runner.fleet:
                 self._refresh_vehicle(v, now_s)
+            self._refresh_plans(info)
             for vid, target_ned_m in runner.timeline.targets_ned_m(t_mission_s).items():
                 self._slots[vid].position = ned_to_enu(target_ned_m)
             self._leader.position = ned_to_enu(runner.timeline.leader_position_ned_m(t_mission_s))
-            self._set_markdown(self._run_md, self._run_text(now_s, t_mission_s))
-            self._set_markdown(self._table_md, self._table_text(now_s))
+            for node, obstacle in zip(self._obstacle_nodes, runner.timeline.obstacles, strict=True):
+                node.visible = t_mission_s >= obstacle.appears_s  # a pop-up exists from its time on
+            self._set_markdown(self._run_md, self._run_text(now_s, t_mission_s, groups, info))
+            self._set_markdown(self._table_md, self._table_text(now_s, info))
             self._set_markdown(self._texts_md, self._status_texts())
             events = runner.status.events[-EVENT_LINES:]
             self._set_markdown(self._events_md, "```\n" + "\n".join(events) + "\n```" if events else "none")
+
+    def _refresh_groups(self, groups: tuple) -> None:
+        """Recolour the fleet when the split changes; move each group's target marker."""
+        key = _group_key(groups)
+        if key != self._groups_key:
+            self._groups_key = key
+            colors = {vid: self._color(vid) for vid in self.runner.ids}
+            if len(groups) > 1:
+                for k, group in enumerate(groups):
+                    for vid in group.member_ids:
+                        if vid in colors:
+                            colors[vid] = GROUP_PALETTE_RGB[k % len(GROUP_PALETTE_RGB)]
+            for vid, color in colors.items():
+                self._bodies[vid].color = color
+                self._slots[vid].color = color
+                self._trail_lines[vid].colors = np.array(color, dtype=np.uint8)
+                self._plans[vid].colors = np.array(color, dtype=np.uint8)
+            for k, (marker, label) in enumerate(zip(self._group_markers, self._group_labels, strict=True)):
+                marker.visible = k < len(groups)
+                if k < len(groups):
+                    leader = groups[k].leader_id or "virtual leader"
+                    label.text = f"group {k + 1} target ({leader})"
+        for marker, group in zip(self._group_markers, groups, strict=False):
+            marker.position = ned_to_enu(group.target_ned_m)
+
+    def _refresh_plans(self, info) -> None:
+        """Each vehicle's predicted path; viser drops an assignment of an unchanged array."""
+        predicted = info.predicted_ned_m if info is not None else {}
+        for vid, line in self._plans.items():
+            plan = predicted.get(vid)  # one look-up: a planner may replace its dict meanwhile
+            points = _finite_rows(plan) if plan is not None else np.zeros((0, 3))
+            if len(points) >= 2:
+                line.points = _segments(ned_to_enu(points))
+            line.visible = len(points) >= 2
 
     def _refresh_vehicle(self, v, now_s: float) -> None:
         node = self._vehicles[v.id]
@@ -242,7 +432,7 @@ class Dashboard:
         if handle.content != text:  # re-sending an unchanged panel would still cost a message
             handle.content = text
 
-    def _run_text(self, now_s: float, t_mission_s: float) -> str:
+    def _run_text(self, now_s: float, t_mission_s: float, groups: tuple, info) -> str:
         status = self.runner.status
         lines = [
             f"**Phase:** {status.phase}",
@@ -250,12 +440,21 @@ class Dashboard:
             f"**Formation:** {self.runner.timeline.formation_name(t_mission_s)}",
             f"**GCS clock:** {now_s:.1f} s",
         ]
+        if groups:
+            listed = "; ".join(
+                f"{g.leader_id or 'virtual leader'}: {', '.join(g.member_ids)}" for g in groups
+            )
+            lines.append(f"**Groups ({len(groups)}):** {_cell(listed)}")
+        if info is not None:
+            lines.append(f"**Planner solve:** {info.solve_ms:.2f} ms")
         if status.error:
             lines.append(f"**Error:** {status.error}")
         return "  \n".join(lines)
 
-    def _table_text(self, now_s: float) -> str:
-        rows = ["| vehicle | mode | armed | link | landed | GPS |", "|---|---|---|---|---|---|"]
+    def _table_text(self, now_s: float, info) -> str:
+        # plan: this step's planner fallback ("previous_plan", "terminal_law", "hold") or ok.
+        fallbacks = info.fallbacks if info is not None else {}
+        rows = ["| vehicle | mode | armed | link | landed | GPS | plan |", "|---|---|---|---|---|---|---|"]
         for v in self.runner.fleet:
             age_s = now_s - v.last_heartbeat_s
             if math.isinf(age_s):
@@ -263,7 +462,8 @@ class Dashboard:
             else:
                 link = f"{'lost' if age_s > HEARTBEAT_TIMEOUT_S else 'ok'} ({age_s:.1f} s)"
             landed = LANDED_STATE_NAMES.get(v.landed_state, f"? {v.landed_state}")
-            cells = (v.id, v.mode, "yes" if v.armed else "no", link, landed, "ok" if v.gps_ok else "no")
+            plan = fallbacks.get(v.id, "ok") if info is not None else "-"
+            cells = (v.id, v.mode, "yes" if v.armed else "no", link, landed, "ok" if v.gps_ok else "no", plan)
             rows.append("| " + " | ".join(_cell(c) for c in cells) + " |")
         return "\n".join(rows)
 

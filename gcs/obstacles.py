@@ -1,0 +1,243 @@
+"""Obstacle geometry, pure: convex prisms and vertical cylinders in the shared NED frame.
+
+Zhao 2012 App. A and §4.5: a large known obstacle is a convex polytope (a round one may be
+approximated by a hexagon); a small or pop-up one is a circle in 2-D, a cylinder in 3-D. Here
+both are vertical extrusions over an altitude range, which is what a mission file describes
+(a building, a pole, a wand-tracked box): a `Prism` is a convex polygon footprint in
+(north, east) between alt_min_m and alt_max_m; a `Cylinder` is a circle between the same.
+Altitude is up, relative to the mission origin (alt = -down).
+
+Inside means STRICTLY inside: a point on a face is outside, so a plan that rides a face
+(what an MPC with an active obstacle constraint does) does not count as a violation.
+`halfspaces()` gives the H-form (A, b): p inside iff all(A @ p < b) (faces, top, bottom).
+A cylinder's H-form is its circumscribed regular polygon (a superset: conservative).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# Segment tests treat overlaps shorter than this fraction of the segment as touching, not crossing.
+_TOUCH_TOL = 1e-9
+
+
+def _as_points(vertices) -> np.ndarray:
+    pts = np.array(vertices, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3:
+        raise ValueError(f"a polygon needs at least 3 [north, east] vertices, got shape {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError("polygon vertices must be finite numbers")
+    return pts
+
+
+def _signed_area(pts: np.ndarray) -> float:
+    x, y = pts[:, 0], pts[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def convex_polygon(vertices) -> np.ndarray:
+    """The vertices counter-clockwise in (north, east); ValueError if not a convex polygon."""
+    pts = _as_points(vertices)
+    area = _signed_area(pts)
+    if abs(area) < 1e-9:
+        raise ValueError("the polygon has no area (its vertices are collinear or repeated)")
+    if area < 0:
+        pts = pts[::-1].copy()
+    edges = np.roll(pts, -1, axis=0) - pts
+    cross = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
+    scale = float(np.max(np.abs(pts))) or 1.0
+    if np.any(cross < -1e-12 * scale * scale):
+        raise ValueError("the polygon is not convex (split a concave shape into convex prisms)")
+    keep = cross > 1e-12 * scale * scale  # drop collinear middle vertices: their face is not a face
+    pts = pts[np.roll(keep, 1)]
+    return pts
+
+
+def _polygon_halfplanes(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit outward normals and offsets of a counter-clockwise polygon: inside iff n.p < c."""
+    d = np.roll(pts, -1, axis=0) - pts
+    normals = np.column_stack([d[:, 1], -d[:, 0]])
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    return normals, np.einsum("ij,ij->i", normals, pts)
+
+
+def _check_alt(alt_min_m: float, alt_max_m: float) -> None:
+    if not (math.isfinite(alt_min_m) and math.isfinite(alt_max_m)) or alt_max_m <= alt_min_m:
+        raise ValueError(f"need alt_min_m < alt_max_m, got [{alt_min_m}, {alt_max_m}]")
+
+
+def _segment_clip(a: np.ndarray, b: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> tuple[float, float]:
+    """Cyrus-Beck: the parameter interval [t0, t1] of p0 + t (p1 - p0), t in [0, 1], inside {A p <= b}."""
+    d = p1 - p0
+    num = b - a @ p0
+    den = a @ d
+    t0, t1 = 0.0, 1.0
+    for n_k, d_k in zip(num, den, strict=True):
+        if d_k == 0.0:
+            if n_k <= 0.0:
+                return 1.0, 0.0
+        elif d_k > 0.0:
+            t1 = min(t1, n_k / d_k)
+        else:
+            t0 = max(t0, n_k / d_k)
+    return t0, t1
+
+
+@dataclass(frozen=True)
+class Prism:
+    """A convex polygon footprint (north, east) extruded from alt_min_m to alt_max_m."""
+
+    vertices_ne_m: np.ndarray
+    alt_min_m: float
+    alt_max_m: float
+    _normals: np.ndarray = field(init=False, repr=False, compare=False)
+    _offsets: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        pts = convex_polygon(self.vertices_ne_m)
+        _check_alt(self.alt_min_m, self.alt_max_m)
+        pts.flags.writeable = False
+        object.__setattr__(self, "vertices_ne_m", pts)
+        normals, offsets = _polygon_halfplanes(pts)
+        object.__setattr__(self, "_normals", normals)
+        object.__setattr__(self, "_offsets", offsets)
+
+    def footprint_ne_m(self) -> np.ndarray:
+        return self.vertices_ne_m.copy()
+
+    def halfspaces_2d(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A (k,2), b): the footprint's faces in (north, east); inside iff all(A @ p < b)."""
+        return self._normals.copy(), self._offsets.copy()
+
+    def halfspaces(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A (k+2,3), b) in NED: the side faces, then the top (alt <= alt_max) and the bottom."""
+        k = len(self._normals)
+        a = np.zeros((k + 2, 3))
+        a[:k, :2] = self._normals
+        a[k, 2] = -1.0  # -d < alt_max
+        a[k + 1, 2] = 1.0  # d < -alt_min
+        b = np.concatenate([self._offsets, [self.alt_max_m, -self.alt_min_m]])
+        return a, b
+
+    def inflated(self, margin_m: float) -> Prism:
+        """Every face pushed out by margin_m (a superset of the Minkowski sum with a ball)."""
+        if margin_m < 0 or not math.isfinite(margin_m):
+            raise ValueError(f"margin_m must be >= 0, got {margin_m}")
+        if margin_m == 0:
+            return self
+        n, c = self._normals, self._offsets + margin_m
+        # Vertex i is where face i-1 and face i meet.
+        n_prev, c_prev = np.roll(n, 1, axis=0), np.roll(c, 1)
+        verts = np.empty_like(self.vertices_ne_m)
+        for i in range(len(n)):
+            verts[i] = np.linalg.solve(np.array([n_prev[i], n[i]]), np.array([c_prev[i], c[i]]))
+        return Prism(verts, self.alt_min_m - margin_m, self.alt_max_m + margin_m)
+
+    def contains(self, p_ned) -> bool:
+        a, b = self.halfspaces()
+        return bool(np.all(a @ np.asarray(p_ned, dtype=float) < b))
+
+    def segment_intersects(self, p0_ned, p1_ned) -> bool:
+        """Does the straight segment pass through the interior (touching a face does not count)?"""
+        a, b = self.halfspaces()
+        t0, t1 = _segment_clip(a, b, np.asarray(p0_ned, dtype=float), np.asarray(p1_ned, dtype=float))
+        if t1 - t0 > _TOUCH_TOL:
+            return True
+        return self.contains(p0_ned)  # a zero-length segment inside
+
+    def horizontal_distance_m(self, p_ned) -> float:
+        """Distance from the point's (north, east) to the footprint; 0 inside it."""
+        p = np.asarray(p_ned, dtype=float)[:2]
+        if np.all(self._normals @ p < self._offsets):
+            return 0.0
+        a, b = self.vertices_ne_m, np.roll(self.vertices_ne_m, -1, axis=0)
+        ab = b - a
+        s = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+        return float(np.min(np.linalg.norm(a + s[:, None] * ab - p, axis=1)))
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """A vertical circular cylinder (a pole, a tree, Zhao's small pop-up obstacle)."""
+
+    center_ne_m: np.ndarray
+    radius_m: float
+    alt_min_m: float
+    alt_max_m: float
+
+    def __post_init__(self) -> None:
+        c = np.array(self.center_ne_m, dtype=float)
+        if c.shape != (2,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"center_ne_m must be [north, east], got {self.center_ne_m!r}")
+        if not (math.isfinite(self.radius_m) and self.radius_m > 0):
+            raise ValueError(f"radius_m must be > 0, got {self.radius_m}")
+        _check_alt(self.alt_min_m, self.alt_max_m)
+        c.flags.writeable = False
+        object.__setattr__(self, "center_ne_m", c)
+
+    def footprint_ne_m(self, points: int = 32) -> np.ndarray:
+        ang = np.linspace(0.0, 2.0 * math.pi, points, endpoint=False)
+        return self.center_ne_m + self.radius_m * np.column_stack([np.cos(ang), np.sin(ang)])
+
+    def as_prism(self, sides: int = 8) -> Prism:
+        """The circumscribed regular polygon prism (contains the cylinder)."""
+        if sides < 3:
+            raise ValueError("a polygon needs at least 3 sides")
+        ang = (np.arange(sides) + 0.5) * 2.0 * math.pi / sides
+        r = self.radius_m / math.cos(math.pi / sides)
+        return Prism(
+            self.center_ne_m + r * np.column_stack([np.cos(ang), np.sin(ang)]), self.alt_min_m, self.alt_max_m
+        )
+
+    def halfspaces_2d(self, sides: int = 8) -> tuple[np.ndarray, np.ndarray]:
+        return self.as_prism(sides).halfspaces_2d()
+
+    def halfspaces(self, sides: int = 8) -> tuple[np.ndarray, np.ndarray]:
+        return self.as_prism(sides).halfspaces()
+
+    def inflated(self, margin_m: float) -> Cylinder:
+        if margin_m < 0 or not math.isfinite(margin_m):
+            raise ValueError(f"margin_m must be >= 0, got {margin_m}")
+        return Cylinder(
+            self.center_ne_m, self.radius_m + margin_m, self.alt_min_m - margin_m, self.alt_max_m + margin_m
+        )
+
+    def contains(self, p_ned) -> bool:
+        p = np.asarray(p_ned, dtype=float)
+        alt = -p[2]
+        return bool(
+            np.hypot(*(p[:2] - self.center_ne_m)) < self.radius_m and self.alt_min_m < alt < self.alt_max_m
+        )
+
+    def segment_intersects(self, p0_ned, p1_ned) -> bool:
+        p0, p1 = np.asarray(p0_ned, dtype=float), np.asarray(p1_ned, dtype=float)
+        d = p1 - p0
+        # Altitude interval of t (alt = -(p0_d + t d_d)).
+        t0, t1 = 0.0, 1.0
+        if d[2] == 0.0:
+            if not (self.alt_min_m < -p0[2] < self.alt_max_m):
+                return False
+        else:
+            ta, tb = (-self.alt_min_m - p0[2]) / d[2], (-self.alt_max_m - p0[2]) / d[2]
+            t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
+        # Horizontal: |q + t e| < r with q = p0 - c, e = horizontal d.
+        q, e = p0[:2] - self.center_ne_m, d[:2]
+        ee, qe, qq = float(e @ e), float(q @ e), float(q @ q) - self.radius_m**2
+        if ee == 0.0:
+            return qq < 0.0 and t1 - t0 >= 0.0
+        disc = qe * qe - ee * qq
+        if disc <= 0.0:
+            return False
+        root = math.sqrt(disc)
+        t0, t1 = max(t0, (-qe - root) / ee), min(t1, (-qe + root) / ee)
+        return t1 - t0 > _TOUCH_TOL
+
+    def horizontal_distance_m(self, p_ned) -> float:
+        p = np.asarray(p_ned, dtype=float)
+        return max(0.0, float(np.hypot(*(p[:2] - self.center_ne_m))) - self.radius_m)
+
+
+Shape = Prism | Cylinder

@@ -1,0 +1,108 @@
+"""One OSQP problem with a fixed sparsity pattern, set up once and updated every solve.
+
+Every MPC planner builds its QP once (matrices in CSC form with every entry that can ever be
+nonzero present, zeros included) and then only updates vectors (q, l, u) and, where the model
+changes, the values of P and A. OSQP then reuses its factorisation pattern and warm-starts from
+the previous solution, which is what keeps a solve well under a millisecond.
+
+`solve` never raises on a bad problem: it returns a QpResult whose `ok` says whether the
+solution can be flown. Planners fall back on their own (previous plan, terminal law, hold).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+_SOLVED = {osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE}
+
+# Defaults for MPC: tight enough that constraints hold to 1e-4 (the tests check limits to 1e-3),
+# polished so active constraints are met exactly when polishing succeeds.
+DEFAULT_SETTINGS = dict(
+    verbose=False,
+    eps_abs=1e-5,
+    eps_rel=1e-5,
+    max_iter=20000,
+    polishing=True,
+    warm_starting=True,
+    adaptive_rho=True,
+)
+
+
+@dataclass(slots=True)
+class QpResult:
+    ok: bool
+    x: np.ndarray | None  # primal solution (None when not ok)
+    status: str  # OSQP's status text ("solved", "primal infeasible", "time limit reached", ...)
+    solve_ms: float  # wall time of the solve call
+    iterations: int
+    objective: float
+
+
+class SparseQp:
+    """min 1/2 x'Px + q'x  s.t.  l <= Ax <= u, with P and A patterns fixed at construction."""
+
+    def __init__(self, P, q, A, l, u, time_limit_s: float | None = None, **settings) -> None:
+        self.P = sp.triu(sp.csc_matrix(P), format="csc")  # OSQP reads the upper triangle
+        self.A = sp.csc_matrix(A)
+        self.n, self.m = self.P.shape[0], self.A.shape[0]
+        self.q = np.asarray(q, dtype=float).copy()
+        self.l = np.asarray(l, dtype=float).copy()
+        self.u = np.asarray(u, dtype=float).copy()
+        opts = dict(DEFAULT_SETTINGS)
+        opts.update(settings)
+        if time_limit_s is not None:
+            opts["time_limit"] = float(time_limit_s)
+        self._solver = osqp.OSQP()
+        self._solver.setup(self.P, self.q, self.A, self.l, self.u, **opts)
+
+    def update(self, q=None, l=None, u=None, Px=None, Ax=None) -> None:
+        """New vectors, or new values of P (upper triangle) / A in their CSC data order."""
+        kwargs = {}
+        if q is not None:
+            self.q = np.asarray(q, dtype=float)
+            kwargs["q"] = self.q
+        if l is not None:
+            self.l = np.asarray(l, dtype=float)
+            kwargs["l"] = self.l
+        if u is not None:
+            self.u = np.asarray(u, dtype=float)
+            kwargs["u"] = self.u
+        if Px is not None:
+            kwargs["Px"] = np.asarray(Px, dtype=float)
+        if Ax is not None:
+            kwargs["Ax"] = np.asarray(Ax, dtype=float)
+        if kwargs:
+            self._solver.update(**kwargs)
+
+    def warm_start(self, x: np.ndarray) -> None:
+        self._solver.warm_start(x=np.asarray(x, dtype=float))
+
+    def solve(self) -> QpResult:
+        t0 = time.perf_counter()
+        try:
+            r = self._solver.solve(raise_error=False)
+        except ValueError as err:  # OSQP refuses e.g. l > u outright
+            return QpResult(False, None, f"refused: {err}", (time.perf_counter() - t0) * 1e3, 0, np.nan)
+        ms = (time.perf_counter() - t0) * 1e3
+        ok = r.info.status_val in _SOLVED and r.x is not None and bool(np.all(np.isfinite(r.x)))
+        x = r.x.copy() if ok else None
+        return QpResult(ok, x, r.info.status, ms, int(r.info.iter), float(r.info.obj_val))
+
+
+def csc_pattern_index(matrix: sp.csc_matrix, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Positions in matrix.data of the entries (rows[k], cols[k]) (which must be in the pattern),
+    for writing new values with SparseQp.update(Ax=...)."""
+    m = sp.csc_matrix(matrix)
+    index = np.empty(len(rows), dtype=int)
+    for k, (r, c) in enumerate(zip(rows, cols, strict=True)):
+        start, end = m.indptr[c], m.indptr[c + 1]
+        hit = np.nonzero(m.indices[start:end] == r)[0]
+        if len(hit) == 0:
+            raise KeyError(f"entry ({r}, {c}) is not in the sparsity pattern")
+        index[k] = start + hit[0]
+    return index

@@ -1,0 +1,108 @@
+"""Obstacle geometry and the convexified obstacle/separation constraints the MPC planners use."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gcs.obstacles import Cylinder, Prism
+from gcs.planners.obstacle_constraints import pair_separation_rows, segment_halfspaces
+
+TRIANGLE = [[10.0, -3.0], [14.0, -3.0], [12.0, 1.5]]
+
+
+def test_prism_inside_outside_and_winding():
+    p = Prism(TRIANGLE, 0.0, 30.0)
+    clockwise = Prism(TRIANGLE[::-1], 0.0, 30.0)
+    for q in ([12, -1, -5], [12, -1, -40], [5, 0, -5], [12, -3, -5]):
+        assert p.contains(q) == clockwise.contains(q)
+    assert p.contains([12, -1, -5])
+    assert not p.contains([12, -1, -40])  # above the top
+    assert not p.contains([12, -3, -5])  # on a face: not inside
+
+
+def test_prism_refuses_concave_or_flat_polygons():
+    with pytest.raises(ValueError, match="not convex"):
+        Prism([[0, 0], [4, 0], [1, 1], [0, 4]], 0, 1)
+    with pytest.raises(ValueError, match="no area"):
+        Prism([[0, 0], [1, 1], [2, 2]], 0, 1)
+    with pytest.raises(ValueError, match="alt_min_m < alt_max_m"):
+        Prism(TRIANGLE, 5, 5)
+
+
+def test_segments_through_between_and_over():
+    p = Prism(TRIANGLE, 0.0, 30.0)
+    assert p.segment_intersects([0, -1, -5], [25, -1, -5])
+    assert not p.segment_intersects([0, -5, -5], [25, -5, -5])  # passes south-west of it
+    assert not p.segment_intersects([0, -1, -35], [25, -1, -35])  # flies over the top
+    assert p.segment_intersects([0, -1, -35], [25, -1, -5])  # descends into it
+    assert not p.segment_intersects([10, -3, -5], [14, -3, -5])  # rides a face
+
+
+def test_inflated_prism_contains_the_original_grown_by_the_margin():
+    p = Prism(TRIANGLE, 0.0, 30.0)
+    big = p.inflated(0.5)
+    a, b = p.halfspaces_2d()
+    rng = np.random.default_rng(3)
+    for q in rng.uniform([6, -7], [18, 5], size=(400, 2)):
+        # distance to the triangle <= 0.5 (and not inside) -> inside the grown one
+        if 0 < p.horizontal_distance_m([*q, -5]) < 0.5:
+            assert big.contains([*q, -5])
+    assert big.alt_min_m == -0.5 and big.alt_max_m == 30.5
+
+
+def test_cylinder_segments_are_exact():
+    c = Cylinder([12.0, 0.0], 0.4, 0.0, 10.0)
+    assert c.segment_intersects([11, 0, -5], [13, 0, -5])
+    assert not c.segment_intersects([11, 0.41, -5], [13, 0.41, -5])
+    assert c.segment_intersects([11, 0.39, -5], [13, 0.39, -5])
+    assert not c.segment_intersects([11, 0, -11], [13, 0, -11])
+    assert c.as_prism(6).contains([12.0, 0.39, -5])  # the circumscribed polygon covers it
+    assert math.isclose(c.horizontal_distance_m([15, 0, 0]), 2.6)
+
+
+def test_convexified_obstacle_rows_keep_every_segment_out():
+    """Whatever points satisfy the chosen half-planes (both ends of each segment), no segment
+    between them crosses the obstacle: the guarantee holds between samples."""
+    p = Prism(TRIANGLE, 0.0, 30.0).inflated(0.3)
+    a, b = p.halfspaces_2d()
+    rng = np.random.default_rng(7)
+    path = np.column_stack([np.linspace(0, 25, 9), np.zeros(9)])  # straight through it
+    g, h = segment_halfspaces(a, b, path)
+    checked = 0
+    for _ in range(3000):
+        pts = path + rng.normal(0, 2.5, size=path.shape)
+        pts[0] = path[0]
+        ok = all(g[t] @ pts[t] >= h[t] and g[t] @ pts[t + 1] >= h[t] for t in range(len(g)))
+        if ok:
+            checked += 1
+            for t in range(len(g)):
+                assert not p.segment_intersects([*pts[t], -5], [*pts[t + 1], -5])
+    assert checked > 50
+
+
+def test_first_segment_uses_a_face_the_current_position_is_outside_of():
+    p = Prism([[0, 0], [2, 0], [2, 2], [0, 2]], 0, 5)
+    a, b = p.halfspaces_2d()
+    # Start just south of the box's west face line but well west: only faces it is outside of.
+    path = np.array([[-1.0, 1.0], [3.0, 1.0]])
+    g, h = segment_halfspaces(a, b, path)
+    assert g[0] @ path[0] >= h[0]
+
+
+def test_far_segments_are_switched_off():
+    p = Prism(TRIANGLE, 0.0, 30.0)
+    a, b = p.halfspaces_2d()
+    path = np.array([[-50.0, 0], [-48, 0], [-46, 0]])
+    g, h = segment_halfspaces(a, b, path, active_within_m=5.0)
+    assert np.isnan(g).all() and np.isnan(h).all()
+
+
+def test_pair_rows_pick_the_widest_axis_and_side():
+    # Step 1: +north is 0.8 m or more throughout; step 2 swings to the south-east: +north still
+    # has the largest worst case (0.1 m) of the four sides.
+    g, h = pair_separation_rows(np.array([[1.0, 0.2], [0.8, 0.3], [0.1, -0.9]]), 0.5)
+    assert g.tolist() == [[1.0, 0.0], [1.0, 0.0]]
+    g, _ = pair_separation_rows(np.array([[0.1, -0.9], [0.2, -1.2]]), 0.5)
+    assert g.tolist() == [[0.0, -1.0]]
+    assert np.all(h == 0.5)
