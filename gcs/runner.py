@@ -288,6 +288,10 @@ class MissionRunner:
 
     async def _preflight(self) -> None:
         self._set_phase("preflight")
+        # Build the planner now, on the ground: an MPC sets up its solvers here (and imports its
+        # numerics), which in the middle of the offboard stream would be a stall of the GCS loop
+        # (at 10x, 0.3 wall s is 3 simulated s: longer than the vehicles' offboard timeout).
+        self._planner = make_planner(self.ids, self.mission.planner, limits=fleet_limits(self.mission))
 
         async def params(vid: str) -> None:
             vehicle = self.mission.vehicles[self.ids.index(vid)]
@@ -416,7 +420,7 @@ class MissionRunner:
 
     async def _fly_formation(self) -> None:
         self._set_phase("formation")
-        planner = make_planner(self.ids, self.mission.planner, limits=fleet_limits(self.mission))
+        planner = self._planner
         period_s = 1.0 / planner.rate_hz
         duration = self.mission.duration_s
         t0 = self.clock.now_s()

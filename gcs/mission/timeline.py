@@ -217,6 +217,8 @@ class MissionTimeline:
         mission's, or a group's after a split) at its target."""
         out = []
         wp_ends = [*self._wp_times_s[1:], math.inf]
+        if not self.mission.leader.waypoints:  # a heading/speed-led vehicle: no point to reach
+            return out
         if self.leader_vehicle is None:
             if self._slot_of is not None and not self._linear:
                 for wp, t0, t1 in zip(self._wp_ned_m, self._wp_times_s, wp_ends, strict=True):

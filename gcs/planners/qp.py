@@ -11,6 +11,9 @@ solution can be flown. Planners fall back on their own (previous plan, terminal 
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 import time
 from dataclasses import dataclass
 
@@ -57,6 +60,7 @@ class SparseQp:
         opts.update(settings)
         if time_limit_s is not None:
             opts["time_limit"] = float(time_limit_s)
+        self._polishing = bool(opts.get("polishing"))
         self._solver = osqp.OSQP()
         self._solver.setup(self.P, self.q, self.A, self.l, self.u, **opts)
 
@@ -85,13 +89,35 @@ class SparseQp:
     def solve(self) -> QpResult:
         t0 = time.perf_counter()
         try:
-            r = self._solver.solve(raise_error=False)
+            if self._polishing:
+                with _c_stdout_silenced():
+                    r = self._solver.solve(raise_error=False)
+            else:
+                r = self._solver.solve(raise_error=False)
         except ValueError as err:  # OSQP refuses e.g. l > u outright
             return QpResult(False, None, f"refused: {err}", (time.perf_counter() - t0) * 1e3, 0, np.nan)
         ms = (time.perf_counter() - t0) * 1e3
         ok = r.info.status_val in _SOLVED and r.x is not None and bool(np.all(np.isfinite(r.x)))
         x = r.x.copy() if ok else None
         return QpResult(ok, x, r.info.status, ms, int(r.info.iter), float(r.info.obj_val))
+
+
+@contextlib.contextmanager
+def _c_stdout_silenced():
+    """OSQP 1.1 prints "Polishing not needed ..." from C even with verbose=False; a live GCS
+    would print it at every solve. Point file descriptor 1 at /dev/null for the call (about
+    10 us; Python's own sys.stdout is flushed first so nothing of ours is lost)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(_DEVNULL_FD, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+_DEVNULL_FD = os.open(os.devnull, os.O_WRONLY)
 
 
 def csc_pattern_index(matrix: sp.csc_matrix, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:

@@ -1,0 +1,59 @@
+"""End to end over UDP loopback: Zhao 2012's MPC missions flown by SITL processes and the GCS.
+
+`python -m gcs run MISSION --headless --report FILE` as a user runs it, at a speed-up, on the
+shipped mission files (shortened where the whole file would take minutes). The batch
+simulator flies the same files in tests/test_zhao_missions.py; here the point is that the
+planners hold up over real MAVLink: estimates instead of truth, latency, the vehicles' own
+offboard rules, planes taking off from a runway.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from conftest import free_udp_ports, vehicle_processes_streaming_to
+
+pytestmark = pytest.mark.integration
+MISSIONS = Path(__file__).resolve().parents[1] / "mission_files"
+
+
+def fly(mission: Path, tmp_path: Path, speedup: float, **changes) -> dict:
+    """Fly a mission file (with top-level `changes`, e.g. a shorter duration_s) and return its report."""
+    data = yaml.safe_load(mission.read_text())
+    data.update(changes)
+    path = tmp_path / mission.name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    n = len(data["vehicles"])
+    base = free_udp_ports(n)
+    report_path = tmp_path / "report.json"
+    cmd = [
+        sys.executable, "-m", "gcs", "run", str(path), "--headless",
+        "--speedup", f"{speedup:g}", "--base-port", str(base),
+        "--report", str(report_path), "--log-dir", str(tmp_path / "logs"),
+    ]  # fmt: skip
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert report_path.exists(), run.stdout + run.stderr
+    report = json.loads(report_path.read_text())
+    assert vehicle_processes_streaming_to(base, n) == [], "the GCS left vehicle processes behind"
+    assert report["error"] is None, run.stdout + run.stderr
+    assert all(not v["armed"] for v in report["vehicles"]), "every vehicle landed and disarmed"
+    report["_exit"] = run.returncode
+    report["_output"] = run.stdout + run.stderr
+    return report
+
+
+def test_pair_mpc_wingman_holds_its_plane_leader_through_the_60_degree_turn(tmp_path):
+    report = fly(MISSIONS / "zhao_ch3_heading_step.yaml", tmp_path, speedup=10)
+    m = report["metrics"]
+    assert m["truth_source"] == "SIM_STATE"
+    # The output bounds x >= 7.5 m, y >= 7.5 m keep the planes at least 10.6 m apart.
+    assert m["min_separation_m"] > 10.6
+    assert m["slot_error_max_m"] < 1.5 and m["slot_error_rms_m"] < 0.5  # measured 0.96 / 0.20 m
+    assert m["planner_fallbacks"]["total"] == 0
+    assert m["planner_solve_ms"]["median"] < 1.0
+    assert report["ok"] and report["_exit"] == 0, report["_output"]
