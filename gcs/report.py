@@ -12,8 +12,22 @@ from the noisy estimates the planner used. Definitions:
   error |dz_ij - dz*_ij|, like the paper's Fig. 5 (inter-vehicle distances and heights).
 - steady state: the windows where the reference has been constant for `steady_state_settle_s`
   (MissionTimeline.steady_windows); per shape, the maximum over its windows.
-- formation error (DESIGN report field): RMS over pairs of |(p_i - p_j) - (p*_i - p*_j)|;
-  `formation_error_rms_m` over all steady windows, `formation_error_final_m` at the last sample.
+- formation error (DESIGN report field): RMS over pairs in the same group of
+  |(p_i - p_j) - (p*_i - p*_j)|; `formation_error_rms_m` over all steady windows,
+  `formation_error_final_m` at the last sample. A one-vehicle mission (a follower of a virtual
+  leader) has no pairs: there it is the slot error.
+- slot error: each follower's distance from its slot relative to its group's leader (the
+  virtual leader's position, or where the leading vehicle actually is), from
+  `steady_state_settle_s` after each change of shape or grouping (formation event, split,
+  re-join) on (`slot_error_rms_m`, `slot_error_max_m`); a moving leader does not restart it.
+- targets: every waypoint (or group target) held for at least `steady_state_settle_s` (or until
+  the end) must be reached; one re-commanded sooner is not counted.
+- obstacles: `obstacle_violations` counts straight segments between consecutive samples of a
+  vehicle through an obstacle (while it exists) grown by VEHICLE_RADIUS_M: the airframe touched
+  it; `obstacle_clearance_min_m` is the least horizontal distance from a vehicle centre to an
+  obstacle at its height.
+- fallbacks: `planner_fallbacks` counts, by kind, every time a planner could not fly its new
+  plan (previous plan's tail, terminal law, hold).
 - leader path, measured on the vehicle that holds the virtual leader's slot (Liao: UAV 2,
   p_fv = p_f2), whose target is the leader itself: `leader_path_deviation_max_m` is its largest
   distance to the polyline through the waypoints from the first steady window on (before that
@@ -151,7 +165,11 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     # vehicle-led group has none: its own error is its distance to the target, reported below).
     slot_err = np.linalg.norm(pos - desired, axis=2)
     follower = np.array([not any(g.leader_id == v for g in timeline.reference(0.0).groups) for v in ids])
-    settled = t >= mission.criteria.steady_state_settle_s
+    # Settled: at least steady_state_settle_s after the last change of shape or grouping (a
+    # moving leader does not reset it: following it is the job).
+    shape_changes = timeline.shape_change_times()
+    last_change = np.array(shape_changes)[np.searchsorted(shape_changes, t, side="right") - 1]
+    settled = t >= last_change + mission.criteria.steady_state_settle_s
     followers_err = slot_err[:, follower] if follower.any() else np.zeros((len(t), 0))
     if followers_err.size and settled.any():
         metrics["slot_error_rms_m"] = float(np.sqrt(np.mean(followers_err[settled] ** 2)))
@@ -208,6 +226,10 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
         float(math.sqrt(np.mean(shape_err_rms[in_steady] ** 2))) if in_steady.any() else math.nan
     )
     metrics["formation_error_final_m"] = float(shape_err_rms[-1])
+    if not pairs and followers_err.size:
+        # A lone follower of a virtual leader (Zhao ch. 5): its formation error is its slot error.
+        metrics["formation_error_rms_m"] = metrics["slot_error_rms_m"]
+        metrics["formation_error_final_m"] = float(np.max(followers_err[-1]))
 
     # Leader path: the vehicle on a step-moving virtual leader's slot, against the polyline of
     # its waypoints (from the first steady window on); targets: how close each vehicle that should
@@ -225,7 +247,10 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     else:
         metrics["leader_path_deviation_max_m"] = math.nan
     misses = []
+    settle_s = mission.criteria.steady_state_settle_s
     for vid, target, t0, t1 in timeline.leader_targets():
+        if t1 - t0 < settle_s and t1 < t[-1]:
+            continue  # re-commanded before it could be reached (Zhao's case 5): not a miss
         sel = (t >= t0) & (t < t1)
         if sel.any():
             misses.append(float(np.min(np.linalg.norm(pos[sel, ids.index(vid)] - target, axis=1))))

@@ -190,7 +190,9 @@ def test_a_linear_virtual_leader_moves_between_waypoints():
 
 
 def test_report_counts_fallbacks_obstacle_hits_and_only_same_group_pairs():
-    mission = parse_mission(yaml.safe_dump(data(), sort_keys=False))
+    d = data()
+    d["criteria"] = {"steady_state_settle_s": 5.0}
+    mission = parse_mission(yaml.safe_dump(d, sort_keys=False))
     ids = mission.vehicle_ids
     trace = Trace(ids)
     timeline = MissionTimeline(mission)
@@ -217,9 +219,9 @@ def test_report_counts_fallbacks_obstacle_hits_and_only_same_group_pairs():
     assert m["obstacle_violations"] > 0 and "l:tri" in m["obstacle_violations_by_vehicle"]
     assert m["criteria"]["no_obstacle_violations"]["held"] is False
     # w2 and w3 sit 6 m south of where the whole vee wants them: that counts while the fleet is
-    # one group (the settled part: t >= 30), not while split (w3 is in its slot behind w2 then).
+    # one group (settled: 5-10 s and 35-40 s), not while split (w3 is in its slot behind w2 then).
     assert m["slot_error_max_m"] == pytest.approx(6.0, abs=1e-6)
-    assert m["slot_error_rms_m"] < 6.0
+    assert 3.0 < m["slot_error_rms_m"] < 6.0
 
 
 def test_shipped_mpc_missions_validate():

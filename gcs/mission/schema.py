@@ -346,6 +346,11 @@ class HoldMpcPlanner(_Strict):
         0.5, description="disturbance acceleration bound for the tightening"
     )
     time_weight: Positive = Field(1.0, description="cost per hold block (the +H term)")
+    acceleration_feedforward: bool = Field(
+        True,
+        description="stream the plan's acceleration with x_m as the feed-forward of the onboard position "
+        "law (5.37); false: the thesis's literal position + velocity uplink",
+    )
 
 
 class CentralMpcPlanner(_Strict):
@@ -520,7 +525,9 @@ class Criteria(_Strict):
     steady_vertical_distance_error_max_m: Positive | None = None
     leader_path_error_max_m: Positive | None = None
     waypoint_tolerance_m: Positive = Field(
-        1.0, description="every waypoint must be reached this close by the vehicle on the leader's slot"
+        1.0,
+        description="every waypoint (or group target) held for at least steady_state_settle_s must be "
+        "reached this close by the vehicle that should reach it (on the leader's slot, or the leader)",
     )
     shape_reached_rms_m: Positive = Field(
         1.0, description="a formation counts as reached when its steady-state RMS shape error is below this"

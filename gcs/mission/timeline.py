@@ -236,6 +236,10 @@ class MissionTimeline:
                     out.append((leader_id, target, grouping.t_s, end))
         return out
 
+    def shape_change_times(self) -> list[float]:
+        """0 and every formation event, split and re-join: where the desired geometry jumps."""
+        return sorted({0.0, *self._form_times_s, *self._grouping_times_s})
+
     def change_times(self) -> list[float]:
         """Every instant in [0, duration_s] where the reference may change: waypoint switches,
         yaw segment starts, formation events, splits, rejoins and pop-ups, sorted and unique.

@@ -1,0 +1,493 @@
+"""Zhao 2012 ch. 4 multiplexed robust decentralized MPC (gcs.planners.mmpc), Cases 1-6 of §4.6.
+
+All runs fly the thesis's linear vehicles (gcs.planners.linear_fleet: the position-command quad,
+truth every 0.02 s) through the planner interface. Geometry the thesis does not give (obstacles,
+targets, V offsets) follows the spec's proposals (spec §3.11), or is stated here where it differs.
+Claim numbers are the spec's §7.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs.obstacles import Cylinder, Prism
+from gcs.planners.base import ActiveObstacle, FormationReference, Group, VehicleObservation
+from gcs.planners.linear_fleet import simulate_fleet
+from gcs.planners.mmpc import MmpcPlanner, MmpcSettings
+from gcs.planners.quad_model import PX4_HORIZONTAL, AxisLoop
+
+ALT_DOWN_M = -5.0
+LINE3 = {"uav1": (0.0, 0.0, 0.0), "uav2": (0.0, -1.0, 0.0), "uav3": (0.0, -2.0, 0.0)}
+LEADER_TWICE = ("uav1", "uav2", "uav1", "uav3")  # Zhao Case 5 sequence (1, 2, 1, 3)
+# Case 1 triangle: the spec's proposal (10,-3),(14,-3),(12,1.5) mirrored in east, so the apex points
+# at the wingmen's side: the leader's detour to -E then moves the whole line away from the obstacle.
+# (With the apex on the leader's +E side, the line formation has to squeeze round it and the two
+# wingmen can swap places under a leader updated twice as often: a convexification local minimum.)
+TRIANGLE = Prism(np.array([[10.0, 2.5], [14.0, 2.5], [12.0, -1.0]]), 0.0, 30.0)
+
+
+def reference(groups, slots, obstacles=()) -> FormationReference:
+    gs = tuple(Group(lead, tuple(members), np.asarray(t, dtype=float)) for lead, members, t in groups)
+    return FormationReference(
+        leader_position_ned_m=gs[0].target_ned_m,
+        leader_yaw_rad=0.0,
+        slots_ned_m={k: np.asarray(v, dtype=float) for k, v in slots.items()},
+        leader_slot_ned_m=np.zeros(3),
+        groups=gs,
+        obstacles=tuple(obstacles),
+    )
+
+
+def start_on_slots(slots, origin=(0.0, 0.0, ALT_DOWN_M)):
+    return {i: np.asarray(origin) + np.asarray(s) for i, s in slots.items()}
+
+
+def crossings(run, shape) -> int:
+    """Truth segments (every 0.02 s) that pass through the shape."""
+    return sum(
+        shape.segment_intersects(p[k], p[k + 1])
+        for p in run.positions_ned_m.values()
+        for k in range(len(p) - 1)
+    )
+
+
+def min_separation_inf(run, ids) -> float:
+    pos = [run.positions_ned_m[i] for i in ids]
+    return min(
+        float(np.min(np.max(np.abs(pos[a] - pos[b]), axis=1)))
+        for a in range(len(ids))
+        for b in range(a + 1, len(ids))
+    )
+
+
+def max_speed_axis(run) -> float:
+    return float(max(np.max(np.abs(v)) for v in run.velocities_ned_mps.values()))
+
+
+def formation_error(run, slots, k=-1) -> float:
+    """max over pairs of |(p_i - p_j) - (slot_i - slot_j)| at sample k."""
+    ids = list(slots)
+    return max(
+        float(
+            np.linalg.norm(
+                run.positions_ned_m[i][k] - run.positions_ned_m[j][k] - (np.subtract(slots[i], slots[j]))
+            )
+        )
+        for i in ids
+        for j in ids
+        if i < j
+    )
+
+
+def fallback_count(run) -> int:
+    return sum(len(info.fallbacks) for info in run.infos)
+
+
+# ---------------------------------------------------------------------------------------------
+# Claim 8: formation stability under any schedule; claims 9-11 on the way.
+
+
+@pytest.mark.parametrize("schedule", [None, LEADER_TWICE])
+def test_formation_converges_under_any_schedule(schedule):
+    ids = list(LINE3)
+    target = (20.0, 5.0, ALT_DOWN_M)
+    ref = reference([("uav1", ids, target)], LINE3)
+    planner = MmpcPlanner(ids, MmpcSettings(schedule=schedule, robust=False))
+    run = simulate_fleet(planner, lambda t: ref, start_on_slots(LINE3), 12.0)
+    assert np.linalg.norm(run.positions_ned_m["uav1"][-1] - target) < 0.1
+    assert formation_error(run, LINE3) < 0.05
+    assert fallback_count(run) == 0
+    assert min_separation_inf(run, ids) >= 0.5  # d_safe (claim 9)
+    # The plan keeps |v| <= 5 at its samples; the position loop overshoots by a few % in between.
+    assert max_speed_axis(run) <= 5.0 * 1.05
+    assert planner.stability["monodromy_rho"] < 1.0 and planner.stability["vehicle_robust_rho"] < 1.0
+
+
+# ---------------------------------------------------------------------------------------------
+# Claim 18: slot timing.
+
+
+@pytest.mark.parametrize("schedule", [None, LEADER_TWICE])
+def test_exactly_the_scheduled_vehicle_updates_each_slot(schedule):
+    ids = list(LINE3)
+    ref = reference([("uav1", ids, (15.0, 0.0, ALT_DOWN_M))], LINE3)
+    planner = MmpcPlanner(ids, MmpcSettings(schedule=schedule))
+    run = simulate_fleet(planner, lambda t: ref, start_on_slots(LINE3), 3.0)
+    sequence = schedule or tuple(ids)
+    assert planner.rate_hz == pytest.approx(10.0)
+    for k, info in enumerate(run.infos):
+        assert info.extra["solved"] == [sequence[k % len(sequence)]]  # deterministic, period len * 0.1 s
+        if k == 0:
+            continue
+        changed = [i for i in ids if not np.allclose(run.commands_ned_m[i][k], run.commands_ned_m[i][k - 1])]
+        assert set(changed) <= {sequence[k % len(sequence)]}
+    # Each vehicle did move its command at (almost) every one of its slots while the fleet flies.
+    moves = sum(
+        not np.allclose(
+            run.commands_ned_m[sequence[k % len(sequence)]][k],
+            run.commands_ned_m[sequence[k % len(sequence)]][k - 1],
+        )
+        for k in range(1, 20)
+    )
+    assert moves >= 17
+
+
+def test_synchronous_scheme_updates_everyone_every_sample():
+    ids = list(LINE3)
+    ref = reference([("uav1", ids, (15.0, 0.0, ALT_DOWN_M))], LINE3)
+    planner = MmpcPlanner(ids, MmpcSettings(synchronous=True))
+    run = simulate_fleet(planner, lambda t: ref, start_on_slots(LINE3), 1.5)
+    solved = [info.extra["solved"] for info in run.infos]
+    assert solved == [ids if k % 3 == 0 else [] for k in range(len(solved))]
+
+
+# ---------------------------------------------------------------------------------------------
+# Claim 12 (Case 1): triangle obstacle; claims 9-11.
+
+
+@pytest.mark.parametrize("schedule", [None, LEADER_TWICE])
+def test_case1_triangle_is_avoided_and_formation_kept(schedule):
+    ids = list(LINE3)
+    target = (25.0, 0.0, ALT_DOWN_M)
+    ref = reference([("uav1", ids, target)], LINE3, [ActiveObstacle("tri", TRIANGLE, False, 0.3)])
+    planner = MmpcPlanner(ids, MmpcSettings(schedule=schedule, disturbance_m=0.05))
+    run = simulate_fleet(planner, lambda t: ref, start_on_slots(LINE3), 15.0)
+    # No truth segment enters the triangle, nor the triangle grown by 0.2 m (of its 0.3 m margin).
+    assert crossings(run, TRIANGLE.inflated(0.2)) == 0
+    # The obstacle was in the way: the leader had to leave the straight line by more than 1 m.
+    assert np.min(run.positions_ned_m["uav1"][:, 1]) < -1.0
+    assert np.linalg.norm(run.positions_ned_m["uav1"][-1] - target) < 0.1
+    assert formation_error(run, LINE3) < 0.2
+    assert min_separation_inf(run, ids) >= 0.5  # d_safe (measured 0.99 / 0.93)
+    assert max_speed_axis(run) <= 5.0 * 1.05
+    # d_com: every pair stays within the 10 m communication range.
+    pos = [run.positions_ned_m[i] for i in ids]
+    assert max(np.max(np.abs(pos[a] - pos[b])) for a in range(3) for b in range(a + 1, 3)) <= 10.0
+    # The dashboard gets every vehicle's plan: N + 1 points in NED.
+    assert all(p.shape == (4, 3) for p in run.infos[-1].predicted_ned_m.values())
+
+
+# ---------------------------------------------------------------------------------------------
+# Claim 13 (Case 2): V formation, split into two groups, re-join.
+
+FIVE_START = {
+    "uav1": (0.0, 0.0, ALT_DOWN_M),
+    "uav2": (0.0, 2.0, ALT_DOWN_M),
+    "uav3": (0.0, -2.0, ALT_DOWN_M),
+    "uav4": (0.0, -4.0, ALT_DOWN_M),
+    "uav5": (0.0, -6.0, ALT_DOWN_M),
+}
+# V offsets (spec proposal, W4 on the gentler (-4.5, -4.5) variant) and the split groups.
+VEE = {
+    "uav1": (0.0, 0.0, 0.0),
+    "uav2": (-1.5, 1.5, 0.0),
+    "uav3": (-1.5, -1.5, 0.0),
+    "uav4": (-3.0, -3.0, 0.0),
+    "uav5": (-4.5, -4.5, 0.0),
+}
+GROUP1 = {"uav1": (0.0, 0.0, 0.0), "uav2": (-1.5, 1.5, 0.0), "uav3": (-1.5, -1.5, 0.0)}
+GROUP2 = {"uav4": (0.0, 0.0, 0.0), "uav5": (-1.5, 1.5, 0.0)}
+ROCK = Prism(np.array([[30.0, 2.5], [34.0, 2.5], [32.0, -1.0]]), 0.0, 30.0)  # on group 1's way
+
+
+def test_case2_split_groups_reach_their_targets_and_rejoin():
+    ids = list(FIVE_START)
+    split_s, rejoin_s = 6.0, 22.0
+    obstacles = [ActiveObstacle("rock", ROCK, False, 0.3)]
+
+    def ref_at(t):
+        if t < split_s:
+            return reference([("uav1", ids, (15.0, 0.0, ALT_DOWN_M))], VEE, obstacles)
+        if t < rejoin_s:
+            groups = [
+                ("uav1", list(GROUP1), (50.0, 0.0, ALT_DOWN_M)),
+                ("uav4", list(GROUP2), (50.0, -15.0, ALT_DOWN_M)),
+            ]
+            return reference(groups, {**GROUP1, **GROUP2}, obstacles)
+        return reference([("uav1", ids, (50.0, 0.0, ALT_DOWN_M))], VEE, obstacles)
+
+    planner = MmpcPlanner(ids, MmpcSettings(disturbance_m=0.05))
+    run = simulate_fleet(planner, ref_at, {i: np.array(p) for i, p in FIVE_START.items()}, 34.0)
+    k_split, k_rejoin = round(split_s / 0.02) - 1, round(rejoin_s / 0.02) - 1
+    pos = run.positions_ned_m
+    # phase 1: the leader is at (15, 0) in the V
+    assert np.linalg.norm(pos["uav1"][k_split][:2] - (15.0, 0.0)) < 0.3
+    # phase 2: each group leader at its own target, each group in its sub-formation
+    assert np.linalg.norm(pos["uav1"][k_rejoin][:2] - (50.0, 0.0)) < 0.2
+    assert np.linalg.norm(pos["uav4"][k_rejoin][:2] - (50.0, -15.0)) < 0.2
+    assert formation_error(run, GROUP1, k_rejoin) < 0.2
+    assert formation_error(run, GROUP2, k_rejoin) < 0.2
+    # re-join: the 15 m gap (beyond d_com) is closed into the original V
+    assert formation_error(run, VEE) < 0.3
+    assert min_separation_inf(run, ids) >= 0.5
+    assert crossings(run, ROCK.inflated(0.2)) == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Claim 14 (Case 3): robust (tightened) vs non-robust under |w| <= 1 m.
+
+CASE3_SLOTS = {"uav1": (0.0, 0.0, 0.0), "uav2": (0.0, -3.0, 0.0)}  # wingman 3 m off in y (Zhao)
+CASE3_TARGETS = (np.array([20.0, 0.0, ALT_DOWN_M]), np.array([20.0, 12.0, ALT_DOWN_M]))
+CASE3_OBSTACLE = Prism(np.array([[8.0, 2.5], [12.0, 2.5], [10.0, -1.0]]), 0.0, 30.0)
+
+
+class VisitTargets:
+    """Mission layer of Case 3: the leader is re-commanded to target 2 once within 1 m of target 1."""
+
+    def __init__(self, planner):
+        self.planner, self.rate_hz, self.visited_s = planner, planner.rate_hz, []
+
+    @property
+    def last_info(self):
+        return self.planner.last_info
+
+    def step(self, t, observations, _reference):
+        k = len(self.visited_s)
+        if k < 2 and np.max(np.abs(observations["uav1"].position_ned_m - CASE3_TARGETS[k])[:2]) < 1.0:
+            self.visited_s.append(t)
+        target = CASE3_TARGETS[min(len(self.visited_s), 1)]
+        obstacles = [ActiveObstacle("first", CASE3_OBSTACLE, False, 0.3)]
+        return self.planner.step(
+            t, observations, reference([("uav1", list(CASE3_SLOTS), target)], CASE3_SLOTS, obstacles)
+        )
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_case3_robust_stays_feasible_where_nominal_does_not(seed):
+    """Zhao: 'disturbances |w| <= 1 m randomly injected to the x and y position'. We read them as
+    bounded disturbances of the commanded x, y position (his 'bounded input disturbances' of §4; the
+    input IS the commanded position), fresh every sample (0.3 s), on both UAVs."""
+    runs = {}
+    for robust in (True, False):
+        # initial_speed_tolerance_mps=0: the thesis's X exactly (the planner's default forgives the
+        # real quad's speed overshoot over the linear model, see MmpcSettings)
+        settings = MmpcSettings(
+            robust=robust, disturbance_m=1.0, disturbance_channel="command", initial_speed_tolerance_mps=0.0
+        )
+        mission = VisitTargets(MmpcPlanner(list(CASE3_SLOTS), settings))
+        run = simulate_fleet(
+            mission,
+            lambda t: None,  # the mission layer builds the reference itself
+            start_on_slots(CASE3_SLOTS),
+            15.0,
+            disturbance_m=1.0,
+            disturbance_channel="command",
+            seed=seed,
+        )
+        runs[robust] = (mission, run)
+    mission, run = runs[True]
+    assert mission.planner.stats["failed"] == 0 and fallback_count(run) == 0  # feasible at every step
+    assert len(mission.visited_s) == 2  # both targets visited
+    assert max_speed_axis(run) <= 5.0  # the tightened plan keeps the TRUE speed within the limit
+    assert crossings(run, CASE3_OBSTACLE.inflated(0.2)) == 0
+    assert min_separation_inf(run, list(CASE3_SLOTS)) >= 0.5
+    mission, run = runs[False]
+    # Without tightening the disturbed state leaves X (speed over the limit): infeasible problems.
+    assert mission.planner.stats["failed"] >= 3
+    assert fallback_count(run) == mission.planner.stats["failed"]
+    assert max_speed_axis(run) > 5.05
+
+
+# ---------------------------------------------------------------------------------------------
+# Claim 15 (Case 4): a small pop-up obstacle narrower than the one-step travel.
+
+POLE = Cylinder(np.array([12.0, 0.0]), 0.4, 0.0, 30.0)
+
+
+def _case4(**kw):
+    ids = list(LINE3)
+    # margin 0.1: inflated diameter 1.0 m < the 1.5 m one-step travel at 5 m/s (Zhao's Fig. 4.4)
+    ref = reference(
+        [("uav1", ids, (25.0, 0.0, ALT_DOWN_M))], LINE3, [ActiveObstacle("pole", POLE, True, 0.1)]
+    )
+    planner = MmpcPlanner(ids, MmpcSettings(disturbance_m=0.05, **kw))
+    return planner, simulate_fleet(planner, lambda t: ref, start_on_slots(LINE3), 12.0)
+
+
+def test_case4_popup_is_crossed_between_samples_without_the_step_constraint():
+    _planner, run = _case4(sample_point_obstacles=True, step_constraint=False)
+    assert crossings(run, POLE) > 0  # every predicted point outside, the segment straight through
+
+
+def test_case4_step_constraint_prevents_crossing():
+    planner, run = _case4(sample_point_obstacles=True, step_constraint=True)
+    assert crossings(run, POLE) == 0
+    h_star = [info.extra["h_star"]["uav1"] for info in run.infos if "uav1" in info.extra.get("h_star", {})]
+    assert min(h_star) < 1.0  # (4.20) was active, and the problem stayed a QP that solved
+    assert planner.stats["failed"] == 0
+
+
+def test_case4_default_planner_passes_the_popup_and_reaches_the_target():
+    _planner, run = _case4()
+    # (4.20) acts at the sighting (the plan made before it ran through the pole), then the faces do
+    assert any(np.isfinite(info.extra.get("h_star", {}).get("uav1", np.inf)) for info in run.infos)
+    assert crossings(run, POLE.inflated(0.05)) == 0
+    assert np.linalg.norm(run.positions_ned_m["uav1"][-1][:2] - (25.0, 0.0)) < 0.1
+    assert formation_error(run, LINE3) < 0.2
+
+
+# ---------------------------------------------------------------------------------------------
+# Claim 16 (Case 5): the multiplexed leader answers the GCS sooner than the synchronous one.
+
+CASE5_SLOTS = {"uav1": (0.0, 0.0, 0.0), "uav2": (0.0, -3.0, 0.0), "uav3": (0.0, -6.0, 0.0)}
+
+
+@pytest.mark.parametrize("target2", [(6.0, 8.0), (12.0, 6.0)])
+def test_case5_multiplexed_leader_responds_faster(target2):
+    ids = list(CASE5_SLOTS)
+    t1, t2 = (12.0, 0.0, ALT_DOWN_M), (*target2, ALT_DOWN_M)
+
+    def ref_at(t):
+        return reference([("uav1", ids, t1 if t < 1.3 - 1e-9 else t2)], CASE5_SLOTS)
+
+    result = {}
+    for name, kw in (("mmpc", dict(schedule=LEADER_TWICE)), ("sync", dict(synchronous=True))):
+        run = simulate_fleet(MmpcPlanner(ids, MmpcSettings(**kw)), ref_at, start_on_slots(CASE5_SLOTS), 3.0)
+        cmd, t = run.commands_ned_m["uav1"], run.plan_t_s
+        first = next(t[k] for k in range(1, len(t)) if t[k] > 1.3 and not np.allclose(cmd[k], cmd[k - 1]))
+        late = run.t_s >= 1.3
+        err = np.linalg.norm(run.positions_ned_m["uav1"][late, :2] - target2, axis=1)
+        result[name] = (first, float(np.sum(err) * 0.02), float(err[-1]))
+    assert result["mmpc"][0] == pytest.approx(1.4)
+    assert result["sync"][0] == pytest.approx(1.5)
+    assert result["mmpc"][1] < result["sync"][1]  # integrated distance to target 2 over 1.3-3 s
+    if target2 == (6.0, 8.0):
+        assert result["mmpc"][2] < result["sync"][2]  # and closer at t = 3 s
+
+
+# ---------------------------------------------------------------------------------------------
+# Claim 17 (Case 6): 3-D, vertical avoidance.
+
+
+def test_case6_three_dimensional_flight_over_a_box():
+    ids = list(LINE3)
+    target = (25.0, 0.0, -2.0)  # descend to 2 m altitude past a 4 m tall, 14 m wide block
+    box = Prism(np.array([[4.0, -8.0], [8.0, -8.0], [8.0, 6.0], [4.0, 6.0]]), 0.0, 4.0)
+    ref = reference([("uav1", ids, target)], LINE3, [ActiveObstacle("box", box, False, 0.3)])
+    planner = MmpcPlanner(ids, MmpcSettings(dims=3, disturbance_m=0.05))
+    run = simulate_fleet(planner, lambda t: ref, start_on_slots(LINE3), 15.0)
+    assert planner.qps["uav1"].nx == 6  # 3 positions + 3 velocities per vehicle
+    # Every solve flown: where a wingman's faces from its previous plan contradicted each other at
+    # the block's edge, the faces re-picked from the straight line rescued it (no fallback).
+    assert fallback_count(run) == 0
+    assert any(info.extra.get("rescued") for info in run.infos)
+    assert crossings(run, box.inflated(0.2)) == 0
+    for i in ids:
+        p = run.positions_ned_m[i]
+        over = (p[:, 0] >= 4.0) & (p[:, 0] <= 8.0)
+        assert over.any() and np.all(-p[over, 2] > 4.2)  # it went OVER the block, not round it
+        assert np.all(np.abs(p[over, 1] - LINE3[i][1]) < 0.1)
+    assert np.linalg.norm(run.positions_ned_m["uav1"][-1] - target) < 0.1
+    assert formation_error(run, LINE3) < 0.1
+    assert min_separation_inf(run, ids) >= 0.5
+
+
+# ---------------------------------------------------------------------------------------------
+# Robustness to the model (Remark 4), fallbacks and bad input.
+
+
+@pytest.mark.parametrize("scale", [0.9, 1.1])
+def test_plant_differing_from_the_model_by_ten_percent_still_converges(scale):
+    ids = list(LINE3)
+    target = (15.0, 3.0, ALT_DOWN_M)
+    ref = reference([("uav1", ids, target)], LINE3)
+    plant = AxisLoop(PX4_HORIZONTAL.omega_radps * scale, PX4_HORIZONTAL.zeta)
+    run = simulate_fleet(
+        MmpcPlanner(ids, MmpcSettings()), lambda t: ref, start_on_slots(LINE3), 12.0, horizontal=plant
+    )
+    assert np.linalg.norm(run.positions_ned_m["uav1"][-1] - target) < 0.1
+    assert formation_error(run, LINE3) < 0.1
+
+
+def test_start_inside_an_obstacle_margin_falls_back_and_reports_it():
+    ids = ["uav1"]
+    block = Prism(np.array([[1.0, -1.0], [3.0, -1.0], [3.0, 1.0], [1.0, 1.0]]), 0.0, 30.0)
+    ref = reference(
+        [("uav1", ids, (10.0, 0.0, ALT_DOWN_M))],
+        {"uav1": (0, 0, 0)},
+        [ActiveObstacle("b", block, False, 1.2)],
+    )
+    planner = MmpcPlanner(ids, MmpcSettings())
+    obs = {"uav1": VehicleObservation(np.array([0.0, 0.0, ALT_DOWN_M]), np.array([2.0, 0.0, 0.0]), 0.0)}
+    cmd = planner.step(0.0, obs, ref)
+    assert planner.last_info.fallbacks == {"uav1": "hold"}
+    assert "outside X" in planner.last_info.extra["status"]["uav1"]
+    # hold = brake: the command lies behind the vehicle (against its 2 m/s), at the formation altitude
+    assert cmd["uav1"].position_ned_m[0] < 0.0 and cmd["uav1"].position_ned_m[2] == ALT_DOWN_M
+
+
+def test_bad_observations_and_settings():
+    ids = list(LINE3)
+    ref = reference([("uav1", ids, (10.0, 0.0, ALT_DOWN_M))], LINE3)
+    planner = MmpcPlanner(ids, MmpcSettings())
+    good = {i: VehicleObservation(np.array(p), np.zeros(3), 0.0) for i, p in start_on_slots(LINE3).items()}
+    planner.step(0.0, good, ref)
+    bad = dict(good, uav2=VehicleObservation(np.array([np.nan, 0.0, -5.0]), np.zeros(3), 0.0))
+    out = planner.step(0.1, bad, ref)  # uav2's slot: it is skipped, its held command repeated
+    assert set(out) == set(ids) and planner.last_info.extra["solved"] == []
+    assert all(np.all(np.isfinite(c.position_ned_m)) for c in out.values())
+    nan_ref = reference([("uav1", ids, (np.nan, 0.0, ALT_DOWN_M))], LINE3)
+    out = planner.step(0.3, good, nan_ref)  # uav1's slot with a NaN target: it holds, no NaN sent
+    assert planner.last_info.fallbacks == {"uav1": "hold"}
+    assert all(np.all(np.isfinite(c.position_ned_m)) for c in out.values())
+    del good["uav3"]  # link lost: planned without it, its slot skipped
+    out = planner.step(0.5, good, ref)  # slot 5: uav3's
+    assert planner.last_info.extra["solved"] == [] and "uav3" in out
+    with pytest.raises(ValueError):
+        MmpcSettings(sample_time_s=0.25)  # not a whole number of slots
+    with pytest.raises(ValueError):
+        MmpcSettings(d_com_m=0.4)
+    with pytest.raises(ValueError):
+        MmpcPlanner(ids, MmpcSettings(schedule=("uav1", "uav2")))  # uav3 would never update
+    with pytest.raises(ValueError):
+        MmpcPlanner(ids, MmpcSettings(disturbance_m=5.0))  # the reach set eats the speed limit
+
+
+def test_from_config_reads_the_mission_schema():
+    from gcs.mission.schema import MmpcPlanner as MmpcConfig
+
+    cfg = MmpcConfig(
+        type="mmpc", schedule=["uav1", "uav2", "uav1", "uav3"], dims=3, d_safe_m=0.6, disturbance_m=0.05
+    )
+    planner = MmpcPlanner.from_config(list(LINE3), cfg)
+    assert planner.schedule == LEADER_TWICE and planner.d == 3 and planner.s.d_safe_m == 0.6
+    assert planner.rate_hz == pytest.approx(1.0 / cfg.slot_s)
+
+
+def test_a_vehicle_inside_a_safety_margin_steps_out_and_carries_on():
+    ids = ["uav1"]
+    block = Prism(np.array([[-1.0, 0.5], [1.0, 0.5], [1.0, 2.0], [-1.0, 2.0]]), 0.0, 30.0)
+    ref = reference(
+        [("uav1", ids, (10.0, 0.0, ALT_DOWN_M))],
+        {"uav1": (0, 0, 0)},
+        [ActiveObstacle("b", block, False, 0.6)],
+    )
+    planner = MmpcPlanner(ids, MmpcSettings())
+    run = simulate_fleet(planner, lambda t: ref, {"uav1": np.array([0.0, 0.0, ALT_DOWN_M])}, 8.0)
+    margin = block.inflated(0.6)
+    inside = np.array([margin.contains(p) for p in run.positions_ned_m["uav1"]])
+    assert inside[0] and not inside[-1]
+    left_s = run.t_s[np.argmin(inside)]
+    assert left_s < 1.0  # stepped out within a second
+    assert not inside[run.t_s >= left_s].any()  # and stayed out
+    kinds = {f for info in run.infos for f in info.fallbacks.values()}
+    assert kinds == {"hold"} and fallback_count(run) <= 8  # measured 5: one per 0.1 s slot until out
+    assert crossings(run, block) == 0
+    assert np.linalg.norm(run.positions_ned_m["uav1"][-1] - (10.0, 0.0, ALT_DOWN_M)) < 0.1
+
+
+def test_pole_polygon_is_conservative_and_points_a_vertex_at_the_vehicle():
+    from gcs.planners.mmpc import _oriented_polygon, _segment_enters
+
+    pole = Cylinder(np.array([3.0, -2.0]), 0.5, 0.0, 10.0)
+    vehicle = np.array([3.0 - 4.0, -2.0])  # due south of it
+    a2, b2, a3, b3 = _oriented_polygon(pole, vehicle)
+    circle = pole.footprint_ne_m(64)
+    assert np.all(circle @ a2.T <= b2 + 1e-9)  # the disc lies inside the polygon
+    toward = pole.center_ne_m + (vehicle - pole.center_ne_m) / 4.0 * 0.5 / np.cos(np.pi / 8)
+    assert np.sum(np.isclose(a2 @ toward, b2)) == 2  # a vertex, not a face, faces the vehicle
+    assert _segment_enters(a2, b2, vehicle, np.array([6.0, -2.0]))  # straight through
+    assert not _segment_enters(a2, b2, vehicle, np.array([6.0, 0.0]))  # passes 1.1 m off its centre
+    p_inside = np.array([3.0, -2.0, -5.0])
+    assert np.all(a3 @ p_inside < b3) and not np.all(a3 @ (p_inside - [0, 0, 6.0]) < b3)  # above
