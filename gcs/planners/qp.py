@@ -44,6 +44,7 @@ class QpResult:
     solve_ms: float  # wall time of the solve call
     iterations: int
     objective: float
+    y: np.ndarray | None = None  # dual solution (None when not ok): a warm start for the next solve
 
 
 class SparseQp:
@@ -83,8 +84,16 @@ class SparseQp:
         if kwargs:
             self._solver.update(**kwargs)
 
-    def warm_start(self, x: np.ndarray) -> None:
-        self._solver.warm_start(x=np.asarray(x, dtype=float))
+    def warm_start(self, x: np.ndarray, y: np.ndarray | None = None) -> None:
+        """Primal (and dual) starting point of the next solve."""
+        if y is None:
+            self._solver.warm_start(x=np.asarray(x, dtype=float))
+        else:
+            self._solver.warm_start(x=np.asarray(x, dtype=float), y=np.asarray(y, dtype=float))
+
+    def set_max_iter(self, max_iter: int) -> None:
+        """Cap the iterations of the next solves (a search can give up early on a candidate)."""
+        self._solver.update_settings(max_iter=int(max_iter))
 
     def solve(self) -> QpResult:
         t0 = time.perf_counter()
@@ -99,7 +108,8 @@ class SparseQp:
         ms = (time.perf_counter() - t0) * 1e3
         ok = r.info.status_val in _SOLVED and r.x is not None and bool(np.all(np.isfinite(r.x)))
         x = r.x.copy() if ok else None
-        return QpResult(ok, x, r.info.status, ms, int(r.info.iter), float(r.info.obj_val))
+        y = r.y.copy() if ok and r.y is not None else None
+        return QpResult(ok, x, r.info.status, ms, int(r.info.iter), float(r.info.obj_val), y)
 
 
 @contextlib.contextmanager

@@ -1,0 +1,236 @@
+"""Zhao 2012 Tables 5.3 and 5.4 in one run: the input-hold, variable-horizon MPC (hold_mpc) for
+N = 5, 6, 7 against the conventional MPC (no hold, fixed 50-step horizon of Td = 0.04 s).
+
+    .venv/bin/python benchmarks/zhao_table54.py [--quick] [--runs K] [--seed S]
+
+Scenario (the thesis states none of it, spec §6.2; all project choices):
+- the follower: the full quadrotor physics (vehicles/simulated_quad.py, Hummingbird) flown by
+  the `rfl` bottom layer at its own rates, fed the MPC's x_m (position + velocity) at 50 Hz;
+  no wind (the comparison is of the two MPCs, not of the gust rejection);
+- the leader: a virtual wand at 1 m altitude moving at 0.2 m/s in a random horizontal direction
+  (constant velocity, which is also the MPC's leader prediction); slot [0, 0.7, -0.9] m;
+- initial conditions (seeded, the same for every MPC): the follower hovers at rest at
+  slot + offset, the offset uniform in direction with horizontal distance uniform in [1, 4] m and
+  a vertical offset uniform in [-0.8, 0.8] m;
+- each run lasts 12 s (60 MPC updates at 5 Hz; the conventional MPC re-plans at the same 5 Hz).
+What is timed, the same for both MPCs: the WHOLE MPC update, i.e. the wall time (perf_counter, ms,
+this 2-core machine, shared) of the HoldMpcPlanner.step call that re-plans: the horizon choice with
+all its QPs (OSQP, warm-started), the reference and obstacle rows, the plan, the command. The QP
+set-up (one per horizon) is done when the planner is built (HoldMpc.prebuild) and is not timed:
+a flight builds it once, and the benchmark builds a new planner per run. Also printed: the CPU
+time of the same call (time.thread_time: what the update costs without the other processes on
+the shared machine preempting it, which inflates the wall-time tail), the sum of the QP solve
+calls alone (PlannerStepInfo.solve_ms), the QP size of each MPC, and for N = 5 a
+breakdown of the update time by search phase ("start": the first update's scan; "shift":
+Theorem 2's H_prev - 1; "near": {H_prev - 1, H_prev, H_prev + 1} at H_prev <= 2; "rescan": the scan
+after no candidate was feasible; "fixed": the conventional MPC's one QP), with how many of the
+updates above the 95th percentile each phase accounts for. For the proposed MPC also the chosen
+horizon H (blocks). "Formation error" (the thesis does not define it): per run the RMS of
+|p - (leader + slot)| over its last 4 s (after acquisition), then the mean over runs. The last
+line is
+    mean_ratio X max_ratio Y error_proposed_m A error_conventional_m B
+with X, Y = conventional / proposed (N = 5) mean and max whole-update times (thesis: 13.5, 17.4)
+and A, B the formation errors (thesis: 0.13, 0.06 m). Printed as measured, nothing tuned to match.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from gcs.planners.base import FormationReference, VehicleObservation  # noqa: E402
+from gcs.planners.hold_mpc import HoldMpc, HoldMpcPlanner, HoldMpcSettings  # noqa: E402
+from vehicles.control.closed_loop import hover_state  # noqa: E402
+from vehicles.control.registry import make_controller  # noqa: E402
+from vehicles.control.setpoint import Setpoint  # noqa: E402
+from vehicles.environment import GpsSpec  # noqa: E402
+from vehicles.quadcopter import QuadParams  # noqa: E402
+from vehicles.simulated_quad import PHYSICS_RATE_HZ, SimulatedQuad  # noqa: E402
+
+SLOT = np.array([0.0, 0.7, -0.9])
+LEADER_START = np.array([0.0, 0.0, -1.0])
+LEADER_SPEED_MPS = 0.2
+RUN_S = 12.0
+ERROR_WINDOW_S = 4.0
+
+
+def initial_conditions(runs: int, seed: int):
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(runs):
+        bearing = rng.uniform(0.0, 2.0 * math.pi)
+        dist = rng.uniform(1.0, 4.0)
+        dz = rng.uniform(-0.8, 0.8)
+        heading = rng.uniform(0.0, 2.0 * math.pi)
+        offset = np.array([dist * math.cos(bearing), dist * math.sin(bearing), dz])
+        lv = LEADER_SPEED_MPS * np.array([math.cos(heading), math.sin(heading), 0.0])
+        out.append((offset, lv))
+    return out
+
+
+def fly(settings: HoldMpcSettings, offset, leader_vel, acceleration_feedforward: bool = True) -> dict:
+    params = QuadParams()
+    start = LEADER_START + SLOT + offset
+    sim = SimulatedQuad(params, hover_state(tuple(start), params), gps=GpsSpec(fix_delay_s=0.0))
+    ctrl = make_controller("rfl", params)
+    ctrl.reset(0.0)
+    planner = HoldMpcPlanner(["f"], settings, rate_hz=50.0)
+    planner.acceleration_feedforward = acceleration_feedforward
+    per = int(round(PHYSICS_RATE_HZ / planner.rate_hz))
+    dt = 1.0 / PHYSICS_RATE_HZ
+    update_ms, cpu_ms, qp_ms, phases, horizons, err_sq = [], [], [], [], [], []
+    fallbacks = 0
+    sp = None
+    for k in range(int(RUN_S * PHYSICS_RATE_HZ)):
+        t = k * dt
+        if k % per == 0:
+            s = sim.state
+            leader = LEADER_START + leader_vel * t
+            ref = FormationReference(
+                leader, 0.0, {"f": SLOT}, np.zeros(3), leader_velocity_ned_mps=leader_vel
+            )
+            obs = {"f": VehicleObservation(np.array(s.position_ned_m), np.array(s.velocity_ned_mps), 0.0)}
+            t0, c0 = time.perf_counter(), time.thread_time()
+            cmd = planner.step(t, obs, ref)["f"]
+            wall_ms = (time.perf_counter() - t0) * 1e3
+            thread_ms = (time.thread_time() - c0) * 1e3
+            info = planner.last_info
+            if info.extra["updated"]:
+                update_ms.append(wall_ms)
+                cpu_ms.append(thread_ms)
+                qp_ms.append(info.solve_ms)
+                log = info.extra["search"].get("f", [])
+                phases.append("+".join(dict.fromkeys(entry[0] for entry in log)) or "none")
+                horizons.append(info.extra["horizon_blocks"]["f"])
+            fallbacks += len(info.fallbacks)
+            acc = cmd.acceleration_ned_mps2
+            sp = Setpoint(
+                tuple(cmd.position_ned_m),
+                tuple(cmd.velocity_ned_mps),
+                tuple(acc) if acc is not None else (math.nan,) * 3,
+                yaw_rad=0.0,
+            )
+            if t >= RUN_S - ERROR_WINDOW_S:
+                err_sq.append(float(np.sum((np.array(s.position_ned_m) - leader - SLOT) ** 2)))
+        sim.fly(ctrl, sp, dt)
+    return {
+        "update_ms": update_ms,
+        "qp_ms": qp_ms,
+        "cpu_ms": cpu_ms,
+        "phases": phases,
+        "horizons": horizons,
+        "error_m": math.sqrt(sum(err_sq) / len(err_sq)),
+        "fallbacks": fallbacks,
+    }
+
+
+def stats(values) -> tuple[float, float, float, float]:
+    return max(values), min(values), statistics.fmean(values), statistics.pstdev(values)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="5 initial conditions instead of 50")
+    ap.add_argument("--runs", type=int, default=None)
+    ap.add_argument("--seed", type=int, default=54)
+    ap.add_argument(
+        "--uplink",
+        choices=("pos_vel_acc", "pos_vel"),
+        default="pos_vel_acc",
+        help="what the MPC streams: x_m plus the plan's acceleration (default, the a_r of (5.37)) or "
+        "position + velocity only (the thesis's Xbee uplink)",
+    )
+    args = ap.parse_args(argv)
+    runs = args.runs or (5 if args.quick else 50)
+    ics = initial_conditions(runs, args.seed)
+    configs = [(f"proposed N={n}", HoldMpcSettings(hold_steps=n)) for n in (5, 6, 7)]
+    configs.append(("conventional", HoldMpcSettings(hold_steps=5, fixed_horizon_steps=50)))
+    results = {}
+    print(f"# {runs} initial conditions (seed {args.seed}), uplink {args.uplink}", flush=True)
+    for name, settings in configs:
+        t0 = time.perf_counter()
+        rs = [fly(settings, off, lv, args.uplink == "pos_vel_acc") for off, lv in ics]
+        results[name] = rs
+        print(f"# {name}: {runs} runs in {time.perf_counter() - t0:.1f} s wall", flush=True)
+
+    print()
+    print("Table 5.3: time per MPC update (ms, whole update incl. the horizon choice) and horizon H (blocks)")
+    print(f"{'N':>3} {'max':>8} {'min':>8} {'mean':>8} {'std':>8} {'median':>8} {'p95':>8} | "
+          f"{'H max':>5} {'H min':>5} {'H mean':>6} {'H std':>5} | fallbacks")  # fmt: skip
+    for n in (5, 6, 7):
+        rs = results[f"proposed N={n}"]
+        ms = [m for r in rs for m in r["update_ms"]]
+        hs = [h for r in rs for h in r["horizons"]]
+        mx, mn, mean, sd = stats(ms)
+        hmx, hmn, hmean, hsd = stats(hs)
+        med, p95 = np.median(ms), np.percentile(ms, 95)
+        print(
+            f"{n:>3} {mx:8.2f} {mn:8.3f} {mean:8.2f} {sd:8.2f} {med:8.2f} {p95:8.2f} | "
+            f"{hmx:5d} {hmn:5d} {hmean:6.1f} {hsd:5.1f} | {sum(r['fallbacks'] for r in rs)}"
+        )
+    print()
+    print("Per MPC update (ms): whole update (wall), its CPU time (this thread), the QP solve calls alone")
+    print(
+        f"{'':>16} {'median':>8} {'p95':>8} {'max':>8} | {'CPU med':>8} {'CPU p95':>8} {'CPU max':>8} | "
+        f"{'QP med':>8} {'QP p95':>8} {'QP max':>8}"
+    )
+    for key in (*(f"proposed N={n}" for n in (5, 6, 7)), "conventional"):
+        cols = []
+        for field in ("update_ms", "cpu_ms", "qp_ms"):
+            v = [m for r in results[key] for m in r[field]]
+            cols.append(f"{np.median(v):8.2f} {np.percentile(v, 95):8.2f} {max(v):8.2f}")
+        print(f"{key:>16} " + " | ".join(cols))
+    print()
+    for key, settings in configs:
+        if key in ("proposed N=5", "conventional"):
+            core = HoldMpc(settings)
+            h = int(settings.fixed_horizon_steps) if settings.conventional else 10
+            qp = core.problem(h, 0)
+            print(
+                f"QP size, {key} at {qp.t_steps} fine steps ({h} blocks): {qp.nvar} variables, "
+                f"{qp.m} rows, {qp.amat.nnz} nonzeros in A, {qp.pmat.nnz} in P"
+            )
+    print()
+    rs = results["proposed N=5"]
+    ms = np.array([m for r in rs for m in r["update_ms"]])
+    ph = [p for r in rs for p in r["phases"]]
+    p95 = np.percentile(ms, 95)
+    print(f"N = 5 update time by search phase (p95 = {p95:.2f} ms)")
+    print(f"{'phase':>14} {'updates':>7} {'total ms':>9} {'mean ms':>8} {'max ms':>8} {'> p95':>6}")
+    for name in sorted(set(ph), key=lambda n: -sum(m for m, p in zip(ms, ph, strict=True) if p == n)):
+        sel = np.array([p == name for p in ph])
+        print(
+            f"{name:>14} {int(sel.sum()):7d} {ms[sel].sum():9.1f} {ms[sel].mean():8.2f} "
+            f"{ms[sel].max():8.2f} {int(np.sum(ms[sel] > p95)):6d}"
+        )
+    print()
+    print("Table 5.4: proposed (N = 5, variable H) vs conventional (N = 1, fixed 50 steps), whole update")
+    print(f"{'':>13} {'max ms':>8} {'min ms':>8} {'mean ms':>8} {'std ms':>8} {'error m':>8}")
+    row = {}
+    for label, key in (("proposed", "proposed N=5"), ("conventional", "conventional")):
+        rs = results[key]
+        ms = [m for r in rs for m in r["update_ms"]]
+        err = statistics.fmean(r["error_m"] for r in rs)
+        row[label] = (*stats(ms), err)
+        mx, mn, mean, sd, e = row[label]
+        print(f"{label:>13} {mx:8.2f} {mn:8.3f} {mean:8.2f} {sd:8.2f} {e:8.3f}")
+    print()
+    mean_ratio = row["conventional"][2] / row["proposed"][2]
+    max_ratio = row["conventional"][0] / row["proposed"][0]
+    print(
+        f"mean_ratio {mean_ratio:.1f} max_ratio {max_ratio:.1f} "
+        f"error_proposed_m {row['proposed'][4]:.3f} error_conventional_m {row['conventional'][4]:.3f}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
