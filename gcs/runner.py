@@ -40,6 +40,7 @@ from mavproto.tlog import TlogWriter
 LANDED_STATE_IN_AIR = 2
 HEARTBEAT_TIMEOUT_S = 3.0  # MAVSDK's default: a vehicle silent this long has lost its link
 PRE_OFFBOARD_STREAM_S = 1.0  # PX4 wants a setpoint stream before it accepts OFFBOARD
+STREAM_KEEPALIVE_S = 0.1  # simulated; re-send the last setpoints this often while a planner step runs
 HOME_TIMEOUT_S = 30.0  # simulated; the vehicles need a few seconds for their first fix
 
 
@@ -292,6 +293,9 @@ class MissionRunner:
         # numerics), which in the middle of the offboard stream would be a stall of the GCS loop
         # (at 10x, 0.3 wall s is 3 simulated s: longer than the vehicles' offboard timeout).
         self._planner = make_planner(self.ids, self.mission.planner, limits=fleet_limits(self.mission))
+        prepare = getattr(self._planner, "prepare", None)
+        if prepare is not None:  # a planner that sets up per-obstacle solvers does it now
+            prepare(len(self.mission.obstacles))
 
         async def params(vid: str) -> None:
             vehicle = self.mission.vehicles[self.ids.index(vid)]
@@ -438,7 +442,7 @@ class MissionRunner:
             if k == steps:
                 break
             obs = self._observations(now)
-            commands = planner.step(t_mission, obs, self.timeline.reference(t_mission))
+            commands = await self._planner_step(planner, t_mission, obs)
             self.planner_info = planner.last_info
             if planner.last_info.solve_ms > 0:  # a stream tick between solves solved nothing
                 self.trace.solve_ms.append(planner.last_info.solve_ms)
@@ -449,6 +453,20 @@ class MissionRunner:
             if k % max(1, int(planner.rate_hz)) == 0:
                 self._notify()
         self._log(f"formation phase complete (t = {duration:g} s)")
+
+    async def _planner_step(self, planner, t_mission: float, obs) -> dict[str, SetpointCommand]:
+        """One planner step in a worker thread (OSQP and numpy release the GIL), so that a long
+        solve (an MPC's horizon search, a hard QP) does not freeze the loop: telemetry keeps
+        being read, heartbeats keep going, and the last setpoints are re-sent every 0.1
+        simulated s, as the vehicles' offboard rules demand, until the new ones are ready."""
+        reference = self.timeline.reference(t_mission)
+        step = asyncio.ensure_future(asyncio.to_thread(planner.step, t_mission, obs, reference))
+        keepalive_wall_s = STREAM_KEEPALIVE_S / self.clock.speedup
+        while True:
+            done, _ = await asyncio.wait({step}, timeout=keepalive_wall_s)
+            if done:
+                return step.result()
+            self._send_setpoints(self.last_commands)
 
     def _log_fallback(self, vid: str, kind: str) -> None:
         """Say when a vehicle's plan falls back (the first few times, then every 50th: a solver

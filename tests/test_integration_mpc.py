@@ -57,3 +57,16 @@ def test_pair_mpc_wingman_holds_its_plane_leader_through_the_60_degree_turn(tmp_
     assert m["planner_fallbacks"]["total"] == 0
     assert m["planner_solve_ms"]["median"] < 1.0
     assert report["ok"] and report["_exit"] == 0, report["_output"]
+
+
+def test_hold_mpc_follower_keeps_its_slot_by_the_wand_and_never_touches_the_obstacle(tmp_path):
+    # The first two minutes of the ten-minute flight (three laps of the wand round the box), on
+    # the rfl controller, in 1 m/s gusts; the whole file flew at 5x with 0.35 m RMS, 1.32 m max
+    # (beside the box, where the slot runs through it), clearance 0.36 m from the box.
+    report = fly(MISSIONS / "zhao_ch5_wand_obstacle.yaml", tmp_path, speedup=5, duration_s=120)
+    m = report["metrics"]
+    assert m["obstacle_violations"] == 0
+    assert m["obstacle_clearance_min_m"] > 0.27  # the airframe's radius: it never touches the box
+    assert m["slot_error_rms_m"] < 0.4 and m["slot_error_max_m"] < 1.5
+    assert m["max_speed_mps"] < 2.0 * 1.1  # |v_h| <= 2 m/s (Table 5.1), plus tracking overshoot
+    assert report["ok"] and report["_exit"] == 0, report["_output"]

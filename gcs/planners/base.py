@@ -108,6 +108,10 @@ FALLBACK_KINDS = ("previous_plan", "terminal_law", "hold")
 
 
 class Planner(Protocol):
+    """rate_hz: how often step() is called; last_info: the last step's PlannerStepInfo.
+    Optional: prepare(max_obstacles) sets up solvers before the flight (the runner calls it on
+    the ground, so no set-up stalls the setpoint stream)."""
+
     rate_hz: float
 
     def step(

@@ -1152,6 +1152,14 @@ class HoldMpcPlanner:
         self.last_info = PlannerStepInfo()
         self.acceleration_feedforward = ACCELERATION_FEEDFORWARD
 
+    def prepare(self, max_obstacles: int) -> None:
+        """Build the QPs with up to max_obstacles obstacles too, before the flight (the runner
+        calls it on the ground): set up in the middle of the 50 Hz stream they would stall it,
+        at 10x long enough for a vehicle to declare its offboard stream lost."""
+        for core in self.cores.values():
+            for n in range(1, max_obstacles + 1):
+                core.prebuild(n)
+
     @classmethod
     def from_config(cls, vehicle_ids: list[str], cfg, limits=None) -> HoldMpcPlanner:
         names = (
