@@ -11,6 +11,7 @@ SIM_STATE (the simulator's truth) fills `truth_*`; real vehicles do not send it.
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -30,6 +31,7 @@ class VehicleState:
     sysid: int
     connected: bool = False
     last_heartbeat_s: float = -math.inf
+    last_heartbeat_wall_s: float = -math.inf  # time.monotonic() of the last heartbeat
     autopilot: int = 0
     mav_type: int = 0
     mode: str = "UNKNOWN"
@@ -112,6 +114,7 @@ class Fleet:
     def _heartbeat(self, v: VehicleState, msg, now_s: float) -> None:
         v.connected = True
         v.last_heartbeat_s = now_s
+        v.last_heartbeat_wall_s = time.monotonic()
         v.autopilot = msg.autopilot
         v.mav_type = msg.type
         v.custom_mode = msg.custom_mode

@@ -38,7 +38,11 @@ from mavproto.modes import FlightMode
 from mavproto.tlog import TlogWriter
 
 LANDED_STATE_IN_AIR = 2
-HEARTBEAT_TIMEOUT_S = 3.0  # MAVSDK's default: a vehicle silent this long has lost its link
+# MAVSDK's default: a vehicle silent this long has lost its link. Wall seconds, as for any GCS:
+# on the simulated clock a 0.6 s hiccup of a loaded machine at 5x would read as 3 s of silence
+# (the vehicles' own offboard-loss rules run on simulated time and show up in their mode).
+HEARTBEAT_TIMEOUT_S = 3.0
+ESTIMATE_EXTRAPOLATION_MAX_S = 0.5  # move an estimate forward by its age, at most this much
 PRE_OFFBOARD_STREAM_S = 1.0  # PX4 wants a setpoint stream before it accepts OFFBOARD
 STREAM_KEEPALIVE_S = 0.1  # simulated; re-send the last setpoints this often while a planner step runs
 HOME_TIMEOUT_S = 30.0  # simulated; the vehicles need a few seconds for their first fix
@@ -400,10 +404,13 @@ class MissionRunner:
     def _observations(self, now_s: float) -> dict[str, VehicleObservation]:
         obs = {}
         for v in self.fleet:
-            if v.position_ned_m is None or now_s - v.last_heartbeat_s > HEARTBEAT_TIMEOUT_S:
+            if v.position_ned_m is None or time.monotonic() - v.last_heartbeat_wall_s > HEARTBEAT_TIMEOUT_S:
                 continue  # the planner plans without a vehicle it cannot hear
+            # The estimate is as old as the last LOCAL_POSITION_NED (up to its 0.1 s period, more
+            # when the loop was busy): move it to now at its velocity, as truth_at does.
+            age_s = min(max(now_s - v.position_time_s, 0.0), ESTIMATE_EXTRAPOLATION_MAX_S)
             obs[v.id] = VehicleObservation(
-                v.position_ned_m.copy(),
+                v.position_ned_m + v.velocity_ned_mps * age_s,
                 v.velocity_ned_mps.copy(),
                 v.yaw_rad,
                 v.controller_saturated_axes,
@@ -484,10 +491,9 @@ class MissionRunner:
             if not v.mode_is(FlightMode.OFFBOARD):
                 last = v.status_texts[-1][2] if v.status_texts else ""
                 raise MissionAborted(f"{v.id} left offboard control (now {v.mode}; vehicle says: {last!r})")
-            if now_s - v.last_heartbeat_s > HEARTBEAT_TIMEOUT_S:
-                raise MissionAborted(
-                    f"{v.id}: link lost (no heartbeat for {now_s - v.last_heartbeat_s:.1f} s)"
-                )
+            silent_s = time.monotonic() - v.last_heartbeat_wall_s
+            if silent_s > HEARTBEAT_TIMEOUT_S:
+                raise MissionAborted(f"{v.id}: link lost (no heartbeat for {silent_s:.1f} s)")
 
     async def _land(self) -> None:
         self._set_phase("landing")

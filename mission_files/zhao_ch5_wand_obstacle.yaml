@@ -127,5 +127,9 @@ criteria:
   # 0.22 m RMS over the run after 8 s, 0.10 m RMS where the slot is > 1 m from the obstacle,
   # 0.71 m at worst (beside the obstacle); no planner fallback; closest approach 0.50 m
   # (horizontal, to the box itself).
-  slot_error_rms_max_m: 0.4
-  slot_error_max_m: 1.5
+  # Over MAVLink (estimates 20-100 ms old, the 50 Hz stream, the planner in the GCS loop) at 5x:
+  # 0.32-0.35 m RMS and 1.32-1.41 m at worst over a 2 min slice and the whole 10 min file. The
+  # worst case is geometric: while the slot is inside the box the follower waits at the box's
+  # inflated face, up to ~1.4 m from it; 2 m bounds that wait, 0.45 m RMS the whole flight.
+  slot_error_rms_max_m: 0.45
+  slot_error_max_m: 2.0

@@ -62,11 +62,35 @@ def test_pair_mpc_wingman_holds_its_plane_leader_through_the_60_degree_turn(tmp_
 def test_hold_mpc_follower_keeps_its_slot_by_the_wand_and_never_touches_the_obstacle(tmp_path):
     # The first two minutes of the ten-minute flight (three laps of the wand round the box), on
     # the rfl controller, in 1 m/s gusts; the whole file flew at 5x with 0.35 m RMS, 1.32 m max
-    # (beside the box, where the slot runs through it), clearance 0.36 m from the box.
+    # (beside the box, where the slot runs through it), clearance 0.36 m from the box; the
+    # 2-minute slice 0.32 m RMS, 1.41 m max, clearance 0.52 m.
     report = fly(MISSIONS / "zhao_ch5_wand_obstacle.yaml", tmp_path, speedup=5, duration_s=120)
     m = report["metrics"]
     assert m["obstacle_violations"] == 0
     assert m["obstacle_clearance_min_m"] > 0.27  # the airframe's radius: it never touches the box
-    assert m["slot_error_rms_m"] < 0.4 and m["slot_error_max_m"] < 1.5
+    assert m["slot_error_rms_m"] < 0.45 and m["slot_error_max_m"] < 2.0
     assert m["max_speed_mps"] < 2.0 * 1.1  # |v_h| <= 2 m/s (Table 5.1), plus tracking overshoot
+    assert report["ok"] and report["_exit"] == 0, report["_output"]
+
+
+def test_mmpc_fleet_splits_into_two_groups_reaches_both_targets_and_rejoins(tmp_path):
+    # Zhao's case 2 over MAVLink: five quads in a V to (15, 0), split into {uav1-3} -> (50, 0) and
+    # {uav4, uav5} -> (50, -15) under their own leaders, then re-join into the V.
+    report = fly(MISSIONS / "zhao_ch4_case2.yaml", tmp_path, speedup=5)
+    m = report["metrics"]
+    assert m["min_separation_m"] >= 0.6 and m["collisions"] == 0  # d_safe (inf-norm <= Euclidean)
+    assert m["waypoint_miss_max_m"] < 0.3  # both group leaders reached their targets
+    assert m["slot_error_max_m"] < 0.3  # every follower in its group's slot once settled
+    assert m["obstacle_violations"] == 0
+    assert m["planner_solve_ms"]["median"] < 1.0  # per-vehicle solve (issue budget: 1 ms)
+    assert report["ok"] and report["_exit"] == 0, report["_output"]
+
+
+def test_mmpc_formation_passes_a_pop_up_pole_sensed_in_flight(tmp_path):
+    # Zhao's case 4: a small pole appears in the formation's way; the spatial-horizon step
+    # constraint (4.20) and the polytope it becomes keep every step clear of it.
+    report = fly(MISSIONS / "zhao_ch4_case4.yaml", tmp_path, speedup=5)
+    m = report["metrics"]
+    assert m["obstacle_violations"] == 0
+    assert m["min_separation_m"] >= 0.6 and m["collisions"] == 0
     assert report["ok"] and report["_exit"] == 0, report["_output"]

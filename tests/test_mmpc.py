@@ -15,6 +15,7 @@ from gcs.obstacles import Cylinder, Prism
 from gcs.planners.base import ActiveObstacle, FormationReference, Group, VehicleObservation
 from gcs.planners.linear_fleet import simulate_fleet
 from gcs.planners.mmpc import MmpcPlanner, MmpcSettings
+from gcs.planners.qp import QpResult
 from gcs.planners.quad_model import PX4_HORIZONTAL, AxisLoop
 
 ALT_DOWN_M = -5.0
@@ -491,3 +492,121 @@ def test_pole_polygon_is_conservative_and_points_a_vertex_at_the_vehicle():
     assert not _segment_enters(a2, b2, vehicle, np.array([6.0, 0.0]))  # passes 1.1 m off its centre
     p_inside = np.array([3.0, -2.0, -5.0])
     assert np.all(a3 @ p_inside < b3) and not np.all(a3 @ (p_inside - [0, 0, 6.0]) < b3)  # above
+
+
+# ---------------------------------------------------------------------------------------------
+# Flying on estimates (MAVLink): the vehicles' own navigation estimates, late and noisy, of a quad
+# whose position loop is faster than the planner's model (the real PX4 cascade overshoots the
+# model's 5 m/s per axis: estimates up to 6.3 m/s over MAVLink in Cases 1 and 2).
+
+
+class LateNoisyEstimates:
+    """Planner wrapper: every vehicle is observed `lag_steps` planner steps late, with seeded
+    Gaussian noise on the N, E position and velocity (what gcs.runner hands the planner)."""
+
+    def __init__(self, planner, lag_steps=1, pos_sd_m=0.05, vel_sd_mps=0.1, seed=0, frozen=()):
+        self.planner, self.lag, self.pos_sd, self.vel_sd = planner, lag_steps, pos_sd_m, vel_sd_mps
+        self.rng = np.random.default_rng(seed)
+        self.rate_hz = planner.rate_hz
+        self.frozen = frozen  # (t0, t1) windows in which the telemetry stalls: the last sample repeats
+        self.history, self.last = [], None
+
+    @property
+    def last_info(self):
+        return self.planner.last_info
+
+    def step(self, t, observations, ref):
+        self.history.append(observations)
+        if self.last is not None and any(t0 <= t < t1 for t0, t1 in self.frozen):
+            return self.planner.step(t, self.last, ref)
+        late = self.history[max(0, len(self.history) - 1 - self.lag)]
+        noise = {i: self.rng.normal(0.0, 1.0, 4) for i in late}
+        self.last = {
+            i: VehicleObservation(
+                o.position_ned_m + np.r_[self.pos_sd * noise[i][:2], 0.0],
+                o.velocity_ned_mps + np.r_[self.vel_sd * noise[i][2:], 0.0],
+                0.0,
+            )
+            for i, o in late.items()
+        }
+        return self.planner.step(t, self.last, ref)
+
+
+def _case1_on_estimates(seed, **settings):
+    ids = list(LINE3)
+    target = (25.0, 0.0, ALT_DOWN_M)
+    # the mission file's values (mission_files/zhao_ch4_case1.yaml)
+    ref = reference([("uav1", ids, target)], LINE3, [ActiveObstacle("tri", TRIANGLE, False, 0.5)])
+    planner = MmpcPlanner(ids, MmpcSettings(disturbance_m=0.05, d_safe_m=0.6, **settings))
+    faster = AxisLoop(PX4_HORIZONTAL.omega_radps * 1.15, PX4_HORIZONTAL.zeta)
+    run = simulate_fleet(
+        LateNoisyEstimates(planner, seed=seed), lambda t: ref, start_on_slots(LINE3), 15.0, horizontal=faster
+    )
+    return planner, run
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_case1_on_late_noisy_estimates_of_an_overshooting_quad_needs_no_fallback(seed):
+    """The MAVLink Case 1 collision: the leader's measured speed (overshoot + estimate noise) passed
+    the old 0.8 m/s tolerance of the t = 0 test, its solve was declared infeasible and it braked
+    alone ('hold') in the middle of the line's acceleration. Measured speeds no longer reject."""
+    _planner, run = _case1_on_estimates(seed)
+    assert max_speed_axis(run) > 5.8  # the overshoot that used to trip the t = 0 test (measured 6.3)
+    assert fallback_count(run) == 0
+    assert min_separation_inf(run, list(LINE3)) >= 0.7  # d_safe 0.6 (measured 0.90 / 0.86)
+    assert crossings(run, TRIANGLE.inflated(0.3)) == 0
+    assert np.linalg.norm(run.positions_ned_m["uav1"][-1] - (25.0, 0.0, ALT_DOWN_M)) < 0.15
+    # the same flight with the old tolerance: the leader's solve is refused and it brakes
+    _planner, old = _case1_on_estimates(seed, initial_speed_tolerance_mps=0.8)
+    assert {f for info in old.infos for f in info.fallbacks.values()} == {"hold"}
+
+
+def test_a_repeated_estimate_is_dead_reckoned():
+    """A stalled telemetry stream repeats the last sample: the planner flies the vehicle where it
+    is now (p + v age), not where it was."""
+    ids = ["uav1"]
+    ref = reference([("uav1", ids, (30.0, 0.0, ALT_DOWN_M))], {"uav1": (0, 0, 0)})
+    planner = MmpcPlanner(ids, MmpcSettings())
+    obs = {"uav1": VehicleObservation(np.array([0.0, 0.0, ALT_DOWN_M]), np.array([4.0, 0.0, 0.0]), 0.0)}
+    planner.step(0.0, obs, ref)
+    assert "stale_s" not in planner.last_info.extra
+    planner.step(0.3, obs, ref)  # the same sample 0.3 s later
+    assert planner.last_info.extra["stale_s"]["uav1"] == pytest.approx(0.3)
+    assert planner.last_info.predicted_ned_m["uav1"][0, 0] == pytest.approx(1.2)  # planned from 4 x 0.3
+    fresh = {"uav1": VehicleObservation(np.array([1.3, 0.0, ALT_DOWN_M]), np.array([4.0, 0.0, 0.0]), 0.0)}
+    planner.step(0.4, fresh, ref)
+    assert "stale_s" not in planner.last_info.extra
+    assert planner.last_info.predicted_ned_m["uav1"][0, 0] == pytest.approx(1.3)
+
+
+def test_case1_through_telemetry_stalls_keeps_separation():
+    """Timing jitter: the stream stalls for 0.3 s (1.5 m at 5 m/s) twice while the line rounds the
+    triangle (stale samples, dead-reckoned): the formation keeps d_safe and needs no fallback
+    (measured 0.91 m; the same without the dead reckoning on the linear fleet, whose plans of the
+    others carry it through a stall; the reckoning itself: the test above)."""
+    ids = list(LINE3)
+    ref = reference(
+        [("uav1", ids, (25.0, 0.0, ALT_DOWN_M))], LINE3, [ActiveObstacle("tri", TRIANGLE, False, 0.5)]
+    )
+    planner = MmpcPlanner(ids, MmpcSettings(disturbance_m=0.05, d_safe_m=0.6))
+    est = LateNoisyEstimates(planner, seed=0, frozen=((2.0, 2.3), (3.5, 3.8)))
+    run = simulate_fleet(est, lambda t: ref, start_on_slots(LINE3), 12.0)
+    assert fallback_count(run) == 0
+    assert min_separation_inf(run, ids) >= 0.7
+    assert crossings(run, TRIANGLE.inflated(0.3)) == 0
+
+
+def test_a_wingman_whose_solver_keeps_failing_is_flown_around_not_through():
+    """One solve failed, and then every one: the wingman hovers 3 m ahead on the leader's line on
+    its fallbacks. Its fallbacks keep d_safe from the leader's plan, and the leader, which leaves
+    dodging to wingmen that solve, avoids one that does not (before: 0.19 m, through it)."""
+    ids = ["uav1", "uav2"]
+    slots = {"uav1": (0, 0, 0), "uav2": (0, -1.0, 0)}
+    ref = reference([("uav1", ids, (10.0, 0.0, ALT_DOWN_M))], slots)
+    planner = MmpcPlanner(ids, MmpcSettings(d_safe_m=0.6, disturbance_m=0.05))
+    planner.qps["uav2"].qp.solve = lambda: QpResult(False, None, "solver failure (test)", 0.0, 0, np.nan)
+    start = {"uav1": np.array([0.0, 0.0, ALT_DOWN_M]), "uav2": np.array([3.0, 0.2, ALT_DOWN_M])}
+    run = simulate_fleet(planner, lambda t: ref, start, 8.0)
+    assert {f for info in run.infos for f in info.fallbacks.values()} <= {"terminal_law", "hold"}
+    assert min_separation_inf(run, ids) >= 0.6  # measured 0.70
+    assert np.linalg.norm(run.positions_ned_m["uav1"][-1] - (10.0, 0.0, ALT_DOWN_M)) < 0.1

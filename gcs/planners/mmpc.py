@@ -62,6 +62,11 @@ switched on/off through their bounds), updated and warm-started every solve.
   |p_1 - p_0| <= H* is imposed as the inscribed regular 16-gon (linear; it lies inside the disc,
   so it is conservative), H* = (d - r_o - margin) = the horizontal distance from the current
   position to the inflated obstacle, less the robust one-step margin, clamped at 0 (spec §3.8.3).
+  Project choice (share_sightings, default on): an obstacle one group member has sensed is known
+  to every member (all plans are made on the GCS, like Zhao's optional plan broadcast). Over
+  MAVLink, with Case 4's leader passing the pole on its far side, a wingman whose slot then lay on
+  the pole sensed it only 3 m out at 5 m/s and flew through it (1 run in 8, 0.32 m separation);
+  shared, Case 4 kept 0.95-0.98 m in 4 runs (one margin brake at the pole, allowed).
   As the note recommends, a sensed obstacle also joins that vehicle's polytope set from then on
   (its circumscribed 8-gon, turned so that a vertex points at the vehicle: _oriented_polygon), so
   the plan routes around it instead of stalling.
@@ -94,20 +99,36 @@ switched on/off through their bounds), updated and warm-started every solve.
   target). In 2-D the commanded down coordinate is the group target's down plus the slot's down
   offset from the group leader's slot.
 - Separation rows are soft with an exact L1 penalty (SLACK_L1 below), obstacle rows hard.
-- (4.16) at t = 0: a measured state outside X (speed over the limit, inside an inflated obstacle)
-  is an infeasible problem, as in the thesis: this is how the non-robust variant loses feasibility
-  under disturbances (Case 3); the tightened variant keeps the true state inside X.
+- (4.16) at t = 0: a measured state inside an inflated obstacle is an infeasible problem, as in
+  the thesis. A measured SPEED over the limit is not, by default (initial_speed_tolerance_mps =
+  inf, project choice): the speed is an estimate (noise, 40-100 ms latency over MAVLink) of a
+  PX4 cascade that overshoots the model's 5 m/s per axis (estimates up to 6.3 m/s over MAVLink), and
+  refusing it made the Case 1 leader brake alone mid-acceleration ("hold"; the line collided 3 s
+  later). The thesis's reading (tolerance 0) is kept for Case 3: it is how the non-robust variant
+  loses feasibility under disturbances, while the tightened one keeps the true state inside X.
+- Stale estimates (project choice): an observation identical to the previous one (position and
+  velocity: a fresh estimate is never bit-identical) is the same old sample of a stalled
+  telemetry stream (seen over MAVLink: 0.2-0.7 s stalls at speed-up 5 on a loaded machine); it
+  is dead-reckoned, p + v age (age since first seen, at most STALE_MAX_S), reported in
+  last_info.extra["stale_s"]. The sample's own latency is unknown here (VehicleObservation has no
+  time stamp), so fresh estimates are used as they are.
 - Fallbacks when a solve fails (never raises), counted in last_info.fallbacks: the previous plan's
   next input ("previous_plan", while the plan lasts) -> the terminal law u = u_e + K (x - x_e)
-  ("terminal_law"), each only if its N-step model rollout stays within the speed limit and
-  crosses no known obstacle -> "hold": brake (the command that zeroes the model's velocity after
-  one step, capped at v_max Ts) and stay.
+  ("terminal_law"), each only if its N-step model rollout stays within the speed limit, crosses
+  no known obstacle and keeps, at every predicted point, the inf-norm separation d_safe (or the
+  current one if already less) from the prediction of every other vehicle within d_com, the
+  group's leader and wingmen included -> "hold": brake (the command that zeroes the model's
+  velocity after one step, capped at v_max Ts) and stay; out of an obstacle margin (below), and
+  away from any vehicle whose prediction the brake's first point comes within d_safe of (along
+  the axis separating them most, unless that crosses a known obstacle's margin). A wingman whose last
+  update fell back is not dodging anyone, so its group leader avoids it (separation rows) until
+  it solves again.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -140,6 +161,10 @@ ESCAPE_M = 0.2
 # Separation axis: the slot axis wins a near tie (within this) with the path's widest axis.
 SLOT_AXIS_TIE_M = 0.1
 SLACK_L2 = 1.0e2
+# Dead reckoning of a stale (repeated) estimate is trusted this long (project choice: 1 s at 5 m/s
+# with the position loop's ~3 m/s^2 is ~1.5 m of error at worst; longer, the held prediction is no
+# better, and the runner drops a vehicle silent for 3 s).
+STALE_MAX_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -170,12 +195,18 @@ class MmpcSettings:
     sample_point_obstacles: bool = False  # the thesis's sample-point-only obstacle rows (comparison)
     max_obstacles: int = 6  # polytope slots per vehicle (project choice)
     max_avoid: int = 4  # separation slots per vehicle (project choice)
+    share_sightings: bool = True  # a sensed obstacle seen by one group member is known to all
     # How far over max_speed a MEASURED speed may be before (4.16) at t = 0 calls the problem
-    # infeasible. 0 = the thesis's X exactly (tests/test_mmpc.py Case 3). Project default 0.8 m/s:
-    # flown on the real quad physics (gcs.batch_sim, the six zhao_ch4 missions), the PX4 cascade
-    # overshoots the linear model's speed by up to 0.65 m/s when the plan rides the 5 m/s limit
-    # (tilt and acceleration limits the model does not have); strict, each was a fallback.
-    initial_speed_tolerance_mps: float = 0.8
+    # infeasible. 0 = the thesis's X exactly (tests/test_mmpc.py Case 3, the non-robust variant's
+    # loss of feasibility). Project default: never (math.inf). The measured speed is an estimate
+    # (GPS-like noise ~0.1 m/s, ~40-100 ms old over MAVLink) of a PX4 cascade that overshoots the
+    # linear model's speed by up to 0.65 m/s on the batch quad and 1.2 m/s over MAVLink when the
+    # plan rides the 5 m/s limit (tilt/acceleration limits the model lacks, latency); any finite
+    # tolerance turned one such sample into a "hold" brake of the leader alone in the middle of
+    # the formation's acceleration (Case 1 over MAVLink: 0.8 m/s tolerance, 6.16 m/s measured,
+    # collision 3 s later). The QP itself needs no such test: its input (a commanded position) is
+    # unbounded, so the tightened speed box at x_1 is reachable from any measured speed.
+    initial_speed_tolerance_mps: float = math.inf
 
     def __post_init__(self) -> None:
         for name in ("slot_s", "sample_time_s", "max_speed_mps", "d_safe_m", "d_com_m", "sensor_range_m"):
@@ -186,8 +217,8 @@ class MmpcSettings:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be > 0")
-        if not (math.isfinite(self.initial_speed_tolerance_mps) and self.initial_speed_tolerance_mps >= 0):
-            raise ValueError("initial_speed_tolerance_mps must be >= 0")
+        if not (self.initial_speed_tolerance_mps >= 0):  # inf allowed (never), NaN refused
+            raise ValueError("initial_speed_tolerance_mps must be >= 0 (math.inf: never)")
         if not (math.isfinite(self.disturbance_m) and self.disturbance_m >= 0):
             raise ValueError("disturbance_m must be >= 0")
         if not (0 <= self.uncertainty < 1):
@@ -441,6 +472,7 @@ class _VehicleState:
     plan_u: np.ndarray | None = None  # (N, d)
     plan_down_m: float = 0.0
     sensed: set | None = None
+    fell_back: bool = False  # its last update was a fallback (it is not avoiding anyone)
 
 
 class MmpcPlanner:
@@ -514,6 +546,7 @@ class MmpcPlanner:
         self.stats = {"solves": 0, "failed": 0}
         self._obstacle_cache: dict = {}
         self._gap_models: dict = {}
+        self._seen: dict = {}  # id -> (position, velocity, mission time first seen)
 
     @classmethod
     def from_config(cls, vehicle_ids: list[str], config, limits=None) -> MmpcPlanner:
@@ -580,6 +613,7 @@ class MmpcPlanner:
         }
         if self.t0 is None:
             self.t0 = float(t_s)
+        stale = self._dead_reckon(float(t_s), obs)
         for i, o in obs.items():
             if self.state[i].held_ned_m is None:
                 self.state[i].held_ned_m = np.asarray(o.position_ned_m, dtype=float).copy()
@@ -596,11 +630,14 @@ class MmpcPlanner:
                 solvers = [v] if v in obs else []
         info = PlannerStepInfo()
         info.extra = {"slot": slot, "solved": list(solvers), "status": {}}
+        if stale:
+            info.extra["stale_s"] = stale
         if solvers:
             ctx = self._context(float(t_s), obs, reference)
             new_held = {}
             for i in solvers:
                 new_held[i] = self._update_vehicle(i, float(t_s), obs, ctx, info)
+                self.state[i].fell_back = i in info.fallbacks
             for i, h in new_held.items():  # synchronous: all from the same snapshot, applied together
                 self.state[i].held_ned_m = h
         info.extra["stability"] = self.stability
@@ -617,6 +654,24 @@ class MmpcPlanner:
             for i, st in self.state.items()
             if st.held_ned_m is not None
         }
+
+    def _dead_reckon(self, t_s: float, obs: dict) -> dict:
+        """Stale estimates (module docstring): an observation identical to the one seen before is
+        the same old sample (a stalled telemetry stream); replace it in `obs` by its dead-reckoned
+        position p + v age (age since first seen, capped at STALE_MAX_S). Returns id -> age."""
+        stale = {}
+        for i, o in list(obs.items()):
+            p = np.asarray(o.position_ned_m, dtype=float)
+            v = np.asarray(o.velocity_ned_mps, dtype=float)
+            seen = self._seen.get(i)
+            if seen is not None and np.array_equal(seen[0], p) and np.array_equal(seen[1], v):
+                age = t_s - seen[2]
+                if age > 0.0:
+                    stale[i] = age
+                    obs[i] = replace(o, position_ned_m=p + v * min(age, STALE_MAX_S))
+            else:
+                self._seen[i] = (p.copy(), v.copy(), t_s)
+        return stale
 
     # ------------------------------------------------------------------------------------------
     def _predict(self, j: str, grid: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -820,7 +875,11 @@ class MmpcPlanner:
             l[row] = lower
             u[row] = _INF
 
-        # obstacles: known polytopes + sensed ones this vehicle has seen
+        # obstacles: known polytopes + sensed ones this vehicle (or a group mate) has seen
+
+        def shared(ob_id: str) -> bool:
+            return s.share_sightings and any(ob_id in self.state[m].sensed for m in g.member_ids)
+
         reach = 2.0 * s.max_speed_mps * n * s.sample_time_s
         alt_now = -down_cmd if d == 2 else -p0_ned[2]
         live_ids = set()
@@ -856,7 +915,7 @@ class MmpcPlanner:
                         or any(_segment_enters(a_h, b_h, path[k], path[k + 1]) for k in range(n))
                     ):
                         h_star = min(h_star, float(inflated.horizontal_distance_m(p0_ned)))
-                if ob.id not in st.sensed:
+                if ob.id not in st.sensed and not shared(ob.id):
                     continue
             obstacle_faces.append((a2, b2) if d == 2 else (a3, b3))
             if dist <= reach + s.sensor_range_m:
@@ -910,8 +969,10 @@ class MmpcPlanner:
         for j, xj in ctx["x"].items():
             # The group leader leaves its own wingmen to keep clear of it (Zhao's coupling
             # constraints sit on graph edges, and the leader has none in its group): two plans that
-            # both dodge each other squeeze a leader against an obstacle face.
-            if j != i and not (g.leader_id == i and j in g.member_ids):
+            # both dodge each other squeeze a leader against an obstacle face. Except a wingman
+            # whose last update fell back: it is braking or flying a stale plan, not dodging.
+            trusted = not self.state[j].fell_back
+            if j != i and not (trusted and g.leader_id == i and j in g.member_ids):
                 dist = float(np.max(np.abs(xj[:d] - x0[:d])))
                 if dist <= s.d_com_m:
                     others.append((dist, j))
@@ -983,11 +1044,30 @@ class MmpcPlanner:
         self.stats["failed"] += 1
         # fallbacks: previous plan's next input -> terminal law -> hold
         # (each candidate is flown only if its one-step prediction crosses no obstacle it knows)
-        known = [self._obstacle(ob)[0] for ob in ctx["obstacles"] if not ob.sensed or ob.id in st.sensed]
+        known = [
+            self._obstacle(ob)[0]
+            for ob in ctx["obstacles"]
+            if not ob.sensed or ob.id in st.sensed or shared(ob.id)
+        ]
+
+        # Every other vehicle within d_com (a leader's own wingmen too: a vehicle that has fallen
+        # back is not dodging anyone), with the inf-norm separation a fallback must keep from its
+        # prediction: d_safe, or what is left now if a disturbance already ate into it (the
+        # fallback must not make it worse). Noisy estimates: the untightened d_safe, no reach.
+        near = []
+        for j, xj in ctx["x"].items():
+            if j != i:
+                sep0 = float(np.max(np.abs(xj[:d] - x0[:d])))
+                if sep0 <= s.d_com_m:
+                    near.append((j, min(s.d_safe_m, sep0) - 1e-6))
+
+        def separated(k: int, p_k: np.ndarray) -> bool:
+            return all(float(np.max(np.abs(p_k - pred(j)[k, :d]))) >= need for j, need in near)
 
         def clear(inputs: list) -> bool:
             """Roll the model out over the horizon under `inputs` (then the terminal law): no
-            segment may cross a known obstacle and the speed must stay within the limit."""
+            segment may cross a known obstacle, the speed must stay within the limit and every
+            predicted point must keep the separation above from the others' predictions."""
             x, p_prev = x0.copy(), p0_ned.copy()
             for k in range(n):
                 a_k, b_k = (a0, b0) if k == 0 else (self.a, self.b)
@@ -997,8 +1077,10 @@ class MmpcPlanner:
                 x = a_k @ x + b_k @ u_k
                 p = p_prev.copy()
                 p[:d] = x[:d]
-                if np.max(np.abs(x[d:])) > s.max_speed_mps or any(
-                    sh.segment_intersects(p_prev, p) for sh in known
+                if (
+                    np.max(np.abs(x[d:])) > s.max_speed_mps
+                    or any(sh.segment_intersects(p_prev, p) for sh in known)
+                    or not separated(k + 1, x[:d])
                 ):
                     return False
                 p_prev = p
@@ -1034,6 +1116,24 @@ class MmpcPlanner:
             if m[j] < need:
                 out = float(a_h[j] @ (hold - x0[:d]))
                 hold = hold + a_h[j] * max(0.0, need - m[j] + ESCAPE_M - out)
+        # Separation: where the brake's first predicted point comes within d_safe of another
+        # vehicle's prediction, also step away from it along the axis that separates them most (the
+        # brake is what the others expect: they predict a vehicle without a plan from its held
+        # command, so they see the step too), unless the step would cut through a known obstacle's
+        # margin (getting out of a margin, above, comes first: the step is then left out).
+        for j, _need in near:
+            p1 = (a0 @ x0 + b0 @ hold)[:d]
+            rel = p1 - pred(j)[1, :d]
+            k = int(np.argmax(np.abs(rel)))
+            gap = abs(float(rel[k]))
+            if gap < s.d_safe_m:
+                side = 1.0 if rel[k] >= 0.0 else -1.0
+                cand = hold.copy()
+                cand[k] += side * (s.d_safe_m - gap + ESCAPE_M)
+                q0, q1 = p0_ned.copy(), p0_ned.copy()
+                q1[:d] = cand
+                if not any(sh.segment_intersects(q0, q1) for sh in known):
+                    hold = cand
         return self._command(hold, down)
 
     def _prefer_slot_axis(self, gmat: np.ndarray, rel_path: np.ndarray, offset: np.ndarray) -> None:
