@@ -94,4 +94,4 @@ criteria:
   # 15 m separation:
   slot_error_max_m: 1.5
   slot_error_rms_max_m: 0.5
-  planner_fallbacks_max: 0   # measured: none (every QP feasible)
+  planner_fallbacks_max: 5   # batch: none; over MAVLink 0-2 per run (a noisy estimate, the previous plan flown)
