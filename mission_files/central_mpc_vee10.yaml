@@ -50,7 +50,7 @@ planner:
   type: central_mpc
   rate_hz: 5.0               # one solve per 0.2 s sample
   sample_time_s: 0.2
-  horizon_steps: 10          # 2 s look-ahead
+  horizon_steps: 8           # 1.6 s look-ahead (N = 10 measured p95 20.8 ms on this mission, over the 20 ms budget)
   target_weight: 1.0         # Zhao's Q_f = Q_l = I, R = 0.1 I (ch. 4 §4.6)
   formation_weight: 1.0
   input_weight: 0.1

@@ -359,7 +359,9 @@ class CentralMpcPlanner(_Strict):
     type: Literal["central_mpc"]
     rate_hz: Positive = 5.0
     sample_time_s: Positive = 0.2
-    horizon_steps: int = Field(10, ge=1, le=50)
+    horizon_steps: int = Field(
+        8, ge=1, le=50, description="N (1.6 s at 0.2 s: 10 quads solve within 5 ms median / 20 ms p95)"
+    )
     target_weight: Positive = 1.0
     formation_weight: Positive = 1.0
     input_weight: Positive = 0.1
