@@ -1,7 +1,7 @@
 # Zhao 2012 (NTU thesis), chapter 3, section 3.2.5: a leader-wingman pair in formation, the leader
 # turns 60 degrees at once, the wingman's pair MPC (gcs/planners/pair_mpc.py) keeps it out of the
 # x_min / y_min box and brings it back to its nominal separation.
-# Spec: shared/spec/zhao2012_mpc_ch1-4.md sections 2.x and 7 (claims 1-5).
+# Spec: docs/methods/zhao2012_mpc_ch1-4.md sections 2.x and 7 (claims 1-5).
 #
 # The thesis flies a "generic fixed-wing UAV" at 2 m/s with 2 m separations. Our plane
 # (vehicles/fixed_wing.py, a 2 kg, 2 m span trainer) cannot fly below 10 m/s and 2 m is less than

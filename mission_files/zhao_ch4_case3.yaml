@@ -2,7 +2,7 @@
 # formation flight in disturbances. The leader visits two targets, the wingman holds 3 m from it
 # in y, both are disturbed; the thesis shows the non-robust controller losing feasibility at the
 # first obstacle and the robust one finishing the mission.
-# Spec: shared/spec/zhao2012_mpc_ch1-4.md §3.6, §3.11 (Case 3) and §7 claim 14.
+# Spec: docs/methods/zhao2012_mpc_ch1-4.md §3.6, §3.11 (Case 3) and §7 claim 14.
 # The thesis's |w| <= 1 m random position disturbances are a simulation device: tests/test_mmpc.py
 # injects them into the linear fleet (robust vs non-robust). In this flight the disturbances are
 # real ones, gusts on the real quad physics, and `disturbance_m` bounds the position error they

@@ -4,7 +4,7 @@
 # spatial-horizon step constraint (4.20) |p(k+1) - p(k)| <= H* (an inscribed 16-gon), active while
 # the obstacle is within the sensor range (5 m here), keeps every segment clear (Fig. 4.10 b); the sensed
 # obstacle also joins the vehicle's polytope set so the plan routes round it.
-# Spec: shared/spec/zhao2012_mpc_ch1-4.md §3.8.3, §3.11 (Case 4) and §7 claim 15.
+# Spec: docs/methods/zhao2012_mpc_ch1-4.md §3.8.3, §3.11 (Case 4) and §7 claim 15.
 # Planner: gcs/planners/mmpc.py. Frame: shared NED; 5 m altitude (d = -5).
 name: zhao2012_ch4_case4_popup
 description: >

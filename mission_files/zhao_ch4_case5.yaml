@@ -3,7 +3,7 @@
 # to target 1 = (12, 0) and re-commanded to target 2 at t = 1.3 s. With the update sequence
 # (1, 2, 1, 3, ...) the leader is re-planned every 0.2 s and answers at 1.4 s; the synchronous
 # scheme (everyone every 0.3 s) answers at 1.5 s. Fly it again with `synchronous: true` to compare.
-# Spec: shared/spec/zhao2012_mpc_ch1-4.md §3.11 (Case 5) and §7 claim 16 (tests/test_mmpc.py
+# Spec: docs/methods/zhao2012_mpc_ch1-4.md §3.11 (Case 5) and §7 claim 16 (tests/test_mmpc.py
 # measures the 3 s comparison on the linear fleet).
 # Planner: gcs/planners/mmpc.py. Frame: shared NED; 5 m altitude (d = -5).
 name: zhao2012_ch4_case5_multiplexed

@@ -1,6 +1,6 @@
 """Zhao 2012 ch. 3 pair MPC (gcs/planners/pair_mpc.py) and the batch simulator's plane (gcs/batch_plane.py).
 
-Spec: shared/spec/zhao2012_mpc_ch1-4.md section 2 and section 7 claims 1-5. The thesis numbers
+Spec: docs/methods/zhao2012_mpc_ch1-4.md section 2 and section 7 claims 1-5. The thesis numbers
 (tau_v 5 s, tau_psi 0.75 s, Ts 0.2 s, Nu 3, N2 20, V 2 m/s, x_bar = y_bar = 2 m, 60 deg leader
 step) are flown in a closed loop of the NONLINEAR kinematics (3.6)-(3.7) and autopilots
 (3.13)-(3.14) (RK4 at 20 substeps per sample); the mission's scaled case is flown by two

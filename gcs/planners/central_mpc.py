@@ -1,6 +1,6 @@
 """Centralized formation MPC over the stacked fleet: the baseline Zhao 2012 decentralizes.
 
-Spec: /work/shared/spec/zhao2012_mpc_ch1-4.md §1.2 (centralized organisation: one problem over
+Spec: docs/methods/zhao2012_mpc_ch1-4.md §1.2 (centralized organisation: one problem over
 the whole fleet, optimal but heavy), §3.1-3.6 (model, cost, constraints of ch. 4). One QP per
 step for every vehicle at once:
 

@@ -1,6 +1,6 @@
 """Input-hold, variable-horizon robust MPC of Zhao 2012, chapter 5 (the `hold_mpc` planner).
 
-Spec: /work/shared/spec/zhao2012_mpc_ch5-7.md §1.7, §2, §3, §6.1-6.2, §9 claims 1-8.
+Spec: docs/methods/zhao2012_mpc_ch5-7.md §1.7, §2, §3, §6.1-6.2, §9 claims 1-8.
 The top layer of the thesis's two-layer scheme: every T_MPC = N Td (5 Hz at N = 5) it solves a QP
 for the follower quadrotor, re-initialized from the measured state (Theorem 3), and streams the
 optimal state reference x_m (position + velocity) at the current time at rate_hz (50 Hz, the

@@ -1,6 +1,6 @@
 """Multiplexed robust decentralized MPC (MMPC/RDMPC) of Zhao 2012, chapter 4.
 
-Spec: shared/spec/zhao2012_mpc_ch1-4.md §3 (equation numbers below are the thesis's).
+Spec: docs/methods/zhao2012_mpc_ch1-4.md §3 (equation numbers below are the thesis's).
 
 What runs
 ---------

@@ -2,7 +2,7 @@
 
 Source: Y. Chen, T. Deng, "Leader-Follower UAV formation flight control based on feature
 modelling", Systems Science & Control Engineering 11:1 (2023); spec
-shared/spec/chen2023_leader_follower.md (section numbers below are the spec's). Labels:
+docs/methods/chen2023_leader_follower.md (section numbers below are the spec's). Labels:
 [paper] = an equation that survives in the paper; [reconstruction] = the paper lost it (spec
 section 7) and this is our design, motivated as stated; [project] = a project choice.
 
