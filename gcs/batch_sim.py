@@ -133,9 +133,7 @@ def simulate(
         if k % ticks_per_plan == 0:
             obs = {v.id: v.observation() for v in vehicles}
             commands = planner.step(t, obs, timeline.reference(t))
-            if planner.last_info.solve_ms > 0:  # a stream tick between solves solved nothing
-                trace.solve_ms.append(planner.last_info.solve_ms)
-            trace.count_fallbacks(planner.last_info.fallbacks)
+            trace.add_planner_step(planner.last_info)
             for v in vehicles:
                 if v.id in commands:
                     v.setpoint = to_setpoint(commands[v.id], v.offset_ned_m)

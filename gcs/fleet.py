@@ -25,6 +25,9 @@ PREARM_CHECK = 0x10000000
 SENSOR_GPS = 32
 
 
+ESTIMATE_EXTRAPOLATION_MAX_S = 0.5
+
+
 @dataclass
 class VehicleState:
     id: str
@@ -70,6 +73,13 @@ class VehicleState:
     @property
     def yaw_rad(self) -> float:
         return self.attitude_rpy_rad[2]
+
+    def estimate_at(self, t_s: float) -> np.ndarray:
+        """The vehicle's position estimate moved to GCS time t_s at its velocity: the last
+        LOCAL_POSITION_NED is up to its period old (more when the loop was busy), which a planner
+        at 10-50 Hz would otherwise take for now. At most ESTIMATE_EXTRAPOLATION_MAX_S."""
+        age_s = min(max(t_s - self.position_time_s, 0.0), ESTIMATE_EXTRAPOLATION_MAX_S)
+        return self.position_ned_m + self.velocity_ned_mps * age_s
 
     def truth_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
         """Truth extrapolated to GCS time t_s from the last SIM_STATE (samples are 0.1 s apart)."""

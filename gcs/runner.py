@@ -42,7 +42,6 @@ LANDED_STATE_IN_AIR = 2
 # on the simulated clock a 0.6 s hiccup of a loaded machine at 5x would read as 3 s of silence
 # (the vehicles' own offboard-loss rules run on simulated time and show up in their mode).
 HEARTBEAT_TIMEOUT_S = 3.0
-ESTIMATE_EXTRAPOLATION_MAX_S = 0.5  # move an estimate forward by its age, at most this much
 PRE_OFFBOARD_STREAM_S = 1.0  # PX4 wants a setpoint stream before it accepts OFFBOARD
 STREAM_KEEPALIVE_S = 0.1  # simulated; re-send the last setpoints this often while a planner step runs
 HOME_TIMEOUT_S = 30.0  # simulated; the vehicles need a few seconds for their first fix
@@ -92,6 +91,7 @@ class MissionRunner:
         self._land_now = asyncio.Event()
         self._armed_by_us = False
         self.planner_tick_late_max_s = 0.0
+        self._planner = None  # built in preflight
         self.planner_info: PlannerStepInfo | None = None  # the last step's plans and fallbacks (dashboard)
         self._fallbacks_logged: dict[str, int] = {}
         self.on_update: Callable[[], None] | None = None
@@ -406,11 +406,8 @@ class MissionRunner:
         for v in self.fleet:
             if v.position_ned_m is None or time.monotonic() - v.last_heartbeat_wall_s > HEARTBEAT_TIMEOUT_S:
                 continue  # the planner plans without a vehicle it cannot hear
-            # The estimate is as old as the last LOCAL_POSITION_NED (up to its 0.1 s period, more
-            # when the loop was busy): move it to now at its velocity, as truth_at does.
-            age_s = min(max(now_s - v.position_time_s, 0.0), ESTIMATE_EXTRAPOLATION_MAX_S)
             obs[v.id] = VehicleObservation(
-                v.position_ned_m + v.velocity_ned_mps * age_s,
+                v.estimate_at(now_s),
                 v.velocity_ned_mps.copy(),
                 v.yaw_rad,
                 v.controller_saturated_axes,
@@ -451,9 +448,7 @@ class MissionRunner:
             obs = self._observations(now)
             commands = await self._planner_step(planner, t_mission, obs)
             self.planner_info = planner.last_info
-            if planner.last_info.solve_ms > 0:  # a stream tick between solves solved nothing
-                self.trace.solve_ms.append(planner.last_info.solve_ms)
-            self.trace.count_fallbacks(planner.last_info.fallbacks)
+            self.trace.add_planner_step(planner.last_info)
             for vid, kind in planner.last_info.fallbacks.items():
                 self._log_fallback(vid, kind)
             self._send_setpoints(commands)

@@ -126,3 +126,22 @@ def test_setpoint_masks_are_the_ones_mavsdk_sends():
     assert sp.type_mask_for(True, True, True, True, False) == full == 2048
     # What the potential-field planner sends: velocity + acceleration + yaw rate.
     assert sp.type_mask_for(False, True, True, False, True) == sp.MASK_VELOCITY_ACCELERATION_YAW_RATE == 1031
+
+
+def test_a_position_estimate_is_moved_to_now_at_its_velocity_up_to_half_a_second():
+    import numpy as np
+
+    from gcs.fleet import ESTIMATE_EXTRAPOLATION_MAX_S, VehicleState
+
+    v = VehicleState("uav1", 1)
+    v.position_ned_m, v.velocity_ned_mps, v.position_time_s = (
+        np.array([1.0, 2.0, -5.0]),
+        np.array([2.0, 0, -1]),
+        10.0,
+    )
+    assert np.allclose(v.estimate_at(10.1), [1.2, 2.0, -5.1])  # 0.1 s old: one LOCAL_POSITION_NED period
+    assert np.allclose(v.estimate_at(9.0), [1.0, 2.0, -5.0])  # never backwards
+    stale = v.estimate_at(13.0)  # a stalled stream is not extrapolated for ever
+    assert np.allclose(
+        stale, [1.0 + 2.0 * ESTIMATE_EXTRAPOLATION_MAX_S, 2.0, -5.0 - ESTIMATE_EXTRAPOLATION_MAX_S]
+    )
