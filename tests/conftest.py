@@ -185,3 +185,33 @@ def assert_tracks_in_gust(
     if max_tilt_rad is not None:
         assert m.max_tilt_rad < max_tilt_rad
     return m
+
+
+def finite_state(s) -> bool:
+    """Every field of a vehicle state (position, velocity, attitude, body rates) is finite."""
+    return all(
+        math.isfinite(v) for v in (*s.position_ned_m, *s.velocity_ned_mps, *s.attitude_q, *s.body_rates_radps)
+    )
+
+
+def fly_yaw_step_after_rate_limit_change(ctrl, params, start_ned_m, yaw_rate_limit_radps: float = 1.0):
+    """Hover `ctrl` at `start_ned_m` for 1 s, then assign FlightLimits(max_yaw_rate_radps=...) in
+    flight and command a 2 rad yaw step; 6 s at 400 Hz. Returns (peak |yaw rate| in rad/s, final
+    yaw in rad, whether every state stayed finite)."""
+    from vehicles.control.closed_loop import hover_state
+    from vehicles.control.euler_dynamics import euler_from_quat
+    from vehicles.control.setpoint import FlightLimits, Setpoint
+    from vehicles.environment import GpsSpec
+    from vehicles.simulated_quad import SimulatedQuad
+
+    ctrl.reset(0.0)
+    sim = SimulatedQuad(params, hover_state(start_ned_m, params), gps=GpsSpec(fix_delay_s=0.0))
+    peak_radps, finite = 0.0, True
+    for k in range(int(6.0 * 400)):
+        if k == 400:
+            ctrl.limits = FlightLimits(max_yaw_rate_radps=yaw_rate_limit_radps)
+        sim.fly(ctrl, Setpoint(position_ned_m=start_ned_m, yaw_rad=0.0 if k < 400 else 2.0), 1.0 / 400.0)
+        s = sim.state
+        peak_radps = max(peak_radps, abs(s.body_rates_radps[2]))
+        finite = finite and finite_state(s)
+    return peak_radps, euler_from_quat(sim.state.attitude_q)[2], finite

@@ -12,14 +12,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import scipy.linalg as sl
-from conftest import assert_tracks_in_gust
+from conftest import assert_tracks_in_gust, fly_yaw_step_after_rate_limit_change
 
 from vehicles.control.closed_loop import hover_state, run_reference
 from vehicles.control.euler_dynamics import body_rates, euler_from_quat
 from vehicles.control.nn_adaptive import ChannelNN, NnAdaptiveController, NnConfig, lyapunov_pb
 from vehicles.control.pid import SAT_PITCH, SAT_ROLL, SAT_YAW
 from vehicles.control.references import circle_reference, helix_reference, step_reference
-from vehicles.control.setpoint import FlightLimits, Setpoint
+from vehicles.control.setpoint import Setpoint
 from vehicles.environment import GpsSpec
 from vehicles.quadcopter import QuadParams
 from vehicles.simulated_quad import SimulatedQuad
@@ -318,15 +318,9 @@ def test_other_neuron_counts_use_the_generic_path_and_still_cancel_the_model_err
 
 def test_rate_limit_assigned_in_flight_clamps_the_reference_model_at_once():
     """The per-call constants (reference-model command clamps) follow a FlightLimits assigned mid-flight."""
-    ctrl = NnAdaptiveController(P)
-    ctrl.reset(0.0)
-    sim = SimulatedQuad(P, hover_state(START, P), gps=GpsSpec(fix_delay_s=0.0))
-    yaw_rates = []
-    for k in range(int(6.0 * 400)):
-        if k == 400:
-            ctrl.limits = FlightLimits(max_yaw_rate_radps=1.0)
-        sim.fly(ctrl, Setpoint(position_ned_m=START, yaw_rad=0.0 if k < 400 else 2.0), 1.0 / 400.0)
-        yaw_rates.append(abs(sim.state.body_rates_radps[2]))
+    peak_radps, final_yaw_rad, _finite = fly_yaw_step_after_rate_limit_change(
+        NnAdaptiveController(P), P, START, yaw_rate_limit_radps=1.0
+    )
     # measured peak 1.0003 rad/s (3.0 rad/s with the default 3.5 rad/s limit)
-    assert max(yaw_rates) < 1.1
-    assert euler_from_quat(sim.state.attitude_q)[2] == pytest.approx(2.0, abs=0.02)
+    assert peak_radps < 1.1
+    assert final_yaw_rad == pytest.approx(2.0, abs=0.02)

@@ -8,7 +8,7 @@ import random
 
 import numpy as np
 import pytest
-from conftest import assert_tracks_in_gust
+from conftest import assert_tracks_in_gust, finite_state, fly_yaw_step_after_rate_limit_change
 
 from vehicles.control.closed_loop import hover_state, run_reference
 from vehicles.control.euler_dynamics import body_rates, euler_from_quat
@@ -42,12 +42,6 @@ def fly(setpoint_of_t, seconds, limits=None, controller=None):
         out = sim.fly(ctrl, setpoint_of_t(k / 400.0), 1.0 / 400.0)
         samples.append((k / 400.0, sim.state, out))
     return sim, ctrl, samples
-
-
-def finite_state(s):
-    return all(
-        math.isfinite(v) for v in (*s.position_ned_m, *s.velocity_ned_mps, *s.attitude_q, *s.body_rates_radps)
-    )
 
 
 def tilt_of(s):
@@ -245,16 +239,10 @@ def test_certificate_rejects_bad_arguments():
 
 def test_rate_limit_assigned_in_flight_takes_effect_on_the_next_position_step():
     """The per-call constants (error clamps) follow a FlightLimits assigned mid-flight."""
-    ctrl = RobustFeedbackLinearization(P)
-    ctrl.reset(0.0)
-    sim = SimulatedQuad(P, hover_state(START, P), gps=GpsSpec(fix_delay_s=0.0))
-    yaw_rates = []
-    for k in range(int(6.0 * 400)):
-        if k == 400:
-            ctrl.limits = FlightLimits(max_yaw_rate_radps=1.0)
-        sim.fly(ctrl, Setpoint(position_ned_m=START, yaw_rad=0.0 if k < 400 else 2.0), 1.0 / 400.0)
-        yaw_rates.append(abs(sim.state.body_rates_radps[2]))
-        assert finite_state(sim.state)
+    peak_radps, final_yaw_rad, finite = fly_yaw_step_after_rate_limit_change(
+        RobustFeedbackLinearization(P), P, START, yaw_rate_limit_radps=1.0
+    )
+    assert finite
     # measured peak 1.20 rad/s (3.74 rad/s with the default 3.5 rad/s limit)
-    assert max(yaw_rates) < 1.4
-    assert euler_from_quat(sim.state.attitude_q)[2] == pytest.approx(2.0, abs=0.02)
+    assert peak_radps < 1.4
+    assert final_yaw_rad == pytest.approx(2.0, abs=0.02)

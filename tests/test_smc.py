@@ -28,7 +28,6 @@ from vehicles.control.smc import (
     SlidingChannel,
     SlidingModeController,
     SmcGains,
-    nominal_body_torque,
     switching,
 )
 from vehicles.environment import DiscreteGust, GpsSpec, SteadyWind
@@ -306,28 +305,6 @@ def test_registry_interface_and_invalid_gains():
 
 
 # ---------------------------------------------------------------- the flat hot path against the plain law
-def test_nominal_body_torque_matches_the_euler_dynamics_model():
-    """`nominal_body_torque` (factored M, C, W^-T) equals euler_dynamics' matrices entry by entry."""
-    import random
-
-    from vehicles.control.euler_dynamics import body_torque, coriolis_matrix, inertia_matrix, mat_vec
-
-    rng = random.Random(7)
-    ixx, iyy, izz = P.ixx_kgm2, P.iyy_kgm2, P.izz_kgm2
-    for _ in range(500):
-        phi, theta = rng.uniform(-1.5, 1.5), rng.uniform(-1.3, 1.3)
-        d = tuple(rng.uniform(-6.0, 6.0) for _ in range(3))
-        a = tuple(rng.uniform(-60.0, 60.0) for _ in range(3))
-        m = mat_vec(inertia_matrix(phi, theta, ixx, iyy, izz), a)
-        c = mat_vec(coriolis_matrix(phi, theta, *d, ixx, iyy, izz), d)
-        want = body_torque(phi, theta, tuple(x + y for x, y in zip(m, c)))
-        got = nominal_body_torque(
-            math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta), *d, *a, ixx, iyy, izz
-        )
-        scale = max(abs(v) for v in want)
-        assert got == pytest.approx(want, rel=1e-12, abs=1e-12 * scale)
-
-
 def _reference_pidnn_step(st, g: ChannelGains, s, dt, learn):
     """The PIDNN gain written straight from the module docstring (eqs 8-9, reconstructed law)."""
     s_ref = g.s_ref or g.phi

@@ -388,16 +388,7 @@ class NnAdaptiveController:
         return self.translational.last_velocity_sp
 
     def _set_target(self, tgt: AttitudeTarget) -> None:
-        # The target's fields as one tuple: read once per position-loop step, not per call.
-        self._tgt = (
-            tgt.roll_rad,
-            tgt.pitch_rad,
-            tgt.yaw_rad,
-            tgt.roll_rate_ff_radps,
-            tgt.pitch_rate_ff_radps,
-            tgt.yaw_rate_ff_radps,
-            tgt.acceleration_ned_mps2[2],
-        )
+        self._tgt = tgt.attitude_loop_fields()  # once per position-loop step, not per call
 
     def reset(self, yaw_rad: float) -> None:
         self.translational.reset(yaw_rad)

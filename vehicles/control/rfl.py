@@ -224,16 +224,7 @@ class RobustFeedbackLinearization:
 
     def _set_target(self, tgt) -> None:
         self._target = tgt
-        # The target's fields as one tuple: read once per position-loop step, not per call.
-        self._tgt = (
-            tgt.roll_rad,
-            tgt.pitch_rad,
-            tgt.yaw_rad,
-            tgt.roll_rate_ff_radps,
-            tgt.pitch_rate_ff_radps,
-            tgt.yaw_rate_ff_radps,
-            tgt.acceleration_ned_mps2[2],
-        )
+        self._tgt = tgt.attitude_loop_fields()  # once per position-loop step, not per call
 
 
 def attitude_body_torque_reference(phi, theta, eta_dot, u, ixx, iyy, izz):

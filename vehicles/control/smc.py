@@ -97,14 +97,15 @@ small discrete-time chattering band for the sign variant (band ~ rho_hat / rate)
 cost of 1 kHz. The position layer runs every 5th call (100 Hz, as the PID's).
 Cost [project]: `update` runs 500 times per simulated second per vehicle, so its hot path is
 written flat: locals instead of attribute chains, the three attitude channels unrolled, the
-sines and cosines of roll and pitch computed once and shared by the Euler rates, M, C and W^-T
-(`nominal_body_torque`: the entries of euler_dynamics with common products factored out), each
+sines and cosines of roll and pitch computed once and shared by the Euler rates and the torque
+inversion W^-T (M u + C eta_dot) (euler_dynamics.body_torque_from_euler_accel, as rfl and
+nn_adaptive: the same law evaluated in body axes), each
 channel's PIDNN state as plain slots of its SlidingChannel, sigma(x) = tanh(x / 2) (the same
 function as 2 / (1 + e^-x) - 1, one call), the power law evaluated once, the weight law with
 its dt factors computed once per step size and skipped when it cannot change the weights (not
 learning and at w0), constants read once. The same law as the plain form up to floating-point
 rounding (outputs within 1e-13 relative of it on replayed flights; tests/test_smc.py checks the
-channel against the plain PIDNN law and `nominal_body_torque` against euler_dynamics); about
+channel against the plain PIDNN law; tests/test_euler_dynamics.py the torque inversion); about
 8 us per call against 17-18 us before (benchmarks/bench_models.py section 2, same machine).
 Limits: the same setpoint semantics and limits as CascadedPidController (speed, climb/descent,
 tilt, 95 % of total thrust, minimum thrust 0.12 weight, yaw rate; yaw rate setpoints integrated
@@ -125,6 +126,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from vehicles.control.euler_dynamics import body_torque_from_euler_accel as _body_torque
 from vehicles.control.euler_dynamics import thrust_and_tilt
 from vehicles.control.pid import ControlOutput, mix
 from vehicles.control.setpoint import FlightLimits, Setpoint, heading_target, limit_thrust_vector
@@ -373,49 +375,6 @@ class SlidingChannel:
         return self.reach(s, a_eq, dt_s, learn)
 
 
-def nominal_body_torque(
-    sphi: float, cphi: float, st: float, ct: float, d0: float, d1: float, d2: float,
-    a0: float, a1: float, a2: float, ixx: float, iyy: float, izz: float,
-) -> tuple[float, float, float]:  # fmt: skip
-    """tau_body = W^-T (M(eta) a + C(eta, eta_dot) eta_dot), from the sines and cosines of roll
-    and pitch, eta_dot = (d0, d1, d2) and the commanded eta_ddot = (a0, a1, a2).
-
-    The same M, C and W^-T as vehicles/control/euler_dynamics.py (inertia_matrix,
-    coriolis_matrix, body_torque), with the products shared between entries and the zero
-    entries dropped: there C_21 = -C_12, C_31 = -C_13 - Ixx dtheta c_theta,
-    C_32 = (Izz - Iyy)(dtheta c_phi s_phi s_theta + dphi c_theta (s_phi^2 - c_phi^2)) - C_23 and
-    C_33 = (Iyy - Izz) dphi c_phi s_phi c_theta^2 + dtheta s_theta c_theta (Ixx - Iyy s_phi^2 - Izz c_phi^2)
-    (tests/test_smc.py checks it against euler_dynamics).
-    """
-    sp2 = sphi * sphi
-    cp2 = cphi * cphi
-    cs = cphi * sphi
-    ct2 = ct * ct
-    stct = st * ct
-    di = iyy - izz
-    k = ixx - iyy * sp2 - izz * cp2  # Ixx - Iyy s_phi^2 - Izz c_phi^2
-    dsc = sp2 - cp2
-    # M = W^T diag(I) W
-    m13 = -ixx * st
-    m22 = iyy * cp2 + izz * sp2
-    m23 = di * cs * ct
-    m33 = ixx * st * st + (iyy * sp2 + izz * cp2) * ct2
-    # C entries
-    c12 = di * (d1 * cs + d2 * ct * dsc) - ixx * d2 * ct
-    c13 = -di * d2 * cs * ct2
-    c22 = -di * d0 * cs
-    c23 = -d2 * stct * k
-    c31 = -c13 - ixx * d1 * ct
-    c32 = -di * (d1 * cs * st + d0 * ct * dsc) - c23
-    c33 = di * d0 * cs * ct2 + d1 * stct * k
-    t1 = ixx * a0 + m13 * a2 + c12 * d1 + c13 * d2
-    t2 = m22 * a1 + m23 * a2 - c12 * d0 + c22 * d1 + c23 * d2
-    t3 = m13 * a0 + m23 * a1 + m33 * a2 + c31 * d0 + c32 * d1 + c33 * d2
-    # W^-T: solve W^T x = t (euler_dynamics.body_torque)
-    rhs3 = (t3 + st * t1) / ct
-    return (t1, cphi * t2 + sphi * rhs3, -sphi * t2 + cphi * rhs3)
-
-
 class SlidingModeController:
     """Tracks a Setpoint with sliding-mode position and attitude layers (module docstring).
 
@@ -606,7 +565,7 @@ class SlidingModeController:
         Written flat (locals, the three channels unrolled, shared sines and cosines) because it
         runs 500 times per simulated second per vehicle; the arithmetic is that of
         euler_dynamics.euler_from_quat / euler_rates, frames.wrap_angle_rad and
-        `nominal_body_torque`.
+        euler_dynamics.body_torque_from_euler_accel.
         """
         qw, qx, qy, qz = attitude_q
         wx, wy, wz = body_rates_radps
@@ -714,7 +673,7 @@ class SlidingModeController:
 
         # u = Mn(eta) eta_ddot_cmd + hn, hn = C(eta, eta_dot) eta_dot; then tau_body = W^-T u.
         ixx, iyy, izz = self._inertia
-        tx, ty, tz = nominal_body_torque(sphi, cphi, st, ct, d0, d1, d2, a0, a1, a2, ixx, iyy, izz)
+        tx, ty, tz = _body_torque(a0, a1, a2, sphi, cphi, st, ct, d0, d1, d2, wx, wy, wz, ixx, iyy, izz)
         # Rotational drag is known: add it back (part of hn).
         cw = self._cw
         tx += cw * wx

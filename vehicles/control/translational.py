@@ -128,6 +128,20 @@ class AttitudeTarget:
     roll_rate_ff_radps: float = 0.0
     pitch_rate_ff_radps: float = 0.0
 
+    def attitude_loop_fields(self) -> tuple[float, float, float, float, float, float, float]:
+        """(roll, pitch, yaw, roll rate ff, pitch rate ff, yaw rate ff, down acceleration): what the
+        model-based attitude loops (rfl, nn_adaptive) read, packed once per position-loop step so
+        their 1 kHz update unpacks one tuple instead of reading seven attributes."""
+        return (
+            self.roll_rad,
+            self.pitch_rad,
+            self.yaw_rad,
+            self.roll_rate_ff_radps,
+            self.pitch_rate_ff_radps,
+            self.yaw_rate_ff_radps,
+            self.acceleration_ned_mps2[2],
+        )
+
 
 def tilt_compensated_thrust_n(
     acc_down_mps2: float, roll_rad: float, pitch_rad: float, mass_kg: float
