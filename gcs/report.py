@@ -69,6 +69,13 @@ class Trace:
         for kind in step_fallbacks.values():
             self.fallbacks[kind] = self.fallbacks.get(kind, 0) + 1
 
+    def add_planner_step(self, info) -> None:
+        """What one planner step (a PlannerStepInfo) adds: its solve time, when it solved
+        anything (a stream tick between solves did not), and its fallbacks."""
+        if info.solve_ms > 0:
+            self.solve_ms.append(info.solve_ms)
+        self.count_fallbacks(info.fallbacks)
+
     def add(self, t_s: float, positions_ned_m: np.ndarray, velocities_ned_mps: np.ndarray) -> None:
         self.t_s.append(float(t_s))
         self.truth_ned_m.append(np.array(positions_ned_m, dtype=float))
@@ -132,19 +139,23 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     slot_stack = np.empty_like(pos)
     same_group = np.ones((len(t), len(pairs)), dtype=bool)
     desired = np.empty_like(pos)  # where each vehicle should be (the slot error)
+    index_of = {vid: i for i, vid in enumerate(ids)}
+    group_of = np.empty(n, dtype=int)
+    leading = np.zeros((len(t), n), dtype=bool)  # vehicle leaders of their group at that sample
     for k, tk in enumerate(t):
-        ref = timeline.reference(tk)
+        ref = timeline.reference(tk)  # one reference per sample: slots, groups and leader from it
         slot_stack[k] = np.stack([ref.slots_ned_m[v] for v in ids])
-        group_of = timeline.same_group(tk)
-        if pairs:
-            same_group[k] = [group_of[ids[a]] == group_of[ids[b]] for a, b in pairs]
-        for g in ref.groups:
+        for gi, g in enumerate(ref.groups):
             if g.leader_id is None:  # virtual leader: the slot offset from the leader itself
                 anchor = ref.leader_position_ned_m - ref.leader_slot_ned_m
             else:  # a vehicle leader: the slot offset from where that leader actually is
-                anchor = pos[k, ids.index(g.leader_id)] - ref.slots_ned_m[g.leader_id]
+                anchor = pos[k, index_of[g.leader_id]] - ref.slots_ned_m[g.leader_id]
+                leading[k, index_of[g.leader_id]] = True
             for vid in g.member_ids:
-                desired[k, ids.index(vid)] = anchor + ref.slots_ned_m[vid]
+                group_of[index_of[vid]] = gi
+                desired[k, index_of[vid]] = anchor + ref.slots_ned_m[vid]
+        if pairs:
+            same_group[k] = group_of[pi] == group_of[pj]
 
     shape_err_rms = np.zeros(len(t))
     dist_err = horiz_err = vert_err = np.zeros((len(t), 0))
@@ -164,16 +175,17 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     # Slot error: each vehicle against its slot relative to its group's leader (the leader of a
     # vehicle-led group has none: its own error is its distance to the target, reported below).
     slot_err = np.linalg.norm(pos - desired, axis=2)
-    follower = np.array([not any(g.leader_id == v for g in timeline.reference(0.0).groups) for v in ids])
     # Settled: at least steady_state_settle_s after the last change of shape or grouping (a
     # moving leader does not reset it: following it is the job).
     shape_changes = timeline.shape_change_times()
     last_change = np.array(shape_changes)[np.searchsorted(shape_changes, t, side="right") - 1]
     settled = t >= last_change + mission.criteria.steady_state_settle_s
-    followers_err = slot_err[:, follower] if follower.any() else np.zeros((len(t), 0))
-    if followers_err.size and settled.any():
-        metrics["slot_error_rms_m"] = float(np.sqrt(np.mean(followers_err[settled] ** 2)))
-        metrics["slot_error_max_m"] = float(np.max(followers_err[settled]))
+    # Only followers count: a group leader (the mission's, or a sub-leader after a split) has no
+    # slot error by construction and would dilute the RMS.
+    counted = settled[:, None] & ~leading
+    if counted.any():
+        metrics["slot_error_rms_m"] = float(np.sqrt(np.mean(slot_err[counted] ** 2)))
+        metrics["slot_error_max_m"] = float(np.max(slot_err[counted]))
     else:
         metrics["slot_error_rms_m"] = metrics["slot_error_max_m"] = math.nan
 
@@ -226,10 +238,10 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
         float(math.sqrt(np.mean(shape_err_rms[in_steady] ** 2))) if in_steady.any() else math.nan
     )
     metrics["formation_error_final_m"] = float(shape_err_rms[-1])
-    if not pairs and followers_err.size:
+    if not pairs and not leading[-1].all():
         # A lone follower of a virtual leader (Zhao ch. 5): its formation error is its slot error.
         metrics["formation_error_rms_m"] = metrics["slot_error_rms_m"]
-        metrics["formation_error_final_m"] = float(np.max(followers_err[-1]))
+        metrics["formation_error_final_m"] = float(np.max(slot_err[-1][~leading[-1]]))
 
     # Leader path: the vehicle on a step-moving virtual leader's slot, against the polyline of
     # its waypoints (from the first steady window on); targets: how close each vehicle that should

@@ -151,8 +151,8 @@ class MissionTimeline:
     def formation_name(self, t_s: float) -> str:
         """The formation flown at t: the last formation event or rejoin; a split keeps the name of
         the formation it split from (the groups' own slots apply then)."""
-        name = self._form_names[_active(self._form_times_s, t_s)]
-        last_form_s = self._form_times_s[_active(self._form_times_s, t_s)]
+        k = _active(self._form_times_s, t_s)
+        name, last_form_s = self._form_names[k], self._form_times_s[k]
         for g in self._groupings:
             if g.formation is not None and last_form_s < g.t_s <= t_s:
                 name = g.formation
@@ -160,9 +160,6 @@ class MissionTimeline:
 
     def _grouping(self, t_s: float) -> _Grouping:
         return self._groupings[_active(self._grouping_times_s, t_s)]
-
-    def is_split(self, t_s: float) -> bool:
-        return len(self._grouping(t_s).groups) > 1
 
     # ------------------------------------------------------------------ the reference
     def reference(self, t_s: float) -> FormationReference:
@@ -206,10 +203,6 @@ class MissionTimeline:
             for vid in g.member_ids:
                 out[vid] = g.target_ned_m + ref.slots_ned_m[vid] - base
         return out
-
-    def same_group(self, t_s: float) -> dict[str, int]:
-        """Vehicle -> index of its group at t."""
-        return {vid: k for k, g in enumerate(self._grouping(t_s).groups) for vid in g[1]}
 
     def leader_targets(self) -> list[tuple[str, np.ndarray, float, float]]:
         """(vehicle, target, from, until) for every vehicle that should reach a point: the vehicle
