@@ -86,6 +86,13 @@ def _segment_clip(a: np.ndarray, b: np.ndarray, p0: np.ndarray, p1: np.ndarray) 
     return t0, t1
 
 
+def polytope_segment_enters(a, b, p0, p1) -> bool:
+    """Does the segment p0 -> p1 pass through the open polytope {x : a x < b} (any dimension, e.g.
+    a footprint's halfspaces_2d() with (north, east) points)? Touching a face does not count."""
+    t0, t1 = _segment_clip(*(np.asarray(m, dtype=float) for m in (a, b, p0, p1)))
+    return t1 > t0
+
+
 @dataclass(frozen=True)
 class Prism:
     """A convex polygon footprint (north, east) extruded from alt_min_m to alt_max_m."""

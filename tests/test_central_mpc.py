@@ -83,6 +83,13 @@ def v_slots(ids, spacing_m=1.5):
     return slots
 
 
+def led_by_uav1(ids, slots, target, *obstacles):
+    """The reference of one group led by uav1 to target (formation frame = NED, yaw 0)."""
+    return FormationReference(
+        target, 0.0, slots, np.zeros(3), groups=(Group("uav1", tuple(ids), target),), obstacles=obstacles
+    )
+
+
 def scattered_starts(n, rng, box=((-8.0, 0.0), (-8.0, 8.0), (-6.0, -4.0)), min_gap_m=1.0):
     starts = []
     while len(starts) < n:
@@ -138,14 +145,7 @@ def ten_quads_around_a_box():
     starts = scattered_starts(10, rng)
     target = np.array([40.0, 0.0, -5.0])
     box = Prism(np.array([[18.0, -3.0], [22.0, -3.0], [22.0, 3.0], [18.0, 3.0]]), 0.0, 30.0)
-    reference = FormationReference(
-        target,
-        0.0,
-        v_slots(ids),
-        np.zeros(3),
-        groups=(Group("uav1", tuple(ids), target),),
-        obstacles=(ActiveObstacle("box", box, False, 0.3),),
-    )
+    reference = led_by_uav1(ids, v_slots(ids), target, ActiveObstacle("box", box, False, 0.3))
     planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
     fleet = LinearFleet(starts, planner.settings.sample_time_s)
     traj, infos, _ = run(planner, ids, fleet, reference, steps=120)
@@ -209,7 +209,7 @@ def test_fleet_speed_limit_from_the_mission_caps_the_plan():
     ids = ["uav1", "uav2"]
     slots = {"uav1": np.zeros(3), "uav2": np.array([0.0, -2.0, 0.0])}
     target = np.array([15.0, 0.0, -5.0])
-    ref = FormationReference(target, 0.0, slots, np.zeros(3), groups=(Group("uav1", tuple(ids), target),))
+    ref = led_by_uav1(ids, slots, target)
     config = CentralMpcPlannerConfig(type="central_mpc")
     planner = CentralMpcPlanner.from_config(ids, config, limits=FleetLimits(2.0, None, None))
     fleet = LinearFleet(np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]]), 0.2)
@@ -242,7 +242,7 @@ def test_solver_failure_falls_back_without_raising_and_is_counted():
     starts = np.array([[0.0, 0.0, -5.0], [0.0, -1.5, -5.0], [0.0, -3.0, -5.0]])
     planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
     fleet = LinearFleet(starts, planner.settings.sample_time_s)
-    clear = FormationReference(target, 0.0, slots, np.zeros(3), groups=(Group("uav1", tuple(ids), target),))
+    clear = led_by_uav1(ids, slots, target)
     _, infos, _ = run(planner, ids, fleet, clear, steps=50)
     assert all(not i.fallbacks for i in infos)
     # The formation hovers on target; a pole pops up around uav2: its position is inside the
@@ -251,14 +251,7 @@ def test_solver_failure_falls_back_without_raising_and_is_counted():
     # and reports it every step for every vehicle.
     hover = fleet.positions()[1].copy()
     pole = Cylinder(hover[:2], 0.4, 0.0, 30.0)
-    blocked = FormationReference(
-        target,
-        0.0,
-        slots,
-        np.zeros(3),
-        groups=(Group("uav1", tuple(ids), target),),
-        obstacles=(ActiveObstacle("pole", pole, True, 0.3),),
-    )
+    blocked = led_by_uav1(ids, slots, target, ActiveObstacle("pole", pole, True, 0.3))
     kinds = []
     for k in range(50, 65):
         cmd = planner.step(k * 0.2, observe(ids, fleet), blocked)
@@ -282,14 +275,7 @@ def test_first_step_failure_holds_a_vehicle_started_inside_an_obstacle():
     target = np.array([10.0, 0.0, -5.0])
     inside = np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]])
     box = Prism(np.array([[-1.0, -3.0], [1.0, -3.0], [1.0, -1.0], [-1.0, -1.0]]), 0.0, 30.0)
-    ref = FormationReference(
-        target,
-        0.0,
-        slots,
-        np.zeros(3),
-        groups=(Group("uav1", tuple(ids), target),),
-        obstacles=(ActiveObstacle("box", box, False, 0.3),),
-    )
+    ref = led_by_uav1(ids, slots, target, ActiveObstacle("box", box, False, 0.3))
     planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
     fleet = LinearFleet(inside, 0.2)
     cmd = planner.step(0.0, observe(ids, fleet), ref)
@@ -306,14 +292,7 @@ def test_a_vehicle_inside_the_inflation_margin_only_is_brought_out_instead_of_fa
     target = np.array([0.0, -6.0, -5.0])
     # a wall east of the start; uav1 starts 0.1 m off its face: inside the 0.3 m margin
     wall = Prism(np.array([[-5.0, 0.1], [5.0, 0.1], [5.0, 2.0], [-5.0, 2.0]]), 0.0, 30.0)
-    ref = FormationReference(
-        target,
-        0.0,
-        slots,
-        np.zeros(3),
-        groups=(Group("uav1", tuple(ids), target),),
-        obstacles=(ActiveObstacle("wall", wall, False, 0.3),),
-    )
+    ref = led_by_uav1(ids, slots, target, ActiveObstacle("wall", wall, False, 0.3))
     planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
     fleet = LinearFleet(np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]]), 0.2)
     traj, infos, _ = run(planner, ids, fleet, ref, steps=10)
@@ -360,7 +339,7 @@ def test_a_lost_vehicle_is_left_out_and_keeps_its_held_command():
     ids = ["uav1", "uav2", "uav3"]
     slots = {"uav1": np.zeros(3), "uav2": np.array([0.0, -1.5, 0.0]), "uav3": np.array([0.0, -3.0, 0.0])}
     target = np.array([10.0, 0.0, -5.0])
-    ref = FormationReference(target, 0.0, slots, np.zeros(3), groups=(Group("uav1", tuple(ids), target),))
+    ref = led_by_uav1(ids, slots, target)
     planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
     fleet = LinearFleet(np.array([[0.0, 0.0, -5.0], [0.0, -1.5, -5.0], [0.0, -3.0, -5.0]]), 0.2)
     first = planner.step(0.0, observe(ids, fleet), ref)
@@ -381,7 +360,7 @@ def test_a_non_finite_target_falls_back_instead_of_reaching_the_solver():
     ids = ["uav1", "uav2"]
     slots = {"uav1": np.zeros(3), "uav2": np.array([0.0, -2.0, 0.0])}
     bad = np.array([np.nan, 0.0, -5.0])
-    ref = FormationReference(bad, 0.0, slots, np.zeros(3), groups=(Group("uav1", tuple(ids), bad),))
+    ref = led_by_uav1(ids, slots, bad)
     planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
     fleet = LinearFleet(np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]]), 0.2)
     cmd = planner.step(0.0, observe(ids, fleet), ref)
@@ -394,7 +373,7 @@ def test_two_dimensional_planning_keeps_each_vehicle_at_its_formation_altitude()
     ids = ["uav1", "uav2", "uav3"]
     slots = {"uav1": np.zeros(3), "uav2": np.array([0.0, -1.0, -1.0]), "uav3": np.array([0.0, -2.0, 0.0])}
     target = np.array([15.0, 0.0, -5.0])
-    ref = FormationReference(target, 0.0, slots, np.zeros(3), groups=(Group("uav1", tuple(ids), target),))
+    ref = led_by_uav1(ids, slots, target)
     planner = CentralMpcPlanner(
         ids, CentralMpcSettings(dims=2, horizon_steps=5, time_limit_s=NO_TIME_LIMIT_S)
     )

@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 import yaml
 
+from gcs.mission.loader import parse_mission
+from gcs.mission.timeline import MissionTimeline
 from gcs.obstacles import Prism
 from gcs.planners.base import ActiveObstacle, FormationReference, VehicleObservation
 from gcs.planners.hold_mpc import NX, HoldMpc, HoldMpcPlanner, HoldMpcSettings, hover_model
@@ -245,16 +247,10 @@ def test_no_segment_crosses_the_obstacle():
 # Planner interface and the real quad (claims 6, 8)
 
 
-def wand_path(mission: dict):
-    wps = [(w["t_s"], np.array(w["ned_m"], float)) for w in mission["leader"]["waypoints"]]
-
-    def at(t):
-        for (t0, p0), (t1, p1) in zip(wps[:-1], wps[1:], strict=True):
-            if t0 <= t < t1:
-                return p0 + (p1 - p0) * (t - t0) / (t1 - t0), (p1 - p0) / (t1 - t0)
-        return wps[-1][1], np.zeros(3)
-
-    return at
+def wand_path():
+    """The mission's leader (the wand) as the runner flies it: (position, velocity) at t."""
+    timeline = MissionTimeline(parse_mission(MISSION.read_text(), MISSION.name))
+    return lambda t: (timeline.leader_position_ned_m(t), timeline.leader_velocity_ned_mps(t))
 
 
 def fly_mission(duration_s: float, start_ned_m):
@@ -274,7 +270,7 @@ def fly_mission(duration_s: float, start_ned_m):
     cfg = mission["planner"]
     settings = HoldMpcSettings(**{k: v for k, v in cfg.items() if k not in ("type", "rate_hz")})
     planner = HoldMpcPlanner(["uav1"], settings, rate_hz=cfg["rate_hz"])
-    path = wand_path(mission)
+    path = wand_path()
     obstacles = (ActiveObstacle("box", shape, False, ob["margin_m"]),)
     per = int(round(PHYSICS_RATE_HZ / planner.rate_hz))
     dt = 1.0 / PHYSICS_RATE_HZ

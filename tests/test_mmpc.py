@@ -479,7 +479,8 @@ def test_a_vehicle_inside_a_safety_margin_steps_out_and_carries_on():
 
 
 def test_pole_polygon_is_conservative_and_points_a_vertex_at_the_vehicle():
-    from gcs.planners.mmpc import _oriented_polygon, _segment_enters
+    from gcs.obstacles import polytope_segment_enters as _segment_enters
+    from gcs.planners.mmpc import _oriented_polygon
 
     pole = Cylinder(np.array([3.0, -2.0]), 0.5, 0.0, 10.0)
     vehicle = np.array([3.0 - 4.0, -2.0])  # due south of it

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from gcs.obstacles import Cylinder, Prism
+from gcs.obstacles import Cylinder, Prism, polytope_segment_enters
 from gcs.planners.obstacle_constraints import pair_separation_rows, segment_halfspaces
 
 TRIANGLE = [[10.0, -3.0], [14.0, -3.0], [12.0, 1.5]]
@@ -106,3 +106,16 @@ def test_pair_rows_pick_the_widest_axis_and_side():
     g, _ = pair_separation_rows(np.array([[0.1, -0.9], [0.2, -1.2]]), 0.5)
     assert g.tolist() == [[0.0, -1.0]]
     assert np.all(h == 0.5)
+
+
+def test_polytope_segment_enters_matches_the_prism_in_3d_and_ignores_touching():
+    box = Prism([[0.0, 0.0], [4.0, 0.0], [4.0, 2.0], [0.0, 2.0]], 0.0, 10.0)
+    a, b = box.halfspaces()
+    through, over = ([-1.0, 1.0, -5.0], [5.0, 1.0, -5.0]), ([-1.0, 1.0, -11.0], [5.0, 1.0, -11.0])
+    along_face = ([0.0, -1.0, -5.0], [0.0, 3.0, -5.0])  # in the plane of the north = 0 face
+    assert polytope_segment_enters(a, b, *through) and box.segment_intersects(*through)
+    assert not polytope_segment_enters(a, b, *over) and not box.segment_intersects(*over)
+    assert not polytope_segment_enters(a, b, *along_face) and not box.segment_intersects(*along_face)
+    a2, b2 = box.halfspaces_2d()
+    assert polytope_segment_enters(a2, b2, [-1.0, 1.0], [1.0, 1.0])  # 2-D footprint, ends inside
+    assert not polytope_segment_enters(a2, b2, [-1.0, 3.0], [5.0, 3.0])  # passes north of it

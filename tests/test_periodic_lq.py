@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.linalg import solve_discrete_are
 
 from gcs.planners.tightening import tightening_margins
 
@@ -53,6 +54,7 @@ def test_tightening_rejects_bad_input():
 # Periodic LQ, Zhao App. B: claims 6 and 7 of the spec.
 
 from gcs.planners.periodic_lq import (  # noqa: E402
+    dlqr,
     fleet_cost,
     fleet_model,
     fleet_periodic_lq,
@@ -105,6 +107,11 @@ def test_vehicle_terminal_law_is_robust_to_ten_percent():
     a, b = position_command_model(SAMPLE_S, dims=3)
     p, k = vehicle_lq(a, b, np.eye(6), 0.1 * np.eye(3))
     assert np.all(np.linalg.eigvalsh(p) > 0)
+    # The 1-periodic recursion is the plain discrete LQR: same P as SciPy's DARE solver.
+    np.testing.assert_allclose(p, solve_discrete_are(a, b, np.eye(6), 0.1 * np.eye(3)), rtol=1e-8, atol=1e-8)
+    k_dare, p_dare = dlqr(a, b, np.eye(6), 0.1 * np.eye(3))  # the law hold_mpc and central_mpc use
+    np.testing.assert_allclose(p_dare, p, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(k_dare, k, rtol=1e-6, atol=1e-8)
     assert spectral_radius(a + b @ k) < 0.8
     assert robust_spectral_radius(a, b, k, 0.1) < 0.85
     # An unstable open loop with a bad gain fails the check.

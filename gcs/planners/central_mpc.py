@@ -93,7 +93,7 @@ Cost (4.13), stacked:
   u^e = p^e + (2 zeta / omega) v per axis (the position loop's steady lag).
 All terms vanish at the formation equilibrium x^e, so the cost is the quadratic form of the
 stacked error e = x - x^e with Q = W (x) I_2d (W = target indicators + weighted Laplacian), and
-the terminal weight P is the LQR (scipy solve_discrete_are) of the error system e+ = A e + B w
+the terminal weight P is the LQR (periodic_lq.dlqr) of the error system e+ = A e + B w
 with (Q, R) (spec §3.4 [PROPOSAL]: in error coordinates the periodic-LQ terminal cost is the
 plain Riccati solution; centralized = a period of one). It decouples per axis, so it is solved
 per axis (2M states), and recomputed (then OSQP refactors once) only when the groups or the set
@@ -211,10 +211,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import solve_discrete_are
 
 from gcs.planners.base import FormationReference, PlannerStepInfo, SetpointCommand, VehicleObservation
 from gcs.planners.obstacle_constraints import pair_separation_rows, segment_halfspaces
+from gcs.planners.periodic_lq import dlqr
 from gcs.planners.qp import SparseQp
 from gcs.planners.quad_model import (
     PX4_HORIZONTAL,
@@ -399,8 +399,7 @@ class CentralMpcPlanner:
         for ax in range(d):
             a2 = self._a1[np.ix_([ax, d + ax], [ax, d + ax])]
             b2 = self._b1[[ax, d + ax], ax][:, None]
-            p = solve_discrete_are(a2, b2, np.eye(2), np.array([[TRACK_R]]))
-            k[ax] = -np.linalg.solve(TRACK_R + b2.T @ p @ b2, b2.T @ p @ a2)[0]
+            k[ax] = dlqr(a2, b2, np.eye(2), np.array([[TRACK_R]]))[0][0]
             a_cl = a2 + b2 @ k[ax][None, :]
             margin[:, ax] = tightening_margins([[1.0, 0.0]], a_cl, np.eye(2), s.disturbance, self._n)[:, 0]
         # held from TIGHTEN_STEPS on (module docstring, item 3)
@@ -649,8 +648,7 @@ class CentralMpcPlanner:
             b_ax = np.kron(b2[:, None], eye)
             q_ax = np.kron(np.eye(2), w)
             r_ax = r_w * eye
-            p_ax = solve_discrete_are(a_ax, b_ax, q_ax, r_ax)
-            k_ax = -np.linalg.solve(r_ax + b_ax.T @ p_ax @ b_ax, b_ax.T @ p_ax @ a_ax)
+            k_ax, p_ax = dlqr(a_ax, b_ax, q_ax, r_ax)
             idx = np.concatenate([np.arange(m) * self._ns + ax, np.arange(m) * self._ns + d + ax])
             p_full[np.ix_(idx, idx)] = p_ax
             k_full[np.ix_(np.arange(m) * d + ax, idx)] = k_ax

@@ -146,13 +146,14 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 
 from gcs.obstacles import Cylinder, Prism
 from gcs.planners.base import FormationReference, PlannerStepInfo, SetpointCommand, VehicleObservation
 from gcs.planners.obstacle_constraints import segment_halfspaces
+from gcs.planners.periodic_lq import dlqr
 from gcs.planners.qp import SparseQp
+from gcs.planners.quad_model import zoh
 from gcs.planners.tightening import tightening_margins
 from vehicles.quadcopter import QuadParams
 
@@ -209,18 +210,7 @@ def hover_model(model_step_s: float, params: QuadParams | None = None) -> tuple[
     bc[9, 1] = 1.0 / p.ixx_kgm2
     bc[10, 2] = 1.0 / p.iyy_kgm2
     bc[11, 3] = 1.0 / p.izz_kgm2
-    m = np.zeros((NX + NU, NX + NU))
-    m[:NX, :NX] = ac * model_step_s
-    m[:NX, NX:] = bc * model_step_s
-    e = sla.expm(m)
-    return e[:NX, :NX], e[:NX, NX:]
-
-
-def dlqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """K (u = K x) and the cost-to-go P of the discrete LQR."""
-    p = sla.solve_discrete_are(a, b, q, r)
-    k = -np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
-    return k, p
+    return zoh(ac, bc, model_step_s)
 
 
 def disturbance_input(model_step_s: float) -> np.ndarray:
@@ -766,9 +756,6 @@ class HoldMpc:
     # margins ---------------------------------------------------------------------------------
     def state_margin(self, j: int) -> np.ndarray:
         return self._state_margins[min(j, self.max_steps)]
-
-    def state_error_margin(self, j: int) -> np.ndarray:
-        return self._error_margins[min(j, self.max_steps)]
 
     def input_margin(self, j: int) -> np.ndarray:
         return self._input_margins[min(j, self.max_steps)]

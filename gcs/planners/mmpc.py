@@ -128,12 +128,12 @@ switched on/off through their bounds), updated and warm-started every solve.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 import scipy.sparse as sp
 
-from gcs.obstacles import Cylinder
+from gcs.obstacles import Cylinder, polytope_segment_enters
 from gcs.planners.base import (
     FormationReference,
     Group,
@@ -160,6 +160,7 @@ INITIAL_STATE_TOL = 1e-3
 ESCAPE_M = 0.2
 # Separation axis: the slot axis wins a near tie (within this) with the path's widest axis.
 SLOT_AXIS_TIE_M = 0.1
+# ... plus SLACK_L2/2 slack^2 on each separation slack (project choice: strictly convex in the slack).
 SLACK_L2 = 1.0e2
 # Dead reckoning of a stale (repeated) estimate is trusted this long (project choice: 1 s at 5 m/s
 # with the position loop's ~3 m/s^2 is ~1.5 m of error at worst; longer, the held prediction is no
@@ -268,26 +269,6 @@ def _oriented_polygon(cyl: Cylinder, toward_ne: np.ndarray, sides: int = 8):
     return a2, b2, a3, b3
 
 
-def _segment_enters(a: np.ndarray, b: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> bool:
-    """Does the segment p0 -> p1 pass through the open polytope {x : a x < b}? (interval clipping)"""
-    t_lo, t_hi = 0.0, 1.0
-    d = p1 - p0
-    for aj, bj in zip(a, b, strict=True):
-        num, den = bj - aj @ p0, aj @ d  # inside this face where den t < num
-        if abs(den) < 1e-12:
-            if num <= 0.0:
-                return False
-            continue
-        t = num / den
-        if den > 0:
-            t_hi = min(t_hi, t)
-        else:
-            t_lo = max(t_lo, t)
-        if t_lo >= t_hi:
-            return False
-    return True
-
-
 def _segment_pairs(n: int) -> list[tuple[int, int]]:
     """(segment t, predicted point s) pairs getting one face row each: s = t (t >= 1) and s = t + 1."""
     return [(t, t) for t in range(1, n)] + [(t, t + 1) for t in range(n)]
@@ -298,7 +279,7 @@ class _VehicleQp:
 
     def __init__(self, a: np.ndarray, b: np.ndarray, n: int, n_obs: int, n_sep: int, n_com: int, p_init):
         nx, d = b.shape
-        self.a, self.b, self.n, self.nx, self.d = a, b, n, nx, d
+        self.n, self.nx, self.d = n, nx, d
         self.n_sep = n_sep
         self.n_obs = n_obs
         self.nv = n * d + n * nx + n_sep  # + one separation slack per separation slot
@@ -471,7 +452,7 @@ class _VehicleState:
     plan_x: np.ndarray | None = None  # (N+1, 2d) planned states
     plan_u: np.ndarray | None = None  # (N, d)
     plan_down_m: float = 0.0
-    sensed: set | None = None
+    sensed: set = field(default_factory=set)  # obstacle ids it has sensed (still in the mission)
     fell_back: bool = False  # its last update was a fallback (it is not avoiding anyone)
 
 
@@ -504,6 +485,7 @@ class MmpcPlanner:
         self.w_bound = w
         r_eye = s.input_weight * np.eye(self.d)
         self.roles: dict = {}
+        robust_rho = 0.0
         for key, weight in [("leader", s.target_weight)] + [
             (("wing", k), k * s.formation_weight) for k in range(1, s.neighbours + 1)
         ]:
@@ -511,6 +493,7 @@ class MmpcPlanner:
             rho = robust_spectral_radius(self.a, self.b, k, s.uncertainty)
             if rho >= 1.0:
                 raise ValueError(f"terminal law of role {key} fails Remark 4: rho = {rho:.3f} >= 1")
+            robust_rho = max(robust_rho, rho)
             acl = self.a + self.b @ k
             lpos, lj = [], np.eye(self.nx)
             for _j in range(self.n):
@@ -523,7 +506,7 @@ class MmpcPlanner:
             self.roles[key] = _Role(weight, p, k, np.array(lpos), mv, ma)
         if np.any(self.roles["leader"].margin_v >= s.max_speed_mps):
             raise ValueError("the disturbance reach set exceeds the speed limit: nothing left to plan with")
-        self.stability = self._fleet_stability()
+        self.stability = self._fleet_stability(robust_rho)
         n_com = s.neighbours
         lead = self.roles["leader"]
         self.qps = {
@@ -538,7 +521,7 @@ class MmpcPlanner:
             )
             for i in self.ids
         }
-        self.state = {i: _VehicleState(sensed=set()) for i in self.ids}
+        self.state = {i: _VehicleState() for i in self.ids}
         self.t0: float | None = None
         self.last_slot: int | None = None
         self._last_cycle: int | None = None
@@ -553,14 +536,10 @@ class MmpcPlanner:
         return cls(list(vehicle_ids), _settings_from_config(config))
 
     # ------------------------------------------------------------------------------------------
-    def _fleet_stability(self) -> dict:
+    def _fleet_stability(self, vehicle_robust_rho: float) -> dict:
         """(B-5) on the multiplexed fleet at the slot period, chain graph (i -> i-1, i-2), vehicle 0 leads."""
         s = self.s
-        out = {
-            "vehicle_robust_rho": max(
-                robust_spectral_radius(self.a, self.b, r.k, s.uncertainty) for r in self.roles.values()
-            )
-        }
+        out = {"vehicle_robust_rho": vehicle_robust_rho}
         if s.synchronous or len(self.ids) > 8:
             return out
         a1, b1 = position_command_model(s.slot_s, s.dims, s.horizontal, s.vertical)
@@ -878,7 +857,10 @@ class MmpcPlanner:
         # obstacles: known polytopes + sensed ones this vehicle (or a group mate) has seen
 
         def shared(ob_id: str) -> bool:
-            return s.share_sightings and any(ob_id in self.state[m].sensed for m in g.member_ids)
+            # (a group may name ids this planner does not fly: they have sensed nothing)
+            return s.share_sightings and any(
+                ob_id in self.state[m].sensed for m in g.member_ids if m in self.state
+            )
 
         reach = 2.0 * s.max_speed_mps * n * s.sample_time_s
         alt_now = -down_cmd if d == 2 else -p0_ned[2]
@@ -912,7 +894,7 @@ class MmpcPlanner:
                     # runs through it; in the sample-point mode always while in range (thesis).
                     if s.step_constraint and (
                         s.sample_point_obstacles
-                        or any(_segment_enters(a_h, b_h, path[k], path[k + 1]) for k in range(n))
+                        or any(polytope_segment_enters(a_h, b_h, path[k], path[k + 1]) for k in range(n))
                     ):
                         h_star = min(h_star, float(inflated.horizontal_distance_m(p0_ned)))
                 if ob.id not in st.sensed and not shared(ob.id):
@@ -939,14 +921,14 @@ class MmpcPlanner:
                     if pt != t + 1:
                         continue
                     j = int(np.argmax(margins[pt]))
-                    if math.isfinite(h_star) and _segment_enters(a_h, b_h, path[0], path[pt]):
+                    if math.isfinite(h_star) and polytope_segment_enters(a_h, b_h, path[0], path[pt]):
                         # the reference point lies past the obstacle: a binary-MIQP constrained by
                         # (4.20) would keep the point on the near side, so take the face we are outside of
                         j = int(np.argmax(margins[0]))
                     if margins[pt, j] <= reach:
                         set_face(slot_k, pair_k, a_h[j], b_h[j] + face_margin(a_h[j], pt))
                 return
-            if any(_segment_enters(a_h, b_h, path[k], path[k + 1]) for k in range(n)):
+            if any(polytope_segment_enters(a_h, b_h, path[k], path[k + 1]) for k in range(n)):
                 # The reference runs through this obstacle (a pop-up just sensed, or a plan that
                 # cut a corner), so its faces would conflict. Project choice: one face for every
                 # segment, among those the current position is outside of (always feasible by
@@ -1038,7 +1020,7 @@ class MmpcPlanner:
                 info.extra.setdefault("separation_slack_m", {})[i] = float(np.max(slack))
             st.plan_u = u_plan
             st.plan_t_s = t_s
-            st.plan_grid = t_s + np.concatenate([[0.0], hold_s + s.sample_time_s * np.arange(n)])
+            st.plan_grid = grid
             st.plan_down_m = down_cmd
             return self._command(u_plan[0], down)
         self.stats["failed"] += 1

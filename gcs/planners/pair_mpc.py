@@ -21,7 +21,8 @@ Model (all equation numbers are the thesis's):
   for the linearisation because the nominal point is an equilibrium; the outputs
   [x - x_bar, V_W - V_L, y - y_bar, psi_W - psi_L] are driven to w = 0 (spec 2.5 [INFER]).
   Headings are taken relative to the wingman's current course psi_0 at every solve and wrapped to
-  [-pi, pi), so nothing depends on the absolute heading (and a wrap at +-pi is harmless).
+  (-pi, pi] (vehicles.frames.wrap_angle_rad), so nothing depends on the absolute heading (and a
+  wrap at +-pi is harmless).
 - Zero-order hold at Ts (MATLAB c2d, (3.16)): gcs.planners.quad_model.zoh.
 - Delta-u (velocity-form) prediction model (3.17)-(3.20), in the Maciejowski form the spec allows
   (section 2.6): xi(k) = [z(k); u(k-1)], xi+ = [[A1, B1], [0, I]] xi + [B1; I] du, y = [C1, 0] xi.
@@ -105,20 +106,14 @@ import scipy.sparse as sp
 from gcs.planners.base import PlannerStepInfo, SetpointCommand, VehicleObservation
 from gcs.planners.qp import SparseQp
 from gcs.planners.quad_model import zoh
+from vehicles.frames import wrap_angle_rad as wrap_rad  # (-pi, pi]
 
-_PI = math.pi
-_TWO_PI = 2.0 * math.pi
 MIN_COURSE_SPEED_MPS = 0.5  # below this the course (velocity frame) is undefined
 ALTITUDE_GAIN_PER_S = 0.5  # altitude-hold P term (module docstring)
 MAX_VERTICAL_SPEED_MPS = 2.0
 N_STATES = 6  # [x, V_W, V_L, y, psi_W, psi_L]
 N_INPUTS = 4  # [V_Wc, psi_Wc, V_Lc, psi_Lc]
 N_OUTPUTS = 4  # [x - x_bar, V_W - V_L, y - y_bar, psi_W - psi_L]
-
-
-def wrap_rad(angle_rad: float) -> float:
-    """Angle in [-pi, pi)."""
-    return (angle_rad + _PI) % _TWO_PI - _PI
 
 
 # ---------------------------------------------------------------------------------------------

@@ -32,6 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solve_discrete_are
 
 
 @dataclass(frozen=True)
@@ -121,6 +122,15 @@ def robust_spectral_radius(a, b, k, eps: float) -> float:
         raise ValueError("eps must be in [0, 1)")
     a, b, k = (np.asarray(x, dtype=float) for x in (a, b, k))
     return max(spectral_radius(s * a + b @ k) for s in (1.0 - eps, 1.0 + eps))
+
+
+def dlqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """K (u = K x) and the cost-to-go P of the time-invariant discrete LQR (SciPy's DARE): the
+    terminal and tracking laws of hold_mpc and central_mpc. vehicle_lq below is the same law
+    through the periodic recursion (tests/test_periodic_lq.py checks they agree)."""
+    p = solve_discrete_are(a, b, q, r)
+    k = -np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
+    return k, p
 
 
 def vehicle_lq(a, b, q, r) -> tuple[np.ndarray, np.ndarray]:

@@ -26,6 +26,8 @@ class AxisLoop:
 
     @classmethod
     def from_cascade(cls, pos_p: float, vel_p: float) -> AxisLoop:
+        if not (np.isfinite(pos_p) and np.isfinite(vel_p) and pos_p > 0 and vel_p > 0):
+            raise ValueError(f"cascade gains must be finite and > 0, got pos_p={pos_p}, vel_p={vel_p}")
         omega = float(np.sqrt(pos_p * vel_p))
         return cls(omega, vel_p / (2.0 * omega))
 
@@ -43,7 +45,7 @@ def continuous_model(loops: list[AxisLoop]) -> tuple[np.ndarray, np.ndarray]:
     b = np.zeros((2 * d, d))
     for k, loop in enumerate(loops):
         a[k, d + k] = 1.0
-        a[d + k, k] = -loop.omega_radps**2
+        a[d + k, k] = -(loop.omega_radps**2)
         a[d + k, d + k] = -2.0 * loop.zeta * loop.omega_radps
         b[d + k, k] = loop.omega_radps**2
     return a, b
