@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import math
 import shlex
 import sys
 import time
@@ -19,14 +20,19 @@ from gcs.mission.cli import schema_main, validate_main
 from gcs.mission.loader import MissionError, load_mission
 from gcs.report import write_report
 
+_CLOCK_DEFAULT = object()  # --speedup not given: the clock's (and the dashboard's) default
 
-def _positive(text: str) -> float:
+
+def _speedup(text: str) -> float | None:
+    """A speed-up: a number > 0, or "max" (None: uncapped, lockstep only)."""
+    if text == "max":
+        return None
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+        raise argparse.ArgumentTypeError(f"{text!r}: give a number > 0 or 'max'") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"{text!r}: give a number > 0 or 'max'")
     return value
 
 
@@ -76,7 +82,20 @@ def _add_fleet_arguments(parser: argparse.ArgumentParser) -> None:
     """What `run` and `fleet-commands` share: the fleet they start must be the same one."""
     parser.add_argument("mission", help="mission YAML file")
     parser.add_argument(
-        "--speedup", type=_positive, default=1.0, help="simulated seconds per wall second (vehicles and GCS)"
+        "--clock",
+        choices=["lockstep", "wall"],
+        default="lockstep",
+        help="lockstep (default): the GCS grants the fleet its simulated time, so the outcome depends "
+        "only on mission and seed; wall: everyone paces itself by the wall clock at --speedup (for "
+        "tools that cannot take part: MAVSDK scripts, QGroundControl, MAVProxy)",
+    )
+    parser.add_argument(
+        "--speedup",
+        type=_speedup,
+        default=_CLOCK_DEFAULT,
+        metavar="K|max",
+        help="lockstep: at most K simulated seconds per wall second, 'max' uncapped (default: max with "
+        "--headless, 1 with the dashboard); wall: exactly K (default 1)",
     )
     parser.add_argument(
         "--base-port", type=int, default=DEFAULT_BASE_PORT, help="UDP port of vehicle 0 (vehicle k: +k)"
@@ -99,20 +118,39 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{args.mission}: {problem}", file=sys.stderr)
         print(f"{args.mission}: {len(err.problems)} problem(s); nothing flies", file=sys.stderr)
         return 2
+    try:
+        speedup = _resolve_speedup(args)
+    except ValueError as err:
+        print(f"gcs: {err}", file=sys.stderr)
+        return 2
     if args.command == "fleet-commands":
         for k in range(len(mission.vehicles)):
             state = args.state_root / mission.vehicles[k].id if args.state_root else None
-            print(shlex.join(sitl_argv(mission, k, args.base_port, args.speedup, args.qgc, state)))
+            argv = sitl_argv(mission, k, args.base_port, speedup, args.qgc, state, args.clock == "lockstep")
+            print(shlex.join(argv))
         return 0
-    return _run(mission, args)
+    return _run(mission, args, speedup)
 
 
-def _run(mission, args) -> int:
+def _resolve_speedup(args) -> float | None:
+    """The speed-up the user asked for, or the default of the clock (and of the dashboard)."""
+    if args.speedup is _CLOCK_DEFAULT:
+        if args.clock == "wall":
+            return 1.0
+        watching = args.command == "run" and not args.headless
+        return 1.0 if watching else None
+    if args.speedup is None and args.clock == "wall":
+        raise ValueError("--speedup max needs --clock lockstep; the wall clock takes a number > 0")
+    return args.speedup
+
+
+def _run(mission, args, speedup: float | None) -> int:
     from gcs.runner import MissionRunner, RunOptions
 
     stamp = time.strftime("%Y%m%d-%H%M%S")
     options = RunOptions(
-        speedup=args.speedup,
+        speedup=speedup,
+        clock=args.clock,
         base_port=args.base_port,
         attach=args.attach,
         log_dir=Path(args.log_dir) if args.log_dir else Path("runs") / f"{mission.name}-{stamp}",
@@ -162,6 +200,21 @@ def _print_summary(report: dict) -> None:
     )
     if report.get("error"):
         print(f"gcs: error: {report['error']}")
+    clock = report["clock"]
+    if clock["mode"] == "lockstep":
+        cap = clock["speedup_cap"]
+        print(
+            f"gcs: clock lockstep ({'uncapped' if cap is None else f'at most {cap:g}x'}), "
+            f"{'deterministic' if clock['deterministic'] else 'NOT deterministic'}; "
+            f"trajectory digest {report['trajectory_digest'][:16]}"
+        )
+    elif not clock["faithful"]:
+        print(
+            f"gcs: clock wall {clock['speedup']:g}x: NOT FAITHFUL to the mission (the machine fell behind: "
+            f"{clock['behind'][0]}); use --clock lockstep"
+        )
+    for lost in report["vehicles_lost"]:
+        print(f"gcs: {lost['id']} was lost at t = {lost['sim_time_s']:.1f} s: {lost['reason']}")
     if m:
         for name, c in m["criteria"].items():
             value = c["value"]

@@ -1,16 +1,34 @@
-"""The ground station's clock: simulated seconds = wall seconds x speed-up.
+"""The ground station's clocks: what "now" and "sleep" mean on simulated time.
 
-Vehicles run their own simulated time at the same factor, so every timeout the GCS waits on
-(command acks, takeoff, the mission itself) is expressed in simulated seconds.
+- `WallClock`: simulated seconds = wall seconds x speed-up. Vehicles pace themselves the same
+  way, each on its own wall clock; when the machine cannot keep up, the flight changes.
+- `LockstepClock`: simulated time is whatever the lockstep master (gcs/link/lockstep_master.py)
+  has brought the whole fleet to. Sleepers wake when it gets there; the master advances it only
+  once every task woken at the current time has run until it waits again (and every `busy()`
+  section, such as a planner step in a worker thread, has finished), so what the ground station
+  does at a simulated time never depends on how fast the machine is.
+
+Both have the same interface, so the mission runner is written once: `now_s()`, `sleep(s)`,
+`sleep_until(t)`, `call_at(t, fn)` and `busy()`.
 """
 
 from __future__ import annotations
 
 import asyncio
+import heapq
+import itertools
 import time
+from collections.abc import Callable
+from contextlib import asynccontextmanager
+
+from mavproto.lockstep import TICK_US, ticks_ceil_us
+
+SETTLE_MAX_YIELDS = 100_000  # a task that never waits on the clock would otherwise stop time
 
 
-class GcsClock:
+class WallClock:
+    lockstep = False
+
     def __init__(self, speedup: float = 1.0) -> None:
         if not speedup > 0:
             raise ValueError(f"speedup must be > 0, got {speedup}")
@@ -25,3 +43,113 @@ class GcsClock:
 
     async def sleep_until(self, sim_t_s: float) -> None:
         await asyncio.sleep(max(0.0, sim_t_s - self.now_s()) / self.speedup)
+
+    def call_at(self, sim_t_s: float, fn: Callable[[], None]) -> None:
+        asyncio.get_running_loop().call_later(max(0.0, sim_t_s - self.now_s()) / self.speedup, fn)
+
+    @asynccontextmanager
+    async def busy(self):
+        yield
+
+
+class LockstepClock:
+    lockstep = True
+
+    def __init__(self, speedup_cap: float | None = None) -> None:
+        """`speedup_cap`: at most this many simulated seconds per wall second (None: as fast as
+        the slowest participant allows). The master paces itself by it."""
+        if speedup_cap is not None and not speedup_cap > 0:
+            raise ValueError(f"speedup cap must be > 0, got {speedup_cap}")
+        self.speedup_cap = speedup_cap
+        self._now_us = 0
+        self._queue: list[tuple[int, int, asyncio.Future | Callable[[], None]]] = []
+        self._seq = itertools.count()
+        self._busy = 0
+        self._idle: asyncio.Event | None = None
+        self.runaway_settles = 0  # settles cut short because a task never waited (logged by the master)
+
+    # ------------------------------------------------------------------ the runner's side
+    def now_s(self) -> float:
+        return self._now_us * 1e-6
+
+    @property
+    def now_us(self) -> int:
+        return self._now_us
+
+    async def sleep(self, sim_s: float) -> None:
+        await self.sleep_until(self.now_s() + sim_s)
+
+    async def sleep_until(self, sim_t_s: float) -> None:
+        when = ticks_ceil_us(sim_t_s)
+        if when <= self._now_us:
+            await asyncio.sleep(0)
+            return
+        fut = asyncio.get_running_loop().create_future()
+        heapq.heappush(self._queue, (when, next(self._seq), fut))
+        await fut
+
+    def call_at(self, sim_t_s: float, fn: Callable[[], None]) -> None:
+        """Run `fn` when simulated time reaches `sim_t_s` (rounded up to the physics tick), before
+        the tasks that wake then: a planner's setpoints taking effect after its latency."""
+        when = max(ticks_ceil_us(sim_t_s), self._now_us + TICK_US)
+        heapq.heappush(self._queue, (when, next(self._seq), fn))
+
+    @asynccontextmanager
+    async def busy(self):
+        """Time does not advance while this is open (a planner step computing in a thread)."""
+        self._busy += 1
+        try:
+            yield
+        finally:
+            self._busy -= 1
+            if self._busy == 0 and self._idle is not None:
+                self._idle.set()
+
+    # ------------------------------------------------------------------ the master's side
+    def next_due_us(self) -> int | None:
+        """When the earliest sleeper or callback is due (None: nobody waits on the clock)."""
+        while self._queue:
+            when, _, item = self._queue[0]
+            if isinstance(item, asyncio.Future) and item.cancelled():
+                heapq.heappop(self._queue)  # a cancelled sleeper (a task that was stopped)
+                continue
+            return when
+        return None
+
+    def set_now(self, t_us: int) -> None:
+        self._now_us = t_us
+
+    def fire_due(self) -> None:
+        """Callbacks and sleepers due by now, in time order (then in the order they were set)."""
+        queue = self._queue
+        while queue and queue[0][0] <= self._now_us:
+            _, _, item = heapq.heappop(queue)
+            if isinstance(item, asyncio.Future):
+                if not item.done():
+                    item.set_result(None)
+            else:
+                item()
+
+    async def settle(self) -> None:
+        """Return once every task that can run at this simulated time has run until it waits on
+        the clock, the network or an event, and no busy() section is open."""
+        loop = asyncio.get_running_loop()
+        ready = getattr(loop, "_ready", None)  # CPython's run queue (asyncio.BaseEventLoop)
+        for _ in range(SETTLE_MAX_YIELDS):
+            if self._busy:
+                if self._idle is None:
+                    self._idle = asyncio.Event()
+                self._idle.clear()
+                await self._idle.wait()
+                continue
+            await asyncio.sleep(0)
+            if ready is not None and not ready and not self._busy:
+                return
+            if ready is None:  # another event loop: yield generously instead
+                for _ in range(64):
+                    await asyncio.sleep(0)
+                return
+        self.runaway_settles += 1
+
+
+Clock = WallClock | LockstepClock

@@ -10,6 +10,7 @@ SIM_STATE (the simulator's truth) fills `truth_*`; real vehicles do not send it.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections import deque
@@ -65,6 +66,9 @@ class VehicleState:
     controller_hedge_radps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
     status_texts: deque = field(default_factory=lambda: deque(maxlen=50))
     messages: int = 0
+    # Every SIM_STATE payload heard, in order: equal digests mean equal true trajectories.
+    sim_state_digest: hashlib._Hash = field(default_factory=hashlib.sha256)
+    sim_state_samples: int = 0
 
     def mode_is(self, mode: FlightMode) -> bool:
         """The heartbeat shows `mode` (in the vehicle's own dialect)."""
@@ -160,6 +164,8 @@ class Fleet:
         v.landed_state = msg.landed_state
 
     def _sim_state(self, v: VehicleState, msg, now_s: float) -> None:
+        v.sim_state_digest.update(msg.get_payload())
+        v.sim_state_samples += 1
         point = GeoPoint(msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt)
         v.truth_position_ned_m = geodetic_to_ned(point, self.origin)
         v.truth_velocity_ned_mps = np.array((msg.vn, msg.ve, msg.vd))
@@ -195,3 +201,9 @@ _HANDLERS = {
     "NAMED_VALUE_INT": Fleet._named_value_int,
     "DEBUG_VECT": Fleet._debug_vect,
 }
+
+# What the ground station decodes at all (Fleet.update's handlers, plus the replies the links
+# wait for); the rest of a vehicle's streams goes to the tlog only.
+MESSAGE_IDS_USED = frozenset(
+    getattr(MAV, f"MAVLINK_MSG_ID_{name}") for name in (*_HANDLERS, "COMMAND_ACK", "PARAM_VALUE")
+)

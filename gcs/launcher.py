@@ -17,6 +17,7 @@ from pathlib import Path
 
 from gcs.mission.schema import Mission
 from gcs.mission.vehicle_config import gps_spec, sensor_spec
+from mavproto.lockstep import master_port_for
 from vehicles.frames import ned_to_geodetic
 
 DEFAULT_BASE_PORT = 14540  # PX4 SITL's API port of instance 0
@@ -27,10 +28,13 @@ def sitl_argv(
     mission: Mission,
     index: int,
     base_port: int,
-    speedup: float,
+    speedup: float | None,
     gcs_link: bool = False,
     state_dir: Path | None = None,
+    lockstep: bool = False,
 ) -> list[str]:
+    """`lockstep`: the vehicle waits for its clock master (the GCS) at the port 1000 above its
+    API port; `speedup` is then only what it goes on at if the master vanishes (None: 1x)."""
     v = mission.vehicles[index]
     home = ned_to_geodetic(v.spawn_ned_m, mission.origin.geo_point())
     argv = [
@@ -48,7 +52,7 @@ def sitl_argv(
         "--airframe",
         v.airframe,
         "--speedup",
-        f"{speedup:g}",
+        f"{speedup or 1.0:g}",
         # NAME=VALUE: a value may start with '-', which argparse would take for an option.
         f"--home={home.lat_deg:.9f},{home.lon_deg:.9f},{home.alt_m:.3f}",
         f"--yaw-deg={math.degrees(v.spawn_yaw_rad):.4f}",
@@ -57,6 +61,8 @@ def sitl_argv(
         "--seed",
         str(mission.seed),
     ]
+    if lockstep:
+        argv += ["--lockstep", f"127.0.0.1:{master_port_for(base_port + index)}"]
     if gcs_link:
         argv += ["--out", f"127.0.0.1:{QGC_PORT}"]
     # Parameters and tlog in the run's own directory: every run starts from the defaults (the
@@ -130,7 +136,12 @@ def _die_with_parent() -> None:
 
 
 def start_fleet(
-    mission: Mission, base_port: int, speedup: float, log_dir: Path, gcs_link: bool = False
+    mission: Mission,
+    base_port: int,
+    speedup: float | None,
+    log_dir: Path,
+    gcs_link: bool = False,
+    lockstep: bool = False,
 ) -> FleetProcesses:
     log_dir.mkdir(parents=True, exist_ok=True)
     procs, logs = [], []
@@ -141,7 +152,7 @@ def start_fleet(
             with open(log_path, "w", encoding="utf-8") as log:
                 procs.append(
                     subprocess.Popen(
-                        sitl_argv(mission, k, base_port, speedup, gcs_link, log_dir / v.id),
+                        sitl_argv(mission, k, base_port, speedup, gcs_link, log_dir / v.id, lockstep),
                         stdout=log,
                         stderr=subprocess.STDOUT,
                         stdin=subprocess.DEVNULL,

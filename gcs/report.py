@@ -36,6 +36,12 @@ from the noisy estimates the planner used. Definitions:
 - a formation is "reached" when its steady-state RMS formation error is below the mission's
   `criteria.shape_reached_rms_m`.
 - collisions: pairs that come closer than COLLISION_DISTANCE_M (two rotor discs touching).
+- lost vehicles: from the moment a vehicle's link is lost its samples are NaN (what it does is
+  not known); it counts in no metric from then on, `vehicles_lost` names it and the criterion
+  `no_vehicle_lost` fails.
+
+Every metric is a function of the trajectory; what the machine measured (planner solve times)
+is in `timing_metrics`, so two runs of a deterministic mission give equal metrics.
 """
 
 from __future__ import annotations
@@ -114,14 +120,17 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
         raise ValueError("the run recorded fewer than two samples; nothing to evaluate")
     pos = np.stack(trace.truth_ned_m)  # (T, n, 3)
     vel = np.stack(trace.truth_velocity_ned_mps)
+    alive = np.isfinite(pos).all(axis=2)  # (T, n): False once a vehicle's link is lost
     pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
     pi = np.array([p[0] for p in pairs], dtype=int)
     pj = np.array([p[1] for p in pairs], dtype=int)
 
-    metrics: dict = {}
+    metrics: dict = {"vehicles_lost": [vid for i, vid in enumerate(ids) if not alive[-1, i]]}
     if pairs:
         rel = pos[:, pi, :] - pos[:, pj, :]  # (T, P, 3)
+        both = alive[:, pi] & alive[:, pj]  # (T, P)
         seg_min = np.array([_segment_min_distance(rel[k], rel[k + 1]) for k in range(len(t) - 1)])
+        seg_min = np.where(both[:-1] & both[1:], seg_min, math.inf)
         metrics["min_separation_m"] = float(seg_min.min())
         closest = seg_min.min(axis=0)
         metrics["min_separation_by_pair_m"] = {
@@ -132,7 +141,8 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     else:
         metrics["min_separation_m"] = math.inf
         metrics["collisions"] = 0
-    metrics["max_speed_mps"] = float(np.max(np.linalg.norm(vel, axis=2)))
+    speeds = np.linalg.norm(vel, axis=2)
+    metrics["max_speed_mps"] = float(np.max(speeds[alive])) if alive.any() else math.nan
     metrics.update(_obstacle_metrics(t, pos, ids, timeline))
 
     # Desired relative geometry at every sample; pairs count only while in the same group.
@@ -155,7 +165,7 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
                 group_of[index_of[vid]] = gi
                 desired[k, index_of[vid]] = anchor + ref.slots_ned_m[vid]
         if pairs:
-            same_group[k] = group_of[pi] == group_of[pj]
+            same_group[k] = (group_of[pi] == group_of[pj]) & both[k]
 
     shape_err_rms = np.zeros(len(t))
     dist_err = horiz_err = vert_err = np.zeros((len(t), 0))
@@ -182,7 +192,7 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     settled = t >= last_change + mission.criteria.steady_state_settle_s
     # Only followers count: a group leader (the mission's, or a sub-leader after a split) has no
     # slot error by construction and would dilute the RMS.
-    counted = settled[:, None] & ~leading
+    counted = settled[:, None] & ~leading & np.isfinite(slot_err)  # a lost vehicle (or its leader): unknown
     if counted.any():
         metrics["slot_error_rms_m"] = float(np.sqrt(np.mean(slot_err[counted] ** 2)))
         metrics["slot_error_max_m"] = float(np.max(slot_err[counted]))
@@ -250,11 +260,14 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     first_steady = windows[0][0] if windows else t[-1]
     after = t >= first_steady
     leader = mission.leader
-    if leader.type == "virtual" and leader.slot_of is not None and after.any():
-        on_leader_slot = pos[:, ids.index(leader.slot_of), :]
+    slot_vehicle = (
+        ids.index(leader.slot_of) if leader.type == "virtual" and leader.slot_of is not None else None
+    )
+    if slot_vehicle is not None and (after & alive[:, slot_vehicle]).any():
+        on_leader_slot = pos[:, slot_vehicle, :]
         waypoints = np.array([w.ned_m for w in leader.waypoints], dtype=float)
         metrics["leader_path_deviation_max_m"] = max(
-            _point_to_polyline_m(p, waypoints) for p in on_leader_slot[after]
+            _point_to_polyline_m(p, waypoints) for p in on_leader_slot[after & alive[:, slot_vehicle]]
         )
     else:
         metrics["leader_path_deviation_max_m"] = math.nan
@@ -265,17 +278,27 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
             continue  # re-commanded before it could be reached (Zhao's case 5): not a miss
         sel = (t >= t0) & (t < t1)
         if sel.any():
-            misses.append(float(np.min(np.linalg.norm(pos[sel, ids.index(vid)] - target, axis=1))))
-    metrics["waypoint_miss_max_m"] = max(misses) if misses else math.nan
+            # A vehicle lost before it got there missed it (NaN: the criterion fails).
+            gaps = np.linalg.norm(pos[sel, ids.index(vid)] - target, axis=1)
+            misses.append(float(np.nanmin(gaps)) if np.isfinite(gaps).any() else math.nan)
+    metrics["waypoint_miss_max_m"] = (
+        (math.nan if any(math.isnan(m) for m in misses) else max(misses)) if misses else math.nan
+    )
     metrics["planner_fallbacks"] = {**dict.fromkeys(FALLBACK_KINDS, 0), **trace.fallbacks}
     metrics["planner_fallbacks"]["total"] = sum(trace.fallbacks.values())
-    metrics["planner_solve_ms"] = {
-        "median": _percentile(trace.solve_ms, 50),
-        "p95": _percentile(trace.solve_ms, 95),
-        "max": float(max(trace.solve_ms)) if trace.solve_ms else math.nan,
-    }
     metrics["criteria"] = evaluate_criteria(metrics, mission, timeline)
     return metrics
+
+
+def timing_metrics(trace: Trace) -> dict:
+    """What the machine measured: the planner's solve times (they differ from run to run)."""
+    return {
+        "planner_solve_ms": {
+            "median": _percentile(trace.solve_ms, 50),
+            "p95": _percentile(trace.solve_ms, 95),
+            "max": float(max(trace.solve_ms)) if trace.solve_ms else math.nan,
+        }
+    }
 
 
 def evaluate_criteria(metrics: dict, mission: Mission, timeline: MissionTimeline) -> dict:
@@ -333,6 +356,8 @@ def evaluate_criteria(metrics: dict, mission: Mission, timeline: MissionTimeline
         metrics["shapes_reached"] == expected_shapes,
     )
     check("no_collisions", 0, metrics["collisions"], metrics["collisions"] == 0)
+    lost = metrics["vehicles_lost"]
+    check("no_vehicle_lost", [], lost, not lost)
     return out
 
 
@@ -348,15 +373,16 @@ def _obstacle_metrics(t: np.ndarray, pos: np.ndarray, ids: list[str], timeline: 
         exists = t >= obstacle.appears_s
         for n, vid in enumerate(ids):
             track = pos[:, n, :]
+            known = np.isfinite(track).all(axis=1)
             for k in range(len(t) - 1):
-                if not exists[k + 1]:
+                if not (exists[k + 1] and known[k] and known[k + 1]):
                     continue
                 if grown.segment_intersects(track[k], track[k + 1]):
                     violations += 1
                     touched.add(f"{vid}:{obstacle.id}")
-            alt = -track[exists, 2]
+            alt = -track[exists & known, 2]
             near = (alt > obstacle.shape.alt_min_m) & (alt < obstacle.shape.alt_max_m)
-            for p in track[exists][near]:
+            for p in track[exists & known][near]:
                 clearance = min(clearance, obstacle.shape.horizontal_distance_m(p))
     return {
         "obstacle_violations": violations,

@@ -4,17 +4,25 @@ Phases follow the Liao 2014 flight procedure (docs/methods/liao2014_potential_fi
 the ground station commands takeoff, the vehicles climb and hover at their own positions,
 then the "formation" command starts the mission clock (t = 0) and the planner streams
 setpoints at its rate until
-`duration_s`; then every vehicle lands. All waits run on the GCS clock (simulated time).
+`duration_s`; then every vehicle lands. Flight waits run on the GCS clock (simulated time);
+command retries and link loss are about the network and run on the wall clock.
+
+Two clocks (gcs/clock.py): `lockstep` (the default) makes the GCS the fleet's time master
+(gcs/link/lockstep_master.py), so a run is a function of its mission and seed; `wall` paces
+everyone by the wall clock at a speed-up, for tools that cannot take part in lockstep, and
+warns when someone falls behind (the run is then not faithful to the mission).
 
 Failures are reported, never swallowed: a refused or unacknowledged command raises
 CommandFailed naming the vehicle and the command; the run then lands whoever is flying and
-writes a report with ok = false and the error.
+writes a report with ok = false and the error. A vehicle whose link is lost is dropped: the
+others fly on (or the run aborts, with `on_vehicle_lost: abort`).
 """
 
 from __future__ import annotations
 
 import asyncio
 import gc
+import hashlib
 import math
 import time
 from collections.abc import Callable
@@ -23,17 +31,19 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.clock import GcsClock
+from gcs.clock import LockstepClock, WallClock
 from gcs.fleet import Fleet
 from gcs.launcher import DEFAULT_BASE_PORT, FleetProcesses, start_fleet
+from gcs.link.lockstep_master import LockstepMaster
 from gcs.link.vehicle_link import CommandFailed, VehicleLink, open_link
 from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
 from gcs.mission.vehicle_config import fleet_limits, limit_params
 from gcs.planners import make_planner
 from gcs.planners.base import PlannerStepInfo, SetpointCommand, VehicleObservation
-from gcs.report import Trace, compute_metrics, criteria_held
+from gcs.report import Trace, compute_metrics, criteria_held, timing_metrics
 from mavproto.codec import MAV
+from mavproto.lockstep import master_port_for
 from mavproto.modes import FlightMode
 from mavproto.tlog import TlogWriter
 
@@ -45,6 +55,30 @@ HEARTBEAT_TIMEOUT_S = 3.0
 PRE_OFFBOARD_STREAM_S = 1.0  # PX4 wants a setpoint stream before it accepts OFFBOARD
 STREAM_KEEPALIVE_S = 0.1  # simulated; re-send the last setpoints this often while a planner step runs
 HOME_TIMEOUT_S = 30.0  # simulated; the vehicles need a few seconds for their first fix
+HEARD_TIMEOUT_S = 10.0  # simulated; lockstep: a vehicle sends its first heartbeat in its first frame
+# Wall mode: warn when a vehicle's simulated time lags the GCS's by more than this, or a
+# planner tick runs later than one planner period (then the run is not what the mission says).
+WALL_LAG_WARN_S = 0.5
+WALL_WARN_EVERY_WALL_S = 10.0
+# Streams this GCS does not read, lowered in preflight as a MAVSDK client sets the rates it
+# needs (cheaper for the vehicles and for us; left alone with --qgc, which reads them).
+QUIET_STREAMS_HZ = {
+    MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0,
+    MAV.MAVLINK_MSG_ID_VFR_HUD: 1.0,
+    MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 1.0,
+    MAV.MAVLINK_MSG_ID_NAMED_VALUE_INT: 1.0,
+    MAV.MAVLINK_MSG_ID_DEBUG_VECT: 1.0,
+}
+# The report's phases: each runner phase counts towards one of these.
+PHASE_OF = {
+    "connecting": "connect",
+    "preflight": "preflight",
+    "arming": "preflight",
+    "takeoff": "takeoff",
+    "starting formation": "takeoff",
+    "formation": "formation",
+    "landing": "landing",
+}
 
 
 class MissionAborted(Exception):
@@ -53,13 +87,25 @@ class MissionAborted(Exception):
 
 @dataclass
 class RunOptions:
-    speedup: float = 1.0
+    # Wall clock: simulated seconds per wall second. Lockstep: at most that many (None: as fast
+    # as the slowest participant allows).
+    speedup: float | None = 1.0
+    clock: str = "lockstep"  # "lockstep" | "wall"
     base_port: int = DEFAULT_BASE_PORT
     attach: bool = False  # fly vehicles that are already running instead of starting them
     log_dir: Path = Path("runs")
     gcs_link: bool = False  # launched vehicles also stream to 14550 (QGroundControl)
     operator: bool = False  # wait for the dashboard's buttons before arming, takeoff and start
     connect_timeout_wall_s: float = 30.0
+    vehicle_lost_wall_s: float = 3.0  # lockstep: a vehicle silent this long leaves the barrier
+
+    def __post_init__(self) -> None:
+        if self.clock not in ("lockstep", "wall"):
+            raise ValueError(f"clock must be 'lockstep' or 'wall', got {self.clock!r}")
+        if self.speedup is None and self.clock == "wall":
+            raise ValueError("the wall clock needs a speed-up (a number > 0); 'max' is for lockstep")
+        if self.speedup is not None and not (self.speedup > 0 and math.isfinite(self.speedup)):
+            raise ValueError(f"speedup must be a number > 0, got {self.speedup}")
 
 
 @dataclass
@@ -76,7 +122,9 @@ class MissionRunner:
     def __init__(self, mission: Mission, options: RunOptions) -> None:
         self.mission = mission
         self.options = options
-        self.clock = GcsClock(options.speedup)
+        self.lockstep = options.clock == "lockstep"
+        self.clock = LockstepClock(options.speedup) if self.lockstep else WallClock(options.speedup)
+        self.master: LockstepMaster | None = None
         self.timeline = MissionTimeline(mission)
         self.ids = mission.vehicle_ids
         self.fleet = Fleet(mission.origin.geo_point(), {vid: k + 1 for k, vid in enumerate(self.ids)})
@@ -95,6 +143,14 @@ class MissionRunner:
         self.planner_info: PlannerStepInfo | None = None  # the last step's plans and fallbacks (dashboard)
         self._fallbacks_logged: dict[str, int] = {}
         self.on_update: Callable[[], None] | None = None
+        self.lost: dict[str, tuple[float, str]] = {}  # vehicle -> (simulated time, why) once its link is lost
+        self._abort_for_lost: str = ""
+        self._phase_marks: list[tuple[str, float, float, float]] = []  # (phase, sim s, wall s, GCS CPU s)
+        self._latency = mission.planner.latency_s  # seconds, or "measured"
+        self._measured_latency = False
+        self.unfaithful: list[str] = []  # wall clock: what fell behind, when
+        self.wall_lag_max_s = 0.0
+        self._last_wall_warning = -math.inf
 
     # ------------------------------------------------------------------ operator hooks
     def request(self, action: str) -> None:
@@ -133,6 +189,16 @@ class MissionRunner:
         heartbeat_task = None
         try:
             await self._open_links()
+            if self.lockstep:
+                self.master = LockstepMaster(
+                    self.clock,
+                    self.links,
+                    {vid: master_port_for(self.options.base_port + k) for k, vid in enumerate(self.ids)},
+                    self._log,
+                    self._on_vehicle_lost,
+                    self.options.vehicle_lost_wall_s,
+                )
+                await self.master.open()
             if not self.options.attach:
                 await self._refuse_stale_fleet()
                 self.processes = start_fleet(
@@ -141,6 +207,7 @@ class MissionRunner:
                     self.options.speedup,
                     self.options.log_dir,
                     self.options.gcs_link,
+                    lockstep=self.lockstep,
                 )
                 self._log(f"started {len(self.ids)} SITL vehicles (logs in {self.options.log_dir})")
             self._start_tlog()
@@ -168,7 +235,7 @@ class MissionRunner:
         finally:
             try:
                 # Land only what this run armed: never command vehicles it refused to fly.
-                if self._armed_by_us and any(self.fleet[v].armed for v in self.ids):
+                if self._armed_by_us and any(self.fleet[v].armed for v in self.flying_ids):
                     await self._land()
             except (CommandFailed, TimeoutError, MissionAborted) as err:
                 error = error or str(err)
@@ -176,8 +243,11 @@ class MissionRunner:
             self.status.error = error
             if heartbeat_task is not None:
                 heartbeat_task.cancel()
+            self._mark_phase("done")
             self.status.phase = "done"
             self._notify()
+            if self.master is not None:
+                await self.master.stop()
             if self.processes is not None:
                 self.processes.stop()
             for link in self.links.values():
@@ -193,8 +263,68 @@ class MissionRunner:
 
     def _set_phase(self, phase: str) -> None:
         self.status.phase = phase
+        self._mark_phase(phase)
         self._log(f"phase: {phase}")
         self._notify()
+
+    def _mark_phase(self, phase: str) -> None:
+        self._phase_marks.append((phase, self.clock.now_s(), time.monotonic(), time.process_time()))
+
+    def _phases(self) -> dict[str, dict[str, float]]:
+        """Simulated and wall seconds spent in each phase of the report (PHASE_OF), and the CPU
+        seconds the GCS process used meanwhile."""
+        out: dict[str, dict[str, float]] = {}
+        for (phase, sim0, wall0, cpu0), (_, sim1, wall1, cpu1) in zip(
+            self._phase_marks, self._phase_marks[1:]
+        ):
+            name = PHASE_OF.get(phase)
+            if name is not None:
+                entry = out.setdefault(name, {"sim_s": 0.0, "wall_s": 0.0, "gcs_cpu_s": 0.0})
+                entry["sim_s"] += sim1 - sim0
+                entry["wall_s"] += wall1 - wall0
+                entry["gcs_cpu_s"] += cpu1 - cpu0
+        return out
+
+    # ------------------------------------------------------------------ lost vehicles
+    def _on_vehicle_lost(self, vid: str, why: str) -> None:
+        """One vehicle's link is gone: fly on without it (the report names it), or abort."""
+        if vid in self.lost:
+            return
+        self.lost[vid] = (self.clock.now_s(), why)
+        if self.mission.on_vehicle_lost == "abort":
+            self._abort_for_lost = f"{vid}: link lost ({why}); the mission says on_vehicle_lost: abort"
+            self._log(self._abort_for_lost)
+        else:
+            self._log(f"{vid}: link lost ({why}); flying on without it")
+        self._notify()
+
+    def _link_silence(self, v) -> str:
+        """Why a vehicle's link counts as lost, or "" (3 s without a heartbeat, as MAVSDK: on the
+        wall clock, or in lockstep on simulated time, where heartbeats come at fixed times)."""
+        if v.id in self.lost:
+            return self.lost[v.id][1]
+        if self.lockstep:
+            silent_s = self.clock.now_s() - v.last_heartbeat_s
+            unit = "simulated s"
+        else:
+            silent_s = time.monotonic() - v.last_heartbeat_wall_s
+            unit = "s"
+        if v.connected and silent_s > HEARTBEAT_TIMEOUT_S:
+            return f"no heartbeat for {silent_s:.1f} {unit}"
+        return ""
+
+    def _check_links(self) -> None:
+        for v in self.fleet:
+            if v.id not in self.lost:
+                why = self._link_silence(v)
+                if why:
+                    self._on_vehicle_lost(v.id, why)
+        if self._abort_for_lost:
+            raise MissionAborted(self._abort_for_lost)
+
+    @property
+    def flying_ids(self) -> list[str]:
+        return [vid for vid in self.ids if vid not in self.lost]
 
     async def _open_links(self) -> None:
         for k, vid in enumerate(self.ids):
@@ -215,9 +345,11 @@ class MissionRunner:
 
     async def _refuse_stale_fleet(self) -> None:
         """Before starting vehicles: nobody may be talking on our ports already (a fleet left
-        running from an earlier session would be flown instead of, or with, ours)."""
-        await asyncio.sleep(0.3)
-        busy = [vid for vid, link in self.links.items() if link.peer_seen.is_set()]
+        running from an earlier session would be flown instead of, or with, ours). Lockstep
+        vehicles waiting for a master repeat their hello every 0.5 s on the clock ports."""
+        await asyncio.sleep(0.6 if self.master is not None else 0.3)
+        waiting = self.master.heard_ids() if self.master is not None else set()
+        busy = [vid for vid, link in self.links.items() if link.peer_seen.is_set() or vid in waiting]
         if busy:
             ports = [self.options.base_port + self.ids.index(v) for v in busy]
             raise OSError(
@@ -243,8 +375,16 @@ class MissionRunner:
             await self.clock.sleep(1.0)
 
     async def _for_all(self, fn) -> None:
-        """Run fn(vehicle_id) for every vehicle concurrently; the first failure wins."""
-        await asyncio.gather(*(fn(v) for v in self.ids))
+        """Run fn(vehicle_id) for every vehicle still flying, concurrently; the first failure wins,
+        except a failure of a vehicle whose link was lost meanwhile (it is flown on without)."""
+        ids = self.flying_ids
+        results = await asyncio.gather(*(fn(v) for v in ids), return_exceptions=True)
+        for vid, result in zip(ids, results):
+            if isinstance(result, BaseException):
+                self._check_links()
+                if vid in self.lost and self.mission.on_vehicle_lost == "continue":
+                    continue
+                raise result
 
     async def _wait_until(
         self, what: str, predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.1
@@ -253,6 +393,7 @@ class MissionRunner:
         deadline = self.clock.now_s() + timeout_s
         while not predicate():
             self._check_conflicts()
+            self._check_links()
             if self.clock.now_s() > deadline:
                 raise TimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
             if self._land_now.is_set():
@@ -262,6 +403,17 @@ class MissionRunner:
     # ------------------------------------------------------------------ phases
     async def _connect(self) -> None:
         self._set_phase("connecting")
+        if self.master is not None:
+            await self.master.wait_for_vehicles(
+                self.options.connect_timeout_wall_s, lambda vid: self.links[vid].peer_seen.is_set()
+            )
+            self.master.start()
+            self._log(f"every vehicle is on the lockstep clock ({self._clock_description()})")
+            await self._wait_until(
+                "every vehicle's first heartbeat",
+                lambda: all(link.peer_seen.is_set() for link in self.links.values()),
+                HEARD_TIMEOUT_S,
+            )
         deadline = time.monotonic() + self.options.connect_timeout_wall_s
         while not all(link.peer_seen.is_set() for link in self.links.values()):
             dead = self.processes.poll_dead() if self.processes else []
@@ -296,15 +448,21 @@ class MissionRunner:
         # Build the planner now, on the ground: an MPC sets up its solvers here (and imports its
         # numerics), which in the middle of the offboard stream would be a stall of the GCS loop
         # (at 10x, 0.3 wall s is 3 simulated s: longer than the vehicles' offboard timeout).
-        self._planner = make_planner(self.ids, self.mission.planner, limits=fleet_limits(self.mission))
-        prepare = getattr(self._planner, "prepare", None)
-        if prepare is not None:  # a planner that sets up per-obstacle solvers does it now
-            prepare(len(self.mission.obstacles))
+        async with self.clock.busy():  # in lockstep the fleet waits on the ground meanwhile
+            self._planner = await asyncio.to_thread(
+                make_planner, self.ids, self.mission.planner, limits=fleet_limits(self.mission)
+            )
+            prepare = getattr(self._planner, "prepare", None)
+            if prepare is not None:  # a planner that sets up per-obstacle solvers does it now
+                await asyncio.to_thread(prepare, len(self.mission.obstacles))
 
         async def params(vid: str) -> None:
             vehicle = self.mission.vehicles[self.ids.index(vid)]
             for name, value in limit_params(vehicle).items():
                 await self.links[vid].set_param(name, value)
+            if not self.options.gcs_link:
+                for msg_id, rate_hz in QUIET_STREAMS_HZ.items():
+                    await self.links[vid].command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz)
 
         await self._for_all(params)
 
@@ -363,7 +521,7 @@ class MissionRunner:
             vid: SetpointCommand(
                 position_ned_m=self.fleet[vid].position_ned_m.copy(), yaw_rad=self.fleet[vid].yaw_rad
             )
-            for vid in self.ids
+            for vid in self.flying_ids
         }
         end = self.clock.now_s() + PRE_OFFBOARD_STREAM_S
         while self.clock.now_s() < end:
@@ -397,6 +555,8 @@ class MissionRunner:
 
     def _send_setpoints(self, commands: dict[str, SetpointCommand]) -> None:
         for vid, cmd in commands.items():
+            if vid in self.lost:
+                continue
             v = self.fleet[vid]
             self.links[vid].send_setpoint(cmd, v.home_offset_ned_m)
         self.last_commands = dict(commands)
@@ -404,7 +564,7 @@ class MissionRunner:
     def _observations(self, now_s: float) -> dict[str, VehicleObservation]:
         obs = {}
         for v in self.fleet:
-            if v.position_ned_m is None or time.monotonic() - v.last_heartbeat_wall_s > HEARTBEAT_TIMEOUT_S:
+            if v.position_ned_m is None or self._link_silence(v):
                 continue  # the planner plans without a vehicle it cannot hear
             obs[v.id] = VehicleObservation(
                 v.estimate_at(now_s),
@@ -418,6 +578,10 @@ class MissionRunner:
     def _record(self, t_mission_s: float, now_s: float) -> None:
         pos, vel = [], []
         for v in self.fleet:
+            if v.id in self.lost:  # what a lost vehicle does is unknown: out of the metrics
+                pos.append(np.full(3, np.nan))
+                vel.append(np.full(3, np.nan))
+                continue
             truth = v.truth_at(now_s)
             if truth is None:
                 self.truth_source = "estimate (vehicles send no SIM_STATE)"
@@ -451,17 +615,34 @@ class MissionRunner:
             self.trace.add_planner_step(planner.last_info)
             for vid, kind in planner.last_info.fallbacks.items():
                 self._log_fallback(vid, kind)
-            self._send_setpoints(commands)
+            if self.lockstep:
+                self.clock.call_at(
+                    now + self._latency_s(planner.last_info), lambda c=commands: self._send_setpoints(c)
+                )
+            else:
+                self._send_setpoints(commands)
+                self._watch_wall_clock(now - (t0 + t_mission), period_s)
             if k % max(1, int(planner.rate_hz)) == 0:
                 self._notify()
         self._log(f"formation phase complete (t = {duration:g} s)")
 
+    def _latency_s(self, info: PlannerStepInfo) -> float:
+        """Lockstep: when this step's setpoints take effect (planner.latency_s)."""
+        if self._latency == "measured":
+            self._measured_latency = True
+            return max(info.solve_ms, 0.0) * 1e-3
+        return float(self._latency)
+
     async def _planner_step(self, planner, t_mission: float, obs) -> dict[str, SetpointCommand]:
         """One planner step in a worker thread (OSQP and numpy release the GIL), so that a long
         solve (an MPC's horizon search, a hard QP) does not freeze the loop: telemetry keeps
-        being read, heartbeats keep going, and the last setpoints are re-sent every 0.1
-        simulated s, as the vehicles' offboard rules demand, until the new ones are ready."""
+        being read and heartbeats keep going. On the wall clock the last setpoints are re-sent
+        every 0.1 simulated s, as the vehicles' offboard rules demand, until the new ones are
+        ready; in lockstep simulated time waits for the step instead."""
         reference = self.timeline.reference(t_mission)
+        if self.lockstep:
+            async with self.clock.busy():
+                return await asyncio.to_thread(planner.step, t_mission, obs, reference)
         step = asyncio.ensure_future(asyncio.to_thread(planner.step, t_mission, obs, reference))
         keepalive_wall_s = STREAM_KEEPALIVE_S / self.clock.speedup
         while True:
@@ -469,6 +650,29 @@ class MissionRunner:
             if done:
                 return step.result()
             self._send_setpoints(self.last_commands)
+
+    def _watch_wall_clock(self, tick_late_s: float, period_s: float) -> None:
+        """Wall clock: say so, while running, when the vehicles or the planner fall behind."""
+        lag_s = max((v.clock_lag_s for v in self.fleet if v.id not in self.lost), default=0.0)
+        self.wall_lag_max_s = max(self.wall_lag_max_s, lag_s)
+        problems = []
+        if lag_s > WALL_LAG_WARN_S:
+            slowest = max((v for v in self.fleet if v.id not in self.lost), key=lambda v: v.clock_lag_s)
+            problems.append(f"{slowest.id} is {lag_s:.2f} simulated s behind the GCS")
+        if tick_late_s > period_s:
+            problems.append(f"a planner tick ran {tick_late_s:.2f} simulated s late")
+        if not problems:
+            return
+        text = "; ".join(problems)
+        if not self.unfaithful or len(self.unfaithful) < 20:
+            self.unfaithful.append(f"t = {self.status.mission_time_s:.1f} s: {text}")
+        now = time.monotonic()
+        if now - self._last_wall_warning > WALL_WARN_EVERY_WALL_S:
+            self._last_wall_warning = now
+            self._log(
+                f"WARNING: the machine does not keep up at {self.clock.speedup:g}x ({text}): this run is not "
+                "faithful to the mission; lower --speedup or use --clock lockstep"
+            )
 
     def _log_fallback(self, vid: str, kind: str) -> None:
         """Say when a vehicle's plan falls back (the first few times, then every 50th: a solver
@@ -482,17 +686,17 @@ class MissionRunner:
         if self._land_now.is_set():
             raise MissionAborted("landing requested by the operator")
         self._check_conflicts()
+        self._check_links()
         for v in self.fleet:
+            if v.id in self.lost:
+                continue
             if not v.mode_is(FlightMode.OFFBOARD):
                 last = v.status_texts[-1][2] if v.status_texts else ""
                 raise MissionAborted(f"{v.id} left offboard control (now {v.mode}; vehicle says: {last!r})")
-            silent_s = time.monotonic() - v.last_heartbeat_wall_s
-            if silent_s > HEARTBEAT_TIMEOUT_S:
-                raise MissionAborted(f"{v.id}: link lost (no heartbeat for {silent_s:.1f} s)")
 
     async def _land(self) -> None:
         self._set_phase("landing")
-        airborne = [vid for vid in self.ids if self.fleet[vid].armed]
+        airborne = [vid for vid in self.flying_ids if self.fleet[vid].armed]
 
         async def land(vid: str) -> None:
             v = self.fleet[vid]
@@ -504,8 +708,17 @@ class MissionRunner:
             )
 
         self._land_now.clear()
-        await asyncio.gather(*(land(v) for v in airborne))
-        self._log("all vehicles landed and disarmed")
+        results = await asyncio.gather(*(land(v) for v in airborne), return_exceptions=True)
+        failed = [(vid, r) for vid, r in zip(airborne, results) if isinstance(r, BaseException)]
+        for vid, err in failed:
+            self._log(f"{vid}: could not be landed: {err}")
+        if failed:
+            raise failed[0][1]
+        self._log(
+            "all vehicles landed and disarmed"
+            if not self.lost
+            else "every vehicle still heard landed and disarmed"
+        )
 
     # ------------------------------------------------------------------ report
     def _report(self, error: str, flown: bool, wall_s: float) -> dict:
@@ -513,9 +726,9 @@ class MissionRunner:
         if flown and len(self.trace.t_s) >= 2:
             metrics = compute_metrics(self.trace, self.mission)
             metrics["truth_source"] = self.truth_source
-            metrics["vehicle_clock_lag_max_s"] = max(abs(v.clock_lag_s) for v in self.fleet)
-            metrics["planner_tick_late_max_s"] = self.planner_tick_late_max_s
         ok = not error and metrics is not None and criteria_held(metrics)
+        digests = {v.id: v.sim_state_digest.hexdigest() for v in self.fleet}
+        fleet_digest = hashlib.sha256("".join(digests[vid] for vid in self.ids).encode()).hexdigest()
         return {
             "ok": ok,
             "mission": self.mission.name,
@@ -523,6 +736,12 @@ class MissionRunner:
             "sim_duration_s": self.trace.t_s[-1] if self.trace.t_s else 0.0,
             "wall_duration_s": wall_s,
             "speedup": self.options.speedup,
+            "clock": self._clock_report(),
+            "trajectory_digest": fleet_digest,
+            "phases": self._phases(),
+            "vehicles_lost": [
+                {"id": vid, "sim_time_s": t_s, "reason": why} for vid, (t_s, why) in self.lost.items()
+            ],
             "vehicles": [
                 {
                     "id": v.id,
@@ -530,12 +749,68 @@ class MissionRunner:
                     "port": self.options.base_port + k,
                     "mode": v.mode,
                     "armed": v.armed,
+                    "link_lost": v.id in self.lost,
                     "clock_lag_s": v.clock_lag_s,
                     "load_permille": v.load_permille,  # the vehicle's own CPU use (SYS_STATUS load)
+                    "sim_state_samples": v.sim_state_samples,
+                    "trajectory_digest": digests[v.id],
                     "status_texts": [t for _, _, t in v.status_texts],
                 }
                 for k, v in enumerate(self.fleet)
             ],
             "events": self.status.events,
             "metrics": metrics,
+            "timing": {
+                **timing_metrics(self.trace),
+                "planner_tick_late_max_s": self.planner_tick_late_max_s,
+                "vehicle_clock_lag_max_s": max(abs(v.clock_lag_s) for v in self.fleet),
+            },
+        }
+
+    def _clock_description(self) -> str:
+        if not self.lockstep:
+            return f"wall clock at {self.clock.speedup:g}x"
+        cap = self.clock.speedup_cap
+        return "lockstep, uncapped" if cap is None else f"lockstep, at most {cap:g}x"
+
+    def _clock_report(self) -> dict:
+        """Which clock ran the run, and whether its outcome is a function of mission and seed."""
+        if not self.lockstep:
+            return {
+                "mode": "wall",
+                "speedup": self.clock.speedup,
+                "deterministic": False,
+                "faithful": not self.unfaithful,
+                "behind": self.unfaithful,
+                "vehicle_lag_max_s": self.wall_lag_max_s,
+                "note": "on the wall clock the outcome depends on how busy the machine was; "
+                "use --clock lockstep for a run that repeats",
+            }
+        m = self.master
+        latency = (
+            {"model": "measured", "note": "each step's real solve time: depends on the machine"}
+            if self._latency == "measured"
+            else {"model": "fixed", "latency_s": float(self._latency)}
+        )
+        lost_by_timeout = bool(self.lost)
+        anomalies = {
+            "late_datagrams": m.late_datagrams if m else 0,
+            "stray_clock_datagrams": m.stray_datagrams if m else 0,
+            "grant_resends": m.grant_resends if m else 0,
+            "runaway_settles": self.clock.runaway_settles,
+        }
+        return {
+            "mode": "lockstep",
+            "speedup_cap": self.clock.speedup_cap,
+            "frames": m.frames if m else 0,
+            "planner_latency": latency,
+            "deterministic": (
+                self._latency != "measured"
+                and not lost_by_timeout
+                and not self.options.operator
+                and anomalies["late_datagrams"] == 0
+                and anomalies["runaway_settles"] == 0
+            ),
+            "faithful": True,
+            **anomalies,
         }

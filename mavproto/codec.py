@@ -14,6 +14,11 @@ def new_mavlink(sysid: int, compid: int) -> mavlink2.MAVLink:
     return mav
 
 
+MAGIC_V2 = 0xFD
+HEADER_LEN_V2 = 10
+SIGNATURE_LEN = 13
+
+
 class DatagramParser:
     """Parses one UDP datagram at a time into valid messages.
 
@@ -21,13 +26,36 @@ class DatagramParser:
     truncated frame: they are dropped instead of being glued to the next datagram (which may
     come from another peer). Invalid frames (bad CRC, bad length, unknown id, bad flags) are
     counted in `bad_frames` and never returned.
+
+    A datagram that is exactly one MAVLink 2 frame (what every autopilot sends) is decoded in
+    one call, without pymavlink's byte-by-byte state machine; `wanted`, when given, is the set
+    of message ids worth decoding at all (a ground station ignores most of a vehicle's streams).
     """
 
-    def __init__(self, mav: mavlink2.MAVLink) -> None:
+    def __init__(self, mav: mavlink2.MAVLink, wanted: frozenset[int] | None = None) -> None:
         self._mav = mav
+        self.wanted = wanted
         self.bad_frames = 0
+        self.skipped = 0  # frames not decoded because their id is not wanted
 
     def parse(self, datagram: bytes) -> list:
+        n = len(datagram)
+        if n > HEADER_LEN_V2 + 2 and datagram[0] == MAGIC_V2:
+            length = HEADER_LEN_V2 + 2 + datagram[1] + (SIGNATURE_LEN if datagram[2] & 1 else 0)
+            if length == n:
+                if self.wanted is not None:
+                    msg_id = datagram[7] | datagram[8] << 8 | datagram[9] << 16
+                    if msg_id not in self.wanted:
+                        self.skipped += 1
+                        return []
+                try:
+                    return [self._mav.decode(bytearray(datagram))]
+                except Exception:  # bad CRC, unknown id, bad length: pymavlink raises MAVError
+                    self.bad_frames += 1
+                    return []
+        return self._parse_frames(datagram)
+
+    def _parse_frames(self, datagram: bytes) -> list:
         mav = self._mav
         out = []
         try:

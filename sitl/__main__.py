@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+from mavproto.lockstep import LOCKSTEP_PORT_OFFSET, master_port_for
 from sitl.autopilot.params import ParamError
 from sitl.autopilot.plane_airframe import PLANE_MODELS
 from sitl.mavlink.link import parse_endpoint
@@ -111,7 +112,20 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--ephemeral", action="store_true", help="keep no parameter file and write no telemetry log"
     )
-    ap.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
+    ap.add_argument(
+        "--speedup",
+        type=float,
+        default=1.0,
+        help="simulated seconds per wall second (lockstep: only if the master vanishes and did not say)",
+    )
+    ap.add_argument(
+        "--lockstep",
+        nargs="?",
+        const="auto",
+        metavar="HOST:PORT",
+        help="advance simulated time only as the clock master (the ground station) grants it; the master "
+        f"listens on HOST:PORT (default: the first --out host, its port + {LOCKSTEP_PORT_OFFSET})",
+    )
     ap.add_argument(
         "--home", type=lambda s: _floats(s, 3, "--home"), help="LAT,LON,ALT of home (deg, deg, m AMSL)"
     )
@@ -194,6 +208,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sitl: --home latitude/longitude out of range: {home}", file=sys.stderr)
         return 2
     outputs = args.out or [("127.0.0.1", 14540 + args.sysid - 1)]
+    lockstep_master = None
+    if args.lockstep == "auto":
+        lockstep_master = (outputs[0][0], master_port_for(outputs[0][1]))
+    elif args.lockstep is not None:
+        try:
+            lockstep_master = parse_endpoint(args.lockstep)
+        except ValueError as err:
+            print(f"sitl: --lockstep: {err}", file=sys.stderr)
+            return 2
     try:
         sensors = _sensors(args)
     except ValueError as err:
@@ -218,6 +241,7 @@ def main(argv: list[str] | None = None) -> int:
         turbulence=args.turbulence,
         gusts=tuple(args.gust),
         sensors=sensors,
+        lockstep_master=lockstep_master,
     )
     if not args.ephemeral:
         state = args.state_dir or Path("sitl-state") / f"{args.dialect}-{args.vehicle}-{args.sysid}"
@@ -245,7 +269,12 @@ def main(argv: list[str] | None = None) -> int:
             if args.vehicle == "quad"
             else f" {args.plane_model}"
         )
-        + f" speedup {args.speedup:g} on {host}:{port} "
+        + (
+            f" lockstep (master {lockstep_master[0]}:{lockstep_master[1]})"
+            if lockstep_master
+            else f" speedup {args.speedup:g}"
+        )
+        + f" on {host}:{port} "
         f"-> {outs}" + (f", state in {cfg.param_file.parent}" if cfg.param_file else ""),
         file=sys.stderr,
         flush=True,

@@ -1,9 +1,9 @@
-"""One vehicle process: physics + autopilot at 400 Hz on simulated time, MAVLink over UDP.
+"""One simulated vehicle: physics + autopilot at 400 Hz on simulated time, MAVLink over UDP.
 
-The loop works in frames of 10 ms simulated time: read every pending datagram, run four
-physics/control ticks, send the telemetry that is due, then sleep (in select, so a command
-wakes it) until the wall clock allows the next frame at the chosen speed-up. A vehicle that
-fell behind catches up at four times its speed-up at most.
+A vehicle works in frames of up to 10 ms simulated time: read every pending datagram, run up to
+four physics/control ticks, send the telemetry that is due. When the next frame may start is
+the run loop's business (sitl/run_loop.py): on the wall clock at a speed-up, or when the
+lockstep master grants it.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from sitl.autopilot.mission_store import MissionStore
 from sitl.autopilot.param_sets import battery_defaults, param_definitions, plane_envelope_defaults
 from sitl.autopilot.params import BYTEWISE, C_CAST, ParamTable
 from sitl.clock import SpeedupClock
+from sitl.lockstep import LockstepClient
 from sitl.mavlink.handlers import MessageHandler
 from sitl.mavlink.link import UdpLink
 from sitl.mavlink.mission_protocol import MissionServer
@@ -37,7 +38,7 @@ from vehicles.sensors import SensorSpec
 from vehicles.simulated_quad import PHYSICS_RATE_HZ, SimulatedQuad
 
 TICKS_PER_FRAME = 4
-CATCH_UP_FACTOR = 4.0
+LATE_DATAGRAM_WAIT_WALL_S = 0.5  # lockstep: how long a frame waits for a counted datagram
 PX4_DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)  # PX4 SITL's default home (Zurich)
 STEPPED_BOOT_UNIX_US = 1_767_225_600_000_000  # 2026-01-01T00:00Z: a stepped run's fixed wall clock
 
@@ -64,6 +65,7 @@ class VehicleConfig:
     turbulence: float | str | None = None  # Dryden: W20 m/s or light/moderate/severe (None: none)
     gusts: tuple[DiscreteGust, ...] = ()
     sensors: SensorSpec = field(default_factory=SensorSpec)  # IMU, barometer, AHRS (default ideal)
+    lockstep_master: tuple[str, int] | None = None  # the clock master's report port (None: wall clock)
 
 
 def build_airframe(cfg: VehicleConfig, spec: QuadAirframeSpec | None = None):
@@ -166,13 +168,28 @@ class VehicleProcess:
         if cfg.tlog is not None:
             self.tlog = TlogWriter(cfg.tlog, sim_time_clock_us(self.boot_unix_us, lambda: self.autopilot.t_s))
         self.link = link if link is not None else UdpLink(cfg.bind, cfg.outputs, on_send=self._log_sent)
+        self.lockstep: LockstepClient | None = None
+        if cfg.lockstep_master is not None and link is None:
+            self.lockstep = LockstepClient(cfg.sysid, cfg.lockstep_master, cfg.bind[0])
         self.clock = SpeedupClock(cfg.speedup)
-        self._min_frame_wall_s = TICKS_PER_FRAME * self.dt_s / (cfg.speedup * CATCH_UP_FACTOR)
+        self.ticks = 0  # physics ticks since boot: simulated time as an integer
         self._stop = False
         self._statustext_id = 0
         self._home_sent = False
         self._busy_s = 0.0
         self._load_window_start = time.monotonic()
+        # Lockstep: datagrams read but not processed yet (the master's beyond what its grants
+        # cover wait for the grant that covers them; while waiting for a grant, everything waits).
+        self._held: list[tuple[bytes, tuple[str, int]]] = []
+        self.late_master_datagrams = 0
+
+    @property
+    def sysid(self) -> int:
+        return self.cfg.sysid
+
+    @property
+    def stopped(self) -> bool:
+        return self._stop
 
     def _log_sent(self, data: bytes) -> None:
         if self.tlog is not None:
@@ -188,44 +205,29 @@ class VehicleProcess:
     def stop(self) -> None:
         self._stop = True
 
-    def step_frame(self) -> None:
-        """One frame of simulated time: all pending input, four physics ticks, due output."""
-        self._service_input()
-        for _ in range(TICKS_PER_FRAME):
-            self.autopilot.tick()
-        self._send_due()
-
-    def run(self, until_sim_s: float = math.inf) -> None:
-        ap = self.autopilot
-        while not self._stop and ap.t_s < until_sim_s:
-            start = time.monotonic()
-            self.step_frame()
-            self._account_load(start)
-            wait = self.clock.wall_seconds_until(ap.t_s)
-            if wait > 0.0:
-                # Input that arrives while we wait is answered at once, but the clock still
-                # waits: a burst of datagrams must not run simulated time ahead.
-                deadline = time.monotonic() + wait
-                while True:
-                    self.link.wait(wait)
-                    wait = deadline - time.monotonic()
-                    if wait <= 0.0 or self._stop:
-                        break
-                    self._service_input()
-                    self._send_due()
-            else:
-                # Behind the wall clock (the OS held us off the CPU): catch up, but at most
-                # CATCH_UP_FACTOR x the speed-up. Flat out, the ground station's setpoints (sent
-                # on its clock) would arrive seconds of our simulated time apart and trip the
-                # offboard-loss failsafe although none was lost.
-                spare = self._min_frame_wall_s - (time.monotonic() - start)
-                if spare > 0.0:
-                    self.link.wait(spare)
+    def close(self) -> None:
         self.link.close()
+        if self.lockstep is not None:
+            self.lockstep.close()
         if self.tlog is not None:
             self.tlog.close()
 
-    def _account_load(self, frame_start: float) -> None:
+    def step_frame(self, ticks: int = TICKS_PER_FRAME) -> None:
+        """One frame of simulated time: pending input, `ticks` physics ticks, due output."""
+        self._service_input(self._take_input())
+        tick = self.autopilot.tick
+        for _ in range(ticks):
+            tick()
+        self.ticks += ticks
+        self._send_due()
+
+    def run(self, until_sim_s: float = math.inf) -> None:
+        """Run until stopped (or `until_sim_s`), on the wall clock or in lockstep."""
+        from sitl.run_loop import run_vehicles
+
+        run_vehicles([self], until_sim_s)
+
+    def account_load(self, frame_start: float) -> None:
         now = time.monotonic()
         self._busy_s += now - frame_start
         window = now - self._load_window_start
@@ -234,9 +236,60 @@ class VehicleProcess:
             self._busy_s = 0.0
             self._load_window_start = now
 
-    def _service_input(self) -> None:
+    # ------------------------------------------------------------------ input
+    def buffer_input(self) -> None:
+        """Lockstep, between frames: read what has arrived without acting on it yet."""
+        self._held.extend(self.link.receive())
+
+    def _take_input(self) -> list[tuple[bytes, tuple[str, int]]]:
+        """The datagrams to process now. In lockstep the master's only as far as its grants
+        cover them, waiting briefly for one still in flight (the grant and the MAVLink travel
+        on different sockets, so either may be read first)."""
+        ls = self.lockstep
+        if ls is None or ls.lost or ls.master_mav_addr is None:
+            incoming = self._held + self.link.receive() if self._held else self.link.receive()
+            self._held = []
+            return incoming
+        self.buffer_input()
+        master = ls.master_mav_addr
+        missing = ls.master_datagrams_allowed - ls.master_datagrams_received
+        missing -= sum(1 for _, addr in self._held if addr == master)
+        if missing > 0:
+            deadline = time.monotonic() + LATE_DATAGRAM_WAIT_WALL_S
+            while missing > 0 and (left := deadline - time.monotonic()) > 0:
+                self.link.wait(left)
+                for item in self.link.receive():
+                    self._held.append(item)
+                    missing -= item[1] == master
+            if missing > 0:
+                self.late_master_datagrams += missing
+                ls.master_datagrams_received += missing  # go on as if they had come; say so once
+                if self.late_master_datagrams == missing:
+                    print(
+                        f"sitl[{self.sysid}] lockstep: {missing} datagram(s) the master counted did not "
+                        f"arrive within {LATE_DATAGRAM_WAIT_WALL_S:g} s; going on without them",
+                        file=sys.stderr,
+                        flush=True,
+                    )
+        out, keep = [], []
+        for item in self._held:
+            if item[1] == master:
+                if ls.master_datagrams_received >= ls.master_datagrams_allowed:
+                    keep.append(item)
+                    continue
+                ls.master_datagrams_received += 1
+            out.append(item)
+        self._held = keep
+        return out
+
+    def service_input_now(self) -> None:
+        """Wall clock, between frames: answer what has arrived at once."""
+        self._service_input(self._take_input())
+        self._send_due()
+
+    def _service_input(self, datagrams) -> None:
         counts = self.telemetry.error_counts
-        for data, addr in self.link.receive():
+        for data, addr in datagrams:
             if self.tlog is not None:
                 self.tlog.write_datagram(data)
             for msg in self.parser.parse(data):

@@ -7,7 +7,7 @@ import socket
 import pytest
 from conftest import free_udp_ports
 
-from gcs.clock import GcsClock
+from gcs.clock import WallClock
 from gcs.link.vehicle_link import CommandFailed, open_link
 from mavproto.codec import MAV, DatagramParser, new_mavlink
 
@@ -52,7 +52,7 @@ class ScriptedVehicle:
 async def with_link(results, body):
     port = free_udp_ports(1)
     vehicle = ScriptedVehicle(port, results)
-    link = await open_link("uav1", 1, port, GcsClock(10.0), lambda vid, msg: None)
+    link = await open_link("uav1", 1, port, WallClock(10.0), lambda vid, msg: None)
     server = asyncio.ensure_future(vehicle.serve())
     try:
         vehicle.heartbeat()

@@ -1,8 +1,9 @@
 """End to end over UDP loopback: three SITL processes and the GCS fly Liao 2014's whole mission.
 
-`python -m gcs run MISSION --headless --report FILE`, exactly as a user runs it, at a speed-up;
-the assertions are the issue's: all four shapes, steady-state inter-vehicle distance error,
-minimum separation, the virtual leader's path, and everyone landed.
+`python -m gcs run MISSION --headless --report FILE`, exactly as a user runs it: on the lockstep
+clock, as fast as the machine allows (the outcome does not depend on how fast that is); the
+assertions are the issue's: all four shapes, steady-state inter-vehicle distance error, minimum
+separation, the virtual leader's path, and everyone landed.
 """
 
 import json
@@ -16,7 +17,6 @@ from conftest import free_udp_ports, vehicle_processes_streaming_to
 from pymavlink import mavutil
 
 pytestmark = pytest.mark.integration
-SPEEDUP = 10  # 400 s of mission in about 45 s; leaves CPU headroom on a 2-core machine
 SHAPES = ["alongside", "extended_triangle", "tandem", "triangle"]
 
 
@@ -30,8 +30,6 @@ def fly(mission: str | Path, tmp_path) -> dict:
         "run",
         str(mission) if isinstance(mission, Path) else f"mission_files/{mission}",
         "--headless",
-        "--speedup",
-        str(SPEEDUP),
         "--base-port",
         str(base),
         "--report",
@@ -56,11 +54,9 @@ def assert_flew_the_whole_mission(report: dict) -> dict:
     assert m["shapes_reached"] == SHAPES
     assert all(not v["armed"] for v in report["vehicles"]), "every vehicle landed and disarmed"
     assert m["collisions"] == 0
-    assert m["vehicle_clock_lag_max_s"] < 1.0
-    # How late the GCS's 10 Hz ticks ran is reported (planner_tick_late_max_s) and measured in
-    # benchmarks/bench_mission_wall.py, not asserted: a VM held off the CPU for 0.1 s shows as
-    # 1 s at 10x. What matters to a user is asserted instead: no vehicle ever left OFFBOARD
-    # (the run would have aborted, error above) and every vehicle kept up (clock lag).
+    # Lockstep: every vehicle and the planner ran on one simulated clock, nothing was lost or
+    # late, so the run repeats exactly (tests/test_lockstep.py checks that it does).
+    assert report["clock"]["mode"] == "lockstep" and report["clock"]["deterministic"], report["clock"]
     return m
 
 

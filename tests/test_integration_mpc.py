@@ -1,6 +1,6 @@
 """End to end over UDP loopback: Zhao 2012's MPC missions flown by SITL processes and the GCS.
 
-`python -m gcs run MISSION --headless --report FILE` as a user runs it, at a speed-up, on the
+`python -m gcs run MISSION --headless --report FILE` as a user runs it, in lockstep, on the
 shipped mission files (shortened where the whole file would take minutes). The batch
 simulator flies the same files in tests/test_zhao_missions.py; here the point is that the
 planners hold up over real MAVLink: estimates instead of truth, latency, the vehicles' own
@@ -22,7 +22,7 @@ pytestmark = pytest.mark.integration
 MISSIONS = Path(__file__).resolve().parents[1] / "mission_files"
 
 
-def fly(mission: Path, tmp_path: Path, speedup: float, **changes) -> dict:
+def fly(mission: Path, tmp_path: Path, **changes) -> dict:
     """Fly a mission file (with top-level `changes`, e.g. a shorter duration_s) and return its report."""
     data = yaml.safe_load(mission.read_text())
     data.update(changes)
@@ -32,8 +32,7 @@ def fly(mission: Path, tmp_path: Path, speedup: float, **changes) -> dict:
     base = free_udp_ports(n)
     report_path = tmp_path / "report.json"
     cmd = [
-        sys.executable, "-m", "gcs", "run", str(path), "--headless",
-        "--speedup", f"{speedup:g}", "--base-port", str(base),
+        sys.executable, "-m", "gcs", "run", str(path), "--headless", "--base-port", str(base),
         "--report", str(report_path), "--log-dir", str(tmp_path / "logs"),
     ]  # fmt: skip
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
@@ -48,7 +47,7 @@ def fly(mission: Path, tmp_path: Path, speedup: float, **changes) -> dict:
 
 
 def test_pair_mpc_wingman_holds_its_plane_leader_through_the_60_degree_turn(tmp_path):
-    report = fly(MISSIONS / "zhao_ch3_heading_step.yaml", tmp_path, speedup=10)
+    report = fly(MISSIONS / "zhao_ch3_heading_step.yaml", tmp_path)
     m = report["metrics"]
     assert m["truth_source"] == "SIM_STATE"
     # The output bounds x >= 7.5 m, y >= 7.5 m keep the planes at least 10.6 m apart.
@@ -57,7 +56,7 @@ def test_pair_mpc_wingman_holds_its_plane_leader_through_the_60_degree_turn(tmp_
     # Batch: no fallback. Over MAVLink a noisy estimate now and then leaves a QP unsolved (0-2
     # per run measured): the wingman flies its previous plan's next move then.
     assert m["planner_fallbacks"]["total"] <= 5
-    assert m["planner_solve_ms"]["median"] < 1.0
+    assert report["timing"]["planner_solve_ms"]["median"] < 1.0
     assert report["ok"] and report["_exit"] == 0, report["_output"]
 
 
@@ -66,7 +65,7 @@ def test_hold_mpc_follower_keeps_its_slot_by_the_wand_and_never_touches_the_obst
     # the rfl controller, in 1 m/s gusts; the whole file flew at 5x with 0.35 m RMS, 1.32 m max
     # (beside the box, where the slot runs through it), clearance 0.36 m from the box; the
     # 2-minute slice 0.32 m RMS, 1.41 m max, clearance 0.52 m.
-    report = fly(MISSIONS / "zhao_ch5_wand_obstacle.yaml", tmp_path, speedup=5, duration_s=120)
+    report = fly(MISSIONS / "zhao_ch5_wand_obstacle.yaml", tmp_path, duration_s=120)
     m = report["metrics"]
     assert m["obstacle_violations"] == 0
     assert m["obstacle_clearance_min_m"] > 0.27  # the airframe's radius: it never touches the box
@@ -78,12 +77,11 @@ def test_hold_mpc_follower_keeps_its_slot_by_the_wand_and_never_touches_the_obst
 def test_mmpc_fleet_splits_into_two_groups_reaches_both_targets_and_rejoins(tmp_path):
     # Zhao's case 2 over MAVLink: five quads in a V to (15, 0), split into {uav1-3} -> (50, 0) and
     # {uav4, uav5} -> (50, -15) under their own leaders, then re-join into the V.
-    report = fly(MISSIONS / "zhao_ch4_case2.yaml", tmp_path, speedup=5)
+    report = fly(MISSIONS / "zhao_ch4_case2.yaml", tmp_path)
     m = report["metrics"]
     assert m["min_separation_m"] >= 0.6 and m["collisions"] == 0  # d_safe (inf-norm <= Euclidean)
     assert m["waypoint_miss_max_m"] < 0.3  # both group leaders reached their targets
     assert m["slot_error_max_m"] < 0.3  # every follower in its group's slot once settled
     assert m["obstacle_violations"] == 0
-    assert m["planner_solve_ms"]["median"] < 1.0  # per-vehicle solve (issue budget: 1 ms)
+    assert report["timing"]["planner_solve_ms"]["median"] < 1.0  # per-vehicle solve (issue budget: 1 ms)
     assert report["ok"] and report["_exit"] == 0, report["_output"]
-

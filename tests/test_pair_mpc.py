@@ -37,6 +37,7 @@ from gcs.planners.pair_mpc import (
     wrap_rad,
 )
 from gcs.planners.quad_model import zoh
+from gcs.report import timing_metrics
 from vehicles.control.setpoint import Setpoint
 
 MISSION = Path(__file__).resolve().parents[1] / "mission_files" / "zhao_ch3_heading_step.yaml"
@@ -613,9 +614,9 @@ def test_batch_simulator_flies_the_mission():
     the planner from the registry (gcs/planners/__init__.py)."""
     from gcs import batch_sim
 
-    _, metrics = batch_sim.simulate(load_mission(MISSION))
+    trace, metrics = batch_sim.simulate(load_mission(MISSION))
     crit = metrics["criteria"]
     assert crit["min_separation_m"]["held"] and crit["min_separation_m"]["value"] > 15.0  # measured 21.1 m
     assert crit["slot_error_max_m"]["held"]  # measured 8e-5 m after 35 s
     assert metrics["planner_fallbacks"]["total"] == 0
-    assert metrics["planner_solve_ms"]["median"] < 1.0
+    assert timing_metrics(trace)["planner_solve_ms"]["median"] < 1.0

@@ -8,7 +8,14 @@ import pytest
 
 from gcs.mission.loader import load_mission
 from gcs.mission.timeline import MissionTimeline
-from gcs.report import Trace, _point_to_polyline_m, _segment_min_distance, compute_metrics, write_report
+from gcs.report import (
+    Trace,
+    _point_to_polyline_m,
+    _segment_min_distance,
+    compute_metrics,
+    timing_metrics,
+    write_report,
+)
 
 MISSION = load_mission("mission_files/liao2014_reconfiguration.yaml")
 
@@ -33,7 +40,8 @@ def test_a_perfect_flight_meets_every_criterion():
     assert m["shapes_reached"] == ["alongside", "extended_triangle", "tandem", "triangle"]
     assert m["waypoint_miss_max_m"] == pytest.approx(0.0, abs=1e-9)
     assert all(c["held"] for c in m["criteria"].values())
-    assert m["planner_solve_ms"]["median"] == pytest.approx(0.1)
+    assert timing_metrics(perfect_trace(MISSION))["planner_solve_ms"]["median"] == pytest.approx(0.1)
+    assert "planner_solve_ms" not in m  # what the machine measured is not an outcome of the mission
 
 
 def test_shape_errors_are_measured_per_pair():

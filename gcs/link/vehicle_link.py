@@ -3,7 +3,13 @@
 The GCS binds one UDP port per vehicle and listens; the vehicle speaks first (heartbeat at
 boot) and the GCS answers to the address it heard from (pymavlink's udpin semantics).
 Commands wait for their COMMAND_ACK with retries (the MAVLink command protocol: `confirmation`
-counts the retries); parameters wait for the PARAM_VALUE echo.
+counts the retries); parameters wait for the PARAM_VALUE echo. Both time out on the wall clock:
+a lost datagram is a matter of the network, whatever the simulated clock does.
+
+In lockstep (gcs/link/lockstep_master.py) what the vehicle sends is parsed as it arrives but
+acted on only when the master says the frame it belongs to is complete (`deliver`), and what
+the GCS sends is counted for the master's next grant: both sides then see each other's messages
+at the same simulated time in every run.
 """
 
 from __future__ import annotations
@@ -11,11 +17,13 @@ from __future__ import annotations
 import asyncio
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
 
-from gcs.clock import GcsClock
+from gcs.clock import Clock
+from gcs.fleet import MESSAGE_IDS_USED
 from gcs.planners.base import SetpointCommand
 from mavproto.codec import MAV, DatagramParser, new_mavlink
 from mavproto.setpoints import type_mask_for
@@ -55,7 +63,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         self,
         vehicle_id: str,
         sysid: int,
-        clock: GcsClock,
+        clock: Clock,
         on_message: Callable,
         tlog: TlogWriter | None = None,
     ) -> None:
@@ -65,7 +73,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         self.clock = clock
         self.on_message = on_message
         self.mav = new_mavlink(GCS_SYSID, GCS_COMPID)
-        self.parser = DatagramParser(new_mavlink(GCS_SYSID, GCS_COMPID))
+        self.parser = DatagramParser(new_mavlink(GCS_SYSID, GCS_COMPID), wanted=MESSAGE_IDS_USED)
         self.transport: asyncio.DatagramTransport | None = None
         self.peer: tuple[str, int] | None = None
         self.foreign_messages = 0
@@ -74,6 +82,14 @@ class VehicleLink(asyncio.DatagramProtocol):
         self.peer_seen = asyncio.Event()
         self._peer_heard_wall_s = 0.0
         self.conflict: tuple[str, int] | None = None  # a second address speaking with our sysid
+        # Lockstep: datagrams from `lockstep_source` wait in `_pending` until delivered; what we
+        # send is counted for the next grant.
+        self.lockstep_source: tuple[str, int] | None = None
+        self._pending: deque[tuple[tuple[str, int], list]] = deque()
+        self.received_counted = 0  # datagrams from lockstep_source since the master adopted it
+        self.delivered_counted = 0
+        self.sent_since_grant = 0
+        self._count_waiter: tuple[int, asyncio.Future] | None = None
 
     # ------------------------------------------------------------------ asyncio protocol
     def connection_made(self, transport) -> None:
@@ -82,7 +98,18 @@ class VehicleLink(asyncio.DatagramProtocol):
     def datagram_received(self, data: bytes, addr) -> None:
         if self.tlog is not None:
             self.tlog.write_datagram(data)
-        for msg in self.parser.parse(data):
+        msgs = self.parser.parse(data)
+        if addr == self.lockstep_source:
+            self._pending.append((addr, msgs))
+            self.received_counted += 1
+            waiter = self._count_waiter
+            if waiter is not None and self.received_counted >= waiter[0] and not waiter[1].done():
+                waiter[1].set_result(None)
+            return
+        self._dispatch(addr, msgs)
+
+    def _dispatch(self, addr, msgs) -> None:
+        for msg in msgs:
             if msg.get_srcSystem() != self.sysid:
                 self.foreign_messages += 1
                 continue
@@ -90,6 +117,42 @@ class VehicleLink(asyncio.DatagramProtocol):
                 continue
             self._resolve_waiters(msg)
             self.on_message(self.vehicle_id, msg)
+
+    # ------------------------------------------------------------------ lockstep
+    def start_counting(self, source: tuple[str, int]) -> None:
+        """The master adopted the vehicle whose MAVLink comes from `source`: count from now."""
+        self.lockstep_source = source
+        self.received_counted = self.delivered_counted = self.sent_since_grant = 0
+
+    def stop_counting(self) -> None:
+        """Out of the lockstep barrier (the vehicle was dropped): deliver as datagrams come."""
+        self.deliver(self.received_counted)
+        self.lockstep_source = None
+
+    async def wait_received(self, count: int, timeout_wall_s: float) -> bool:
+        """Wait until `count` datagrams from the vehicle have arrived; False on time-out."""
+        if self.received_counted >= count:
+            return True
+        fut = asyncio.get_running_loop().create_future()
+        self._count_waiter = (count, fut)
+        try:
+            await asyncio.wait_for(fut, timeout_wall_s)
+            return True
+        except TimeoutError:
+            return False
+        finally:
+            self._count_waiter = None
+
+    def deliver(self, count: int) -> None:
+        """Act on the vehicle's datagrams up to the `count`-th since counting started."""
+        while self.delivered_counted < count and self._pending:
+            addr, msgs = self._pending.popleft()
+            self.delivered_counted += 1
+            self._dispatch(addr, msgs)
+
+    def take_sent_count(self) -> int:
+        n, self.sent_since_grant = self.sent_since_grant, 0
+        return n
 
     def _accept_peer(self, addr) -> bool:
         """The vehicle is whoever speaks with its sysid. A restarted vehicle comes back from a new
@@ -133,6 +196,8 @@ class VehicleLink(asyncio.DatagramProtocol):
         data = msg.pack(self.mav)
         if self.tlog is not None:
             self.tlog.write(data)
+        if self.peer == self.lockstep_source:
+            self.sent_since_grant += 1
         self.transport.sendto(data, self.peer)
 
     def send_heartbeat(self) -> None:
@@ -143,17 +208,23 @@ class VehicleLink(asyncio.DatagramProtocol):
         )
 
     async def _exchange(self, waiters: dict, key, send, timeout_s: float, retries: int):
-        """Send, wait for the matching reply on simulated time, resend on silence.
+        """Send, wait for the matching reply (`timeout_s` wall seconds), resend on silence.
         Returns the reply's value, or None when every try went unanswered."""
         loop = asyncio.get_running_loop()
         for attempt in range(retries + 1):
             fut = loop.create_future()
             waiters[key] = fut
+            sent_us = self.clock.now_us if self.clock.lockstep else 0
             send(attempt)
             try:
-                return await asyncio.wait_for(fut, timeout_s / self.clock.speedup)
-            except TimeoutError:
-                continue
+                while True:
+                    done, _ = await asyncio.wait({fut}, timeout=timeout_s)
+                    if done:
+                        return fut.result()
+                    # In lockstep the vehicle answers in the frame after the send: until that
+                    # frame is in, silence says nothing about the network (the machine is slow).
+                    if not (self.clock.lockstep and self.clock.now_us <= sent_us):
+                        break
             finally:
                 waiters.pop(key, None)
         return None
@@ -239,7 +310,7 @@ async def open_link(
     vehicle_id: str,
     sysid: int,
     port: int,
-    clock: GcsClock,
+    clock: Clock,
     on_message,
     host: str = "127.0.0.1",
     tlog: TlogWriter | None = None,

@@ -221,7 +221,21 @@ Graph = Annotated[
 ]
 
 
-class PotentialFieldPlanner(_Strict):
+DEFAULT_PLANNER_LATENCY_S = 0.02
+
+
+class _PlannerBase(_Strict):
+    """What every planner has: when, in lockstep, its setpoints take effect after its step."""
+
+    latency_s: Annotated[float, Field(ge=0, le=1.0)] | Literal["measured"] = Field(
+        DEFAULT_PLANNER_LATENCY_S,
+        description="lockstep: simulated seconds from a planner step to its setpoints taking effect "
+        "(a link and solve delay, the same in every run); 'measured': the step's real solve time, "
+        "which makes the run depend on the machine. Wall clock: the real delay, whatever this says",
+    )
+
+
+class PotentialFieldPlanner(_PlannerBase):
     """Liao 2014 potential field + consensus; defaults are the paper's gains (25)."""
 
     type: Literal["potential_field"]
@@ -249,7 +263,7 @@ class PotentialFieldPlanner(_Strict):
         return {vid: float(self.leader_access.get(vid, 0.0)) for vid in vehicle_ids}
 
 
-class PairMpcPlanner(_Strict):
+class PairMpcPlanner(_PlannerBase):
     """Zhao 2012 ch. 3: each wingman's pair MPC on its leader (speed/heading of a fixed-wing)."""
 
     type: Literal["pair_mpc"]
@@ -279,7 +293,7 @@ class PairMpcPlanner(_Strict):
         return self
 
 
-class MmpcPlanner(_Strict):
+class MmpcPlanner(_PlannerBase):
     """Zhao 2012 ch. 4: multiplexed robust decentralized MPC with obstacles and splits."""
 
     type: Literal["mmpc"]
@@ -327,7 +341,7 @@ class MmpcPlanner(_Strict):
         return self
 
 
-class HoldMpcPlanner(_Strict):
+class HoldMpcPlanner(_PlannerBase):
     """Zhao 2012 ch. 5: input-hold, variable-horizon MPC over a fast onboard loop."""
 
     type: Literal["hold_mpc"]
@@ -353,7 +367,7 @@ class HoldMpcPlanner(_Strict):
     )
 
 
-class CentralMpcPlanner(_Strict):
+class CentralMpcPlanner(_PlannerBase):
     """A centralized formation MPC over the stacked fleet (the baseline Zhao decentralizes)."""
 
     type: Literal["central_mpc"]
@@ -558,6 +572,11 @@ class Mission(_Strict):
     events: list[Event]
     environment: Environment = Environment()
     criteria: Criteria = Criteria()
+    on_vehicle_lost: Literal["continue", "abort"] = Field(
+        "continue",
+        description="a vehicle whose link is lost (or that drops out of the lockstep clock): the rest "
+        "fly on without it (the report names it and the run is not ok), or the whole run aborts",
+    )
 
     @property
     def vehicle_ids(self) -> list[str]:

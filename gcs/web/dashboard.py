@@ -459,6 +459,8 @@ class Dashboard:
             age_s = now_s - v.last_heartbeat_s
             if math.isinf(age_s):
                 link = "none"
+            elif v.id in self.runner.lost:
+                link = f"lost ({age_s:.1f} s)"
             else:
                 link = f"{'lost' if age_s > HEARTBEAT_TIMEOUT_S else 'ok'} ({age_s:.1f} s)"
             landed = LANDED_STATE_NAMES.get(v.landed_state, f"? {v.landed_state}")

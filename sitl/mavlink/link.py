@@ -38,6 +38,10 @@ class UdpLink:
         self.sock.setblocking(False)
         self.outputs = list(outputs)
         self.peers: list[tuple[str, int]] = []
+        # Lockstep: datagrams sent to the clock master's MAVLink socket are counted (the report
+        # tells the master how many to expect before it treats our frame as done).
+        self.counted_addr: tuple[str, int] | None = None
+        self.counted_sends = 0
 
     @property
     def local_address(self) -> tuple[str, int]:
@@ -62,15 +66,24 @@ class UdpLink:
         self._send(data, addr)
 
     def _send(self, data: bytes, addr: tuple[str, int]) -> None:
+        if addr == self.counted_addr:
+            self.counted_sends += 1
         try:
             self.sock.sendto(data, addr)
         except OSError:
             # Nobody listening (ICMP port unreachable) or buffer full: like a radio, drop it.
             pass
 
+    def take_counted_sends(self) -> int:
+        n, self.counted_sends = self.counted_sends, 0
+        return n
+
     def wait(self, timeout_s: float) -> None:
         """Block until a datagram arrives or the timeout passes."""
         select.select([self.sock], [], [], max(0.0, timeout_s))
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
 
     def receive(self) -> list[tuple[bytes, tuple[str, int]]]:
         out = []
