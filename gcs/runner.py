@@ -319,7 +319,7 @@ class MissionRunner:
                 why = self._link_silence(v)
                 if why:
                     self._on_vehicle_lost(v.id, why)
-        if self._abort_for_lost:
+        if self._abort_for_lost and self.status.phase != "landing":
             raise MissionAborted(self._abort_for_lost)
 
     @property

@@ -14,6 +14,9 @@ def new_mavlink(sysid: int, compid: int) -> mavlink2.MAVLink:
     return mav
 
 
+# Several MAVLink frames may share a UDP datagram (PX4 packs its UDP links so); both sides
+# bundle what they send in one go up to this size: below a 1500-byte Ethernet MTU with headers.
+BUNDLE_MAX_BYTES = 1400
 MAGIC_V2 = 0xFD
 HEADER_LEN_V2 = 10
 SIGNATURE_LEN = 13
@@ -39,21 +42,31 @@ class DatagramParser:
         self.skipped = 0  # frames not decoded because their id is not wanted
 
     def parse(self, datagram: bytes) -> list:
+        """The valid messages of one datagram: MAVLink 2 frames one after the other are split by
+        their header lengths and decoded one call each; anything else (MAVLink 1, a frame cut
+        short, garbage between frames) goes through pymavlink's resynchronising parser."""
         n = len(datagram)
-        if n > HEADER_LEN_V2 + 2 and datagram[0] == MAGIC_V2:
-            length = HEADER_LEN_V2 + 2 + datagram[1] + (SIGNATURE_LEN if datagram[2] & 1 else 0)
-            if length == n:
-                if self.wanted is not None:
-                    msg_id = datagram[7] | datagram[8] << 8 | datagram[9] << 16
-                    if msg_id not in self.wanted:
-                        self.skipped += 1
-                        return []
+        out = []
+        i = 0
+        decode, wanted = self._mav.decode, self.wanted
+        while i < n:
+            if datagram[i] != MAGIC_V2 or n - i < HEADER_LEN_V2 + 2:
+                break
+            length = HEADER_LEN_V2 + 2 + datagram[i + 1] + (SIGNATURE_LEN if datagram[i + 2] & 1 else 0)
+            if i + length > n:
+                break
+            msg_id = datagram[i + 7] | datagram[i + 8] << 8 | datagram[i + 9] << 16
+            if wanted is not None and msg_id not in wanted:
+                self.skipped += 1
+            else:
                 try:
-                    return [self._mav.decode(bytearray(datagram))]
+                    out.append(decode(bytearray(datagram[i : i + length])))
                 except Exception:  # bad CRC, unknown id, bad length: pymavlink raises MAVError
                     self.bad_frames += 1
-                    return []
-        return self._parse_frames(datagram)
+            i += length
+        if i < n:
+            out.extend(self._parse_frames(datagram[i:]))
+        return out
 
     def _parse_frames(self, datagram: bytes) -> list:
         mav = self._mav

@@ -47,6 +47,7 @@ def _say(p: VehicleProcess, text: str) -> None:
 
 
 def _report(p: VehicleProcess) -> None:
+    p.link.flush()  # the grant's MAVLink leaves before the report that counts it
     ls = p.lockstep
     ls.now_us = p.ticks * TICK_US
     ls.report(ls.now_us, p.link.take_counted_sends(), p.link.local_address[1])
@@ -56,6 +57,7 @@ def _run_lockstep(procs: list[VehicleProcess]) -> str | None:
     """Frames up to each vehicle's grant. Returns "wall" when the master has vanished, None once
     every vehicle is stopped."""
     for p in procs:
+        p.flush_each_frame = False
         _report(p)  # hello (or, after a spell on our own, where we are now)
         if p.lockstep.run_id == 0:
             host, port = p.lockstep.master
@@ -84,12 +86,14 @@ def _run_lockstep(procs: list[VehicleProcess]) -> str | None:
             progressed = True
         if progressed:
             continue
-        select.select(sockets, [], [], REPORT_RESEND_WALL_S)
+        readable, _, _ = select.select(sockets, [], [], REPORT_RESEND_WALL_S)
         now = time.monotonic()
         for p in live:
             ls = p.lockstep
-            ls.poll()
-            p.buffer_input()
+            if ls.sock in readable:
+                ls.poll()
+            if p.link.sock in readable:
+                p.buffer_input()
             ls.resend_report_if_due(now)
         silent = [p for p in live if p.lockstep.master_silent_s(now) > MASTER_LOST_WALL_S]
         if silent:
@@ -114,6 +118,7 @@ def _run_wall(procs: list[VehicleProcess], until_sim_s: float) -> str | None:
     frame_s = TICKS_PER_FRAME / 400.0
     clocks, next_frame, min_frame = {}, {}, {}
     for p in procs:
+        p.flush_each_frame = True
         ls = p.lockstep
         speedup = ls.pace if ls is not None else p.cfg.speedup
         clocks[p] = p.clock if ls is None else SpeedupClock(speedup, p.autopilot.t_s)

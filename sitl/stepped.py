@@ -39,6 +39,9 @@ class SteppedLink:
     def wait(self, timeout_s: float) -> None:
         pass
 
+    def flush(self) -> None:
+        pass
+
     def close(self) -> None:
         pass
 

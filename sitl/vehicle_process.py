@@ -182,6 +182,10 @@ class VehicleProcess:
         # cover wait for the grant that covers them; while waiting for a grant, everything waits).
         self._held: list[tuple[bytes, tuple[str, int]]] = []
         self.late_master_datagrams = 0
+        # Wall clock: what a frame sends leaves at its end. Lockstep: at the end of the grant
+        # (the run loop flushes before it reports), and input is read only when the loop's
+        # select says it has come, not polled every frame.
+        self.flush_each_frame = True
 
     @property
     def sysid(self) -> int:
@@ -220,6 +224,8 @@ class VehicleProcess:
             tick()
         self.ticks += ticks
         self._send_due()
+        if self.flush_each_frame:
+            self.link.flush()
 
     def run(self, until_sim_s: float = math.inf) -> None:
         """Run until stopped (or `until_sim_s`), on the wall clock or in lockstep."""
@@ -250,7 +256,6 @@ class VehicleProcess:
             incoming = self._held + self.link.receive() if self._held else self.link.receive()
             self._held = []
             return incoming
-        self.buffer_input()
         master = ls.master_mav_addr
         missing = ls.master_datagrams_allowed - ls.master_datagrams_received
         missing -= sum(1 for _, addr in self._held if addr == master)
@@ -286,6 +291,7 @@ class VehicleProcess:
         """Wall clock, between frames: answer what has arrived at once."""
         self._service_input(self._take_input())
         self._send_due()
+        self.link.flush()
 
     def _service_input(self, datagrams) -> None:
         counts = self.telemetry.error_counts

@@ -122,6 +122,41 @@ def test_vehicles_die_with_the_ground_station_that_started_them(tmp_path):
     assert vehicle_processes_streaming_to(base, 3) == []
 
 
+def test_a_wall_clock_fleet_launched_by_hand_flies_with_attach_and_says_it_does_not_repeat(tmp_path):
+    # The wall clock, for tools that cannot take part in lockstep: launch_fleet.sh --clock wall,
+    # then `gcs run --attach --clock wall` at the same speed-up.
+    mission = short_mission(tmp_path)
+    base = free_udp_ports(3)
+    env = dict(os.environ, FLEET_DIR=str(tmp_path / "fleet"))
+    started = subprocess.run(
+        ["scripts/launch_fleet.sh", mission, "--clock", "wall", "--speedup", "5", "--base-port", str(base)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert started.returncode == 0, started.stderr
+    assert "lockstep" not in started.stdout
+    report_path = tmp_path / "wall.json"
+    try:
+        run = subprocess.run(
+            [sys.executable, "-m", "gcs", "run", mission, "--attach", "--clock", "wall", "--speedup", "5",
+             "--headless", "--base-port", str(base), "--report", str(report_path)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )  # fmt: skip
+    finally:
+        subprocess.run(["scripts/launch_fleet.sh", "--stop"], capture_output=True, text=True, env=env)
+    assert run.returncode == 0, run.stdout + run.stderr
+    report = json.loads(report_path.read_text())
+    assert report["ok"] and report["metrics"]["shapes_reached"] == ["triangle"]
+    clock = report["clock"]
+    assert clock["mode"] == "wall" and clock["speedup"] == 5.0 and not clock["deterministic"]
+    assert "use --clock lockstep" in clock["note"]
+    assert vehicle_processes_streaming_to(base, 3) == []
+
+
 def test_run_refuses_to_start_a_fleet_on_ports_another_fleet_uses(tmp_path):
     base = free_udp_ports(3)
     stale = subprocess.Popen(
@@ -166,3 +201,38 @@ def test_run_refuses_to_start_a_fleet_on_ports_another_fleet_uses(tmp_path):
     assert "already talking" in r.stdout and "--attach" in r.stdout
     assert vehicle_processes_streaming_to(base, 3) == []
     assert not (tmp_path / "logs").exists()
+
+
+def test_run_refuses_a_lockstep_fleet_left_waiting_on_its_clock_ports(tmp_path):
+    # A lockstep vehicle left from an earlier session sends no MAVLink while it waits for a
+    # master, only its hello on the clock port: that is enough to refuse to start another fleet.
+    base = free_udp_ports(3)
+    stale = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sitl",
+            "--ephemeral",
+            "--sysid",
+            "2",
+            "--lockstep",
+            "--out",
+            f"127.0.0.1:{base + 1}",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        time.sleep(2.0)
+        r = subprocess.run(
+            [sys.executable, "-m", "gcs", "run", short_mission(tmp_path), "--headless",
+             "--base-port", str(base), "--log-dir", str(tmp_path / "logs")],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )  # fmt: skip
+    finally:
+        stale.terminate()
+        stale.wait(timeout=10)
+    assert r.returncode == 2
+    assert "already talking" in r.stdout and "uav2" in r.stdout

@@ -52,6 +52,7 @@ class _VehicleClock:
     lost: str = ""  # why it was dropped from the barrier ("" while in it)
     transport: asyncio.DatagramTransport | None = None
     last_grant: bytes = b""
+    last_send_wall_s: float = 0.0
 
 
 class _ClockEndpoint(asyncio.DatagramProtocol):
@@ -97,7 +98,6 @@ class LockstepMaster:
         self._reported = asyncio.Event()
         self._task: asyncio.Task | None = None
         self._keepalive_task: asyncio.Task | None = None
-        self._last_send_wall_s = 0.0
         self._pace_samples: list[tuple[float, int]] = []
         self._anchor: tuple[float, int] | None = None
         self.error: BaseException | None = None
@@ -285,7 +285,7 @@ class LockstepMaster:
             self._send(v)
 
     def _send(self, v: _VehicleClock) -> None:
-        self._last_send_wall_s = time.monotonic()
+        v.last_send_wall_s = time.monotonic()
         if v.transport is not None and v.addr is not None:
             v.transport.sendto(v.last_grant, v.addr)
 
@@ -326,11 +326,11 @@ class LockstepMaster:
         """While the master waits on itself (a long planner step, a slow pace), the vehicles
         hear the current grant again, so they never take it for gone."""
         while True:
-            await asyncio.sleep(KEEPALIVE_WALL_S)
-            if time.monotonic() - self._last_send_wall_s >= KEEPALIVE_WALL_S:
-                for v in self.live:
-                    if v.last_grant:
-                        self._send(v)
+            await asyncio.sleep(KEEPALIVE_WALL_S / 2)
+            now = time.monotonic()
+            for v in self.live:
+                if v.last_grant and now - v.last_send_wall_s >= KEEPALIVE_WALL_S:
+                    self._send(v)
 
 
 def link_port(link: VehicleLink) -> int:

@@ -25,7 +25,7 @@ import numpy as np
 from gcs.clock import Clock
 from gcs.fleet import MESSAGE_IDS_USED
 from gcs.planners.base import SetpointCommand
-from mavproto.codec import MAV, DatagramParser, new_mavlink
+from mavproto.codec import BUNDLE_MAX_BYTES, MAV, DatagramParser, new_mavlink
 from mavproto.setpoints import type_mask_for
 from mavproto.tlog import TlogWriter
 
@@ -90,6 +90,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         self.delivered_counted = 0
         self.sent_since_grant = 0
         self._count_waiter: tuple[int, asyncio.Future] | None = None
+        self._outbox: bytearray | None = None  # what this loop iteration sends, as one datagram
 
     # ------------------------------------------------------------------ asyncio protocol
     def connection_made(self, transport) -> None:
@@ -151,6 +152,7 @@ class VehicleLink(asyncio.DatagramProtocol):
             self._dispatch(addr, msgs)
 
     def take_sent_count(self) -> int:
+        self.flush()
         n, self.sent_since_grant = self.sent_since_grant, 0
         return n
 
@@ -196,9 +198,24 @@ class VehicleLink(asyncio.DatagramProtocol):
         data = msg.pack(self.mav)
         if self.tlog is not None:
             self.tlog.write(data)
+        outbox = self._outbox
+        if outbox is not None and len(outbox) + len(data) > BUNDLE_MAX_BYTES:
+            self.flush()
+            outbox = None
+        if outbox is None:
+            self._outbox = bytearray(data)
+            asyncio.get_running_loop().call_soon(self.flush)
+        else:
+            outbox += data
+
+    def flush(self) -> None:
+        """Send what was queued (one datagram; what one step sends to a vehicle leaves together)."""
+        outbox, self._outbox = self._outbox, None
+        if not outbox or self.transport is None or self.peer is None:
+            return
         if self.peer == self.lockstep_source:
             self.sent_since_grant += 1
-        self.transport.sendto(data, self.peer)
+        self.transport.sendto(bytes(outbox), self.peer)
 
     def send_heartbeat(self) -> None:
         self.send(

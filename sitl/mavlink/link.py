@@ -2,6 +2,11 @@
 
 One socket bound to a local port; telemetry goes to every configured output (the GCS and API
 ports, like PX4 SITL's -o) and to every peer that has talked to us; replies go to the sender.
+
+Messages are bundled: what one frame (or, in lockstep, one grant) sends to a destination leaves
+in as few datagrams as fit BUNDLE_MAX_BYTES, as PX4 packs its UDP link, instead of one datagram
+per message. A datagram costs a system call and a wake-up at each end; a MAVLink parser reads
+several frames from one datagram (pymavlink, MAVSDK, QGroundControl, MAVProxy all do).
 """
 
 from __future__ import annotations
@@ -9,6 +14,8 @@ from __future__ import annotations
 import select
 import socket
 from collections.abc import Callable
+
+from mavproto.codec import BUNDLE_MAX_BYTES
 
 MAX_PEERS = 16
 MAX_DATAGRAM = 65535
@@ -42,6 +49,7 @@ class UdpLink:
         # tells the master how many to expect before it treats our frame as done).
         self.counted_addr: tuple[str, int] | None = None
         self.counted_sends = 0
+        self._pending: dict[tuple[str, int], bytearray] = {}  # what waits for flush(), per destination
 
     @property
     def local_address(self) -> tuple[str, int]:
@@ -58,12 +66,30 @@ class UdpLink:
         if self.on_send is not None:
             self.on_send(data)
         for addr in self._destinations():
-            self._send(data, addr)
+            self._queue(data, addr)
 
     def send_to(self, data: bytes, addr: tuple[str, int]) -> None:
         if self.on_send is not None:
             self.on_send(data)
-        self._send(data, addr)
+        self._queue(data, addr)
+
+    def _queue(self, data: bytes, addr: tuple[str, int]) -> None:
+        buf = self._pending.get(addr)
+        if buf is None:
+            self._pending[addr] = bytearray(data)
+            return
+        if len(buf) + len(data) > BUNDLE_MAX_BYTES:
+            self._send(bytes(buf), addr)
+            buf.clear()
+        buf += data
+
+    def flush(self) -> None:
+        """Send everything queued (end of a frame, or of a lockstep grant)."""
+        if self._pending:
+            for addr, buf in self._pending.items():
+                if buf:
+                    self._send(bytes(buf), addr)
+            self._pending.clear()
 
     def _send(self, data: bytes, addr: tuple[str, int]) -> None:
         if addr == self.counted_addr:
@@ -101,4 +127,5 @@ class UdpLink:
             out.append((data, addr))
 
     def close(self) -> None:
+        self.flush()
         self.sock.close()
