@@ -26,6 +26,11 @@ from mavproto.lockstep import TICK_US, ticks_ceil_us
 SETTLE_MAX_YIELDS = 100_000  # a task that never waits on the clock would otherwise stop time
 
 
+class ClockFailed(RuntimeError):
+    """Simulated time can no longer advance (the lockstep master failed): every wait on the
+    clock raises this instead of waiting for ever."""
+
+
 class WallClock:
     lockstep = False
 
@@ -66,6 +71,7 @@ class LockstepClock:
         self._seq = itertools.count()
         self._busy = 0
         self._idle: asyncio.Event | None = None
+        self._failed: BaseException | None = None
         self.runaway_settles = 0  # settles cut short because a task never waited (logged by the master)
 
     # ------------------------------------------------------------------ the runner's side
@@ -80,6 +86,8 @@ class LockstepClock:
         await self.sleep_until(self.now_s() + sim_s)
 
     async def sleep_until(self, sim_t_s: float) -> None:
+        if self._failed is not None:
+            raise ClockFailed(f"the lockstep clock stopped: {self._failed!r}")
         when = ticks_ceil_us(sim_t_s)
         if when <= self._now_us:
             await asyncio.sleep(0)
@@ -118,6 +126,14 @@ class LockstepClock:
 
     def set_now(self, t_us: int) -> None:
         self._now_us = t_us
+
+    def fail(self, err: BaseException) -> None:
+        """The master cannot go on: wake every sleeper with ClockFailed."""
+        self._failed = err
+        for _, _, item in self._queue:
+            if isinstance(item, asyncio.Future) and not item.done():
+                item.set_exception(ClockFailed(f"the lockstep clock stopped: {err!r}"))
+        self._queue.clear()
 
     def fire_due(self) -> None:
         """Callbacks and sleepers due by now, in time order (then in the order they were set)."""

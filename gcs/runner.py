@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.clock import LockstepClock, WallClock
+from gcs.clock import ClockFailed, LockstepClock, WallClock
 from gcs.fleet import Fleet
 from gcs.launcher import DEFAULT_BASE_PORT, FleetProcesses, start_fleet
 from gcs.link.lockstep_master import LockstepMaster
@@ -225,7 +225,7 @@ class MissionRunner:
         except MissionAborted as err:
             error = str(err)
             self._log(f"aborted: {error}")
-        except (CommandFailed, TimeoutError, OSError) as err:
+        except (CommandFailed, TimeoutError, OSError, ClockFailed) as err:
             error = str(err)
             if isinstance(err, CommandFailed) and err.vehicle in self.fleet.vehicles:
                 texts = self.fleet[err.vehicle].status_texts
@@ -237,7 +237,7 @@ class MissionRunner:
                 # Land only what this run armed: never command vehicles it refused to fly.
                 if self._armed_by_us and any(self.fleet[v].armed for v in self.flying_ids):
                     await self._land()
-            except (CommandFailed, TimeoutError, MissionAborted) as err:
+            except (CommandFailed, TimeoutError, MissionAborted, ClockFailed) as err:
                 error = error or str(err)
                 self._log(f"FAILED while landing: {err}")
             self.status.error = error

@@ -57,9 +57,14 @@ class Report:
 
 
 def encode_grant(g: Grant) -> bytes:
-    return _FORMAT.pack(
-        MAGIC, VERSION, KIND_GRANT, g.sysid, g.run_id, g.until_us, g.mav_datagrams, g.mav_port, g.pace
-    )
+    return pack_grant(g.sysid, g.run_id, g.until_us, g.mav_datagrams, g.mav_port, g.pace)
+
+
+def pack_grant(
+    sysid: int, run_id: int, until_us: int, mav_datagrams: int, mav_port: int, pace: float
+) -> bytes:
+    """encode_grant without building a Grant (the master sends one per vehicle per frame)."""
+    return _FORMAT.pack(MAGIC, VERSION, KIND_GRANT, sysid, run_id, until_us, mav_datagrams, mav_port, pace)
 
 
 def encode_report(r: Report) -> bytes:

@@ -354,3 +354,32 @@ def test_gcs_refuses_a_fleet_that_is_not_in_lockstep_naming_it(tmp_path):
     assert run.returncode == 2
     assert "uav1: MAVLink heard but no lockstep report" in run.stdout
     assert "--clock wall" in run.stdout
+
+
+def test_a_failed_clock_master_ends_the_run_with_its_error_instead_of_a_hang(tmp_path, monkeypatch):
+    # A bug in the master would stop simulated time: every wait on the clock must then fail
+    # (ClockFailed), so the run ends, reports why and stops the vehicles.
+    import asyncio
+
+    from gcs.link.lockstep_master import LockstepMaster
+    from gcs.mission.loader import load_mission
+    from gcs.runner import MissionRunner, RunOptions
+
+    frames = {"n": 0}
+    real_pace = LockstepMaster._pace
+
+    async def failing_pace(self, next_us):
+        frames["n"] += 1
+        if frames["n"] == 30:
+            raise RuntimeError("injected master fault")
+        await real_pace(self, next_us)
+
+    monkeypatch.setattr(LockstepMaster, "_pace", failing_pace)
+    mission = load_mission(write_mission(tmp_path, grid_mission(1, duration_s=10.0, name="master_fault")))
+    base = free_udp_ports(1)
+    options = RunOptions(speedup=None, base_port=base, log_dir=tmp_path / "logs")
+    report = asyncio.run(asyncio.wait_for(MissionRunner(mission, options).run(), 120))
+    assert "injected master fault" in report["error"]
+    assert any("the clock master failed" in e for e in report["events"])
+    assert not report["ok"]
+    assert vehicle_processes_streaming_to(base, 1) == []

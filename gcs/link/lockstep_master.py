@@ -50,6 +50,7 @@ class _VehicleClock:
     at_us: int = -1  # the furthest time it has reported reaching
     expected: int = 0  # MAVLink datagrams it has reported sending us, in total
     lost: str = ""  # why it was dropped from the barrier ("" while in it)
+    mav_port: int = 0  # the port of the GCS's MAVLink socket for it (what it hears us from)
     transport: asyncio.DatagramTransport | None = None
     last_grant: bytes = b""
     last_send_wall_s: float = 0.0
@@ -101,6 +102,10 @@ class LockstepMaster:
         self._pace_samples: list[tuple[float, int]] = []
         self._anchor: tuple[float, int] | None = None
         self.error: BaseException | None = None
+        self._live: list[_VehicleClock] = []  # in the barrier, in mission order
+        self._missing: set[str] = set()  # the reports this frame still waits for
+        self._awaited_us = 0
+        self._all_in: asyncio.Future | None = None
 
     # ------------------------------------------------------------------ setup
     async def open(self) -> None:
@@ -156,6 +161,8 @@ class LockstepMaster:
         for v in self.vehicles.values():
             self.links[v.vehicle_id].start_counting(v.mav_addr)
             v.expected = 0
+            v.mav_port = link_port(self.links[v.vehicle_id])
+        self._live = list(self.vehicles.values())
         self.clock.set_now(start_us)
         self._task = asyncio.ensure_future(self._run(start_us))
         self._keepalive_task = asyncio.ensure_future(self._keepalive())
@@ -178,7 +185,7 @@ class LockstepMaster:
 
     @property
     def live(self) -> list[_VehicleClock]:
-        return [v for v in self.vehicles.values() if not v.lost]
+        return list(self._live)
 
     # ------------------------------------------------------------------ reports
     def _on_datagram(self, v: _VehicleClock, data: bytes, addr) -> None:
@@ -207,12 +214,19 @@ class LockstepMaster:
         if msg.run_id == self.run_id and msg.at_us > v.at_us:
             v.at_us = msg.at_us
             v.expected += msg.mav_datagrams
-            self._reported.set()
+            if msg.at_us >= self._awaited_us and v.vehicle_id in self._missing:
+                self._missing.discard(v.vehicle_id)
+                if not self._missing and self._all_in is not None and not self._all_in.done():
+                    self._all_in.set_result(None)
 
     def _drop(self, v: _VehicleClock, why: str) -> None:
         if v.lost:
             return
         v.lost = why
+        self._live = [u for u in self._live if u is not v]
+        self._missing.discard(v.vehicle_id)
+        if not self._missing and self._all_in is not None and not self._all_in.done():
+            self._all_in.set_result(None)
         self.links[v.vehicle_id].stop_counting()
         self.log(f"lockstep: {v.vehicle_id} dropped from the clock ({why}); the fleet goes on without it")
         self.on_lost(v.vehicle_id, why)
@@ -224,9 +238,8 @@ class LockstepMaster:
         try:
             while True:
                 clock.set_now(t_us)
-                for v in self.vehicles.values():
-                    if not v.lost:
-                        self.links[v.vehicle_id].deliver(v.expected)
+                for v in self._live:
+                    self.links[v.vehicle_id].deliver(v.expected)
                 clock.fire_due()
                 await clock.settle()
                 due = clock.next_due_us()
@@ -242,9 +255,10 @@ class LockstepMaster:
                 self.frames += 1
         except asyncio.CancelledError:
             raise
-        except BaseException as err:  # a bug here would freeze the fleet: make it loud
+        except Exception as err:  # a bug here would freeze the fleet: make it loud, stop the run
             self.error = err
             self.log(f"lockstep: the clock master failed: {err!r}")
+            self.clock.fail(err)
             raise
 
     async def _pace(self, next_us: int) -> None:
@@ -277,12 +291,14 @@ class LockstepMaster:
 
     def _grant(self, until_us: int) -> None:
         pace = self.pace
-        for v in self.live:
+        now = time.monotonic()
+        for v in self._live:
             link = self.links[v.vehicle_id]
-            v.last_grant = wire.encode_grant(
-                wire.Grant(v.sysid, self.run_id, until_us, link.take_sent_count(), link_port(link), pace)
+            v.last_grant = wire.pack_grant(
+                v.sysid, self.run_id, until_us, link.take_sent_count(), v.mav_port, pace
             )
-            self._send(v)
+            v.last_send_wall_s = now
+            v.transport.sendto(v.last_grant, v.addr)
 
     def _send(self, v: _VehicleClock) -> None:
         v.last_send_wall_s = time.monotonic()
@@ -291,27 +307,25 @@ class LockstepMaster:
 
     async def _collect(self, until_us: int) -> None:
         """Until every live vehicle has reported `until_us` and its datagrams are in."""
-        start = last_send = time.monotonic()
-        while True:
-            missing = [v for v in self.live if v.at_us < until_us]
-            if not missing:
+        self._awaited_us = until_us
+        self._missing = {v.vehicle_id for v in self._live if v.at_us < until_us}
+        start = time.monotonic()
+        while self._missing:
+            fut = self._all_in = asyncio.get_running_loop().create_future()
+            done, _ = await asyncio.wait({fut}, timeout=RESEND_WALL_S)
+            self._all_in = None
+            if done or not self._missing:
                 break
-            now = time.monotonic()
-            if now - start > self.lost_after_wall_s:
+            missing = [self.vehicles[vid] for vid in self._missing]
+            if time.monotonic() - start > self.lost_after_wall_s:
                 for v in missing:
                     self._drop(v, f"no lockstep report for {self.lost_after_wall_s:g} s")
                 break
-            if now - last_send > RESEND_WALL_S:
-                last_send = now
-                for v in missing:
-                    self.grant_resends += 1
-                    self._send(v)
-            self._reported.clear()
-            try:
-                await asyncio.wait_for(self._reported.wait(), RESEND_WALL_S)
-            except TimeoutError:
-                pass
-        for v in self.live:
+            for v in missing:  # a grant or its report was lost, or the vehicle is slow: ask again
+                self.grant_resends += 1
+                self._send(v)
+        self._missing = set()
+        for v in self._live:
             link = self.links[v.vehicle_id]
             if not await link.wait_received(v.expected, LATE_DATAGRAM_WAIT_WALL_S):
                 late = v.expected - link.received_counted
@@ -328,7 +342,7 @@ class LockstepMaster:
         while True:
             await asyncio.sleep(KEEPALIVE_WALL_S / 2)
             now = time.monotonic()
-            for v in self.live:
+            for v in self._live:
                 if v.last_grant and now - v.last_send_wall_s >= KEEPALIVE_WALL_S:
                     self._send(v)
 
