@@ -39,6 +39,10 @@ from gcs.mission.generated import grid_mission  # noqa: E402
 
 TICK = os.sysconf("SC_CLK_TCK")
 WALL_SPEEDUPS = (1, 2, 4, 8, 12, 16, 24, 32)
+HEADER = (
+    "run", "ok", "rtf_formation", "rtf_run", "cpu_per_vehicle_ms", "gcs_cpu_ms", "gcs_share", "rss_mb",
+    "failsafes", "min_separation_m", "faithful", "digest",
+)  # fmt: skip
 
 
 def cpu_s(pid: int) -> float:
@@ -192,8 +196,7 @@ def main() -> int:
                         break
                     best_wall = row
             print(f"\n== {n} quads, {duration:g} s formation ==")
-            header = ("run", "ok", "rtf_formation", "rtf_run", "cpu_per_vehicle_ms", "gcs_cpu_ms",
-                      "gcs_share", "rss_mb", "failsafes", "min_separation_m", "faithful", "digest")  # fmt: skip
+            header = HEADER
             print(" | ".join(header))
             for row in rows:
                 if "failed" in row:
