@@ -20,6 +20,19 @@ from gcs.mission.cli import schema_main, validate_main
 from gcs.mission.loader import MissionError, load_mission
 from gcs.report import write_report
 
+
+def _per_process(text: str) -> int | None:
+    if text == "auto":
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a whole number >= 1 or 'auto'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a whole number >= 1 or 'auto'")
+    return value
+
+
 _CLOCK_DEFAULT = object()  # --speedup not given: the clock's (and the dashboard's) default
 
 
@@ -58,6 +71,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--keep-dashboard", action="store_true", help="keep serving the dashboard after the run, until Ctrl-C"
+    )
+    run.add_argument(
+        "--vehicles-per-process",
+        type=_per_process,
+        default=None,
+        metavar="K|auto",
+        help="vehicles each launched `python -m sitl` process runs (default auto: one each up to 16 "
+        "vehicles, else as many processes as CPU cores)",
     )
 
     val = sub.add_parser("validate", help="check a mission file and print every problem with its field path")
@@ -156,6 +177,7 @@ def _run(mission, args, speedup: float | None) -> int:
         log_dir=Path(args.log_dir) if args.log_dir else Path("runs") / f"{mission.name}-{stamp}",
         gcs_link=args.qgc,
         operator=args.operator,
+        vehicles_per_process=args.vehicles_per_process,
     )
     if args.operator and args.headless:
         print("gcs: --operator needs the dashboard (drop --headless)", file=sys.stderr)

@@ -7,6 +7,7 @@ with `gcs run --attach`) is the same fleet `gcs run` would start.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -22,6 +23,7 @@ from vehicles.frames import ned_to_geodetic
 
 DEFAULT_BASE_PORT = 14540  # PX4 SITL's API port of instance 0
 QGC_PORT = 14550
+SHARED_ABOVE = 16  # larger fleets share processes (process_groups)
 
 
 def sitl_argv(
@@ -99,15 +101,23 @@ def sitl_argv(
 @dataclass
 class FleetProcesses:
     processes: list[subprocess.Popen]
-    log_paths: list[Path]
+    log_paths: list[Path]  # one per process
+    groups: list[list[int]]  # the vehicles (mission indices) each process runs
 
     def poll_dead(self) -> list[tuple[int, int]]:
-        """(index, exit code) of every vehicle process that has exited."""
-        return [(k, p.returncode) for k, p in enumerate(self.processes) if p.poll() is not None]
+        """(vehicle index, exit code) of every vehicle whose process has exited."""
+        return [
+            (k, p.returncode)
+            for p, group in zip(self.processes, self.groups)
+            if p.poll() is not None
+            for k in group
+        ]
 
     def log_tail(self, index: int, lines: int = 5) -> str:
+        """The last lines of the log of the process that runs vehicle `index`."""
+        path = next(log for log, group in zip(self.log_paths, self.groups) if index in group)
         try:
-            text = self.log_paths[index].read_text(encoding="utf-8", errors="replace")
+            text = path.read_text(encoding="utf-8", errors="replace")
         except OSError:
             return ""
         return " | ".join(text.strip().splitlines()[-lines:])
@@ -122,6 +132,16 @@ class FleetProcesses:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+def process_groups(count: int, per_process: int | None) -> list[list[int]]:
+    """Which vehicles share a process. None: one process per vehicle up to SHARED_ABOVE vehicles
+    (a vehicle's crash takes only itself down), beyond that as many processes as CPU cores, which
+    costs less than one process per vehicle (fewer wake-ups, one interpreter's code in the cache)."""
+    if per_process is None:
+        cores = os.cpu_count() or 1
+        per_process = 1 if count <= SHARED_ABOVE else -(-count // cores)
+    return [list(range(k, min(k + per_process, count))) for k in range(0, count, per_process)]
 
 
 def _die_with_parent() -> None:
@@ -142,17 +162,37 @@ def start_fleet(
     log_dir: Path,
     gcs_link: bool = False,
     lockstep: bool = False,
+    per_process: int | None = 1,
 ) -> FleetProcesses:
+    """Start the mission's vehicles: `per_process` vehicles in each `python -m sitl` process
+    (None: process_groups decides). Logs: <id>.log per process of one vehicle, else
+    <first id>..<last id>.log, with the command lines in <same>.json (`python -m sitl --fleet`)."""
     log_dir.mkdir(parents=True, exist_ok=True)
     procs, logs = [], []
+    groups = process_groups(len(mission.vehicles), per_process)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     try:
-        for k, v in enumerate(mission.vehicles):
-            log_path = log_dir / f"{v.id}.log"
+        for group in groups:
+            argvs = [
+                sitl_argv(
+                    mission, k, base_port, speedup, gcs_link, log_dir / mission.vehicles[k].id, lockstep
+                )
+                for k in group
+            ]
+            if len(group) == 1:
+                name, argv = mission.vehicles[group[0]].id, argvs[0]
+            else:
+                name = f"{mission.vehicles[group[0]].id}..{mission.vehicles[group[-1]].id}"
+                fleet_file = log_dir / f"{name}.json"
+                fleet_file.write_text(json.dumps([a[3:] for a in argvs], indent=1) + "\n")
+                # The ports stay on the command line, so `ps` (and the tests' leak check) sees them.
+                outs = [a[a.index("--out") + 1] for a in argvs]
+                argv = [sys.executable, "-m", "sitl", "--fleet", str(fleet_file), "--label", ",".join(outs)]
+            log_path = log_dir / f"{name}.log"
             with open(log_path, "w", encoding="utf-8") as log:
                 procs.append(
                     subprocess.Popen(
-                        sitl_argv(mission, k, base_port, speedup, gcs_link, log_dir / v.id, lockstep),
+                        argv,
                         stdout=log,
                         stderr=subprocess.STDOUT,
                         stdin=subprocess.DEVNULL,
@@ -162,6 +202,6 @@ def start_fleet(
                 )
             logs.append(log_path)
     except BaseException:
-        FleetProcesses(procs, logs).stop()
+        FleetProcesses(procs, logs, groups[: len(procs)]).stop()
         raise
-    return FleetProcesses(procs, logs)
+    return FleetProcesses(procs, logs, groups)

@@ -98,6 +98,7 @@ class RunOptions:
     operator: bool = False  # wait for the dashboard's buttons before arming, takeoff and start
     connect_timeout_wall_s: float = 30.0
     vehicle_lost_wall_s: float = 3.0  # lockstep: a vehicle silent this long leaves the barrier
+    vehicles_per_process: int | None = None  # None: gcs.launcher.process_groups decides
 
     def __post_init__(self) -> None:
         if self.clock not in ("lockstep", "wall"):
@@ -208,6 +209,7 @@ class MissionRunner:
                     self.options.log_dir,
                     self.options.gcs_link,
                     lockstep=self.lockstep,
+                    per_process=self.options.vehicles_per_process,
                 )
                 self._log(f"started {len(self.ids)} SITL vehicles (logs in {self.options.log_dir})")
             self._start_tlog()
@@ -401,11 +403,21 @@ class MissionRunner:
             await self.clock.sleep(poll_s)
 
     # ------------------------------------------------------------------ phases
+    def _check_processes(self) -> None:
+        """While connecting: a vehicle process that has exited fails the run with its log's tail."""
+        dead = self.processes.poll_dead() if self.processes else []
+        if dead:
+            k, code = dead[0]
+            tail = self.processes.log_tail(k)
+            raise OSError(f"{self.ids[k]}: the vehicle process exited with code {code}: {tail}")
+
     async def _connect(self) -> None:
         self._set_phase("connecting")
         if self.master is not None:
             await self.master.wait_for_vehicles(
-                self.options.connect_timeout_wall_s, lambda vid: self.links[vid].peer_seen.is_set()
+                self.options.connect_timeout_wall_s,
+                lambda vid: self.links[vid].peer_seen.is_set(),
+                self._check_processes,
             )
             self.master.start()
             self._log(f"every vehicle is on the lockstep clock ({self._clock_description()})")
@@ -416,11 +428,7 @@ class MissionRunner:
             )
         deadline = time.monotonic() + self.options.connect_timeout_wall_s
         while not all(link.peer_seen.is_set() for link in self.links.values()):
-            dead = self.processes.poll_dead() if self.processes else []
-            if dead:
-                k, code = dead[0]
-                tail = self.processes.log_tail(k)
-                raise OSError(f"{self.ids[k]}: the vehicle process exited with code {code}: {tail}")
+            self._check_processes()
             if time.monotonic() > deadline:
                 silent = [vid for vid, link in self.links.items() if not link.peer_seen.is_set()]
                 ports = [self.options.base_port + self.ids.index(v) for v in silent]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import signal
 import sys
@@ -14,12 +15,16 @@ from mavproto.lockstep import LOCKSTEP_PORT_OFFSET, master_port_for
 from sitl.autopilot.params import ParamError
 from sitl.autopilot.plane_airframe import PLANE_MODELS
 from sitl.mavlink.link import parse_endpoint
+from sitl.run_loop import run_vehicles
 from sitl.vehicle_process import PX4_DEFAULT_HOME, VehicleConfig, VehicleProcess
+from vehicles import native
 from vehicles.control.registry import CONTROLLERS
 from vehicles.environment import DiscreteGust, GpsSpec, parse_gust
-from vehicles.frames import GeoPoint
+from vehicles.frames import GeoPoint, ned_to_geodetic
 from vehicles.quad_airframes import AirframeError, available_quad_airframes
 from vehicles.sensors import BaroSpec, SensorSpec
+
+COUNT_SPACING_M = 5.0  # --count: each next vehicle this far east (as scripts/launch_fleet.sh -n)
 
 
 def _floats(text: str, count: int, what: str) -> tuple[float, ...]:
@@ -74,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="sitl", description="One simulated vehicle speaking MAVLink 2 over UDP."
     )
     ap.add_argument("--vehicle", choices=["quad", "plane"], default="quad")
-    ap.add_argument("--sysid", type=int, required=True, help="MAVLink system id, 1..250")
+    ap.add_argument("--sysid", type=int, help="MAVLink system id, 1..250 (required, except with --fleet)")
     ap.add_argument(
         "--controller",
         choices=list(CONTROLLERS),
@@ -182,6 +187,19 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--param", type=_param, action="append", default=[], help="NAME=VALUE initial parameter (repeatable)"
     )
+    ap.add_argument(
+        "--count",
+        type=int,
+        default=1,
+        help=f"run N vehicles in this process (as sim_vehicle.py --count): sysid, ports + k, home "
+        f"{COUNT_SPACING_M:g} m further east each",
+    )
+    ap.add_argument(
+        "--fleet",
+        type=Path,
+        help="run the vehicles of a JSON file in this process: a list of command lines, one per vehicle",
+    )
+    ap.add_argument("--label", help="ignored: what `ps` shows of a --fleet process (its vehicles' ports)")
     return ap
 
 
@@ -192,21 +210,19 @@ def _sensors(args) -> SensorSpec:
     return spec
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def config_from_args(args) -> VehicleConfig:
+    """The vehicle a parsed command line describes; ValueError names what is wrong."""
+    if args.sysid is None:
+        raise ValueError("--sysid is required (1..250)")
     if not 1 <= args.sysid <= 250:
-        print(f"sitl: --sysid must be 1..250, got {args.sysid}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--sysid must be 1..250, got {args.sysid}")
     if not args.speedup > 0 or not math.isfinite(args.speedup):
-        print(f"sitl: --speedup must be a positive number, got {args.speedup}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--speedup must be a positive number, got {args.speedup}")
     if any(v < 0 for v in args.gps_noise) or not args.gps_rate > 0:
-        print("sitl: --gps-noise sigmas must be >= 0 and --gps-rate > 0", file=sys.stderr)
-        return 2
+        raise ValueError("--gps-noise sigmas must be >= 0 and --gps-rate > 0")
     home = GeoPoint(*args.home) if args.home else PX4_DEFAULT_HOME
     if not (-90 <= home.lat_deg <= 90 and -180 <= home.lon_deg <= 180):
-        print(f"sitl: --home latitude/longitude out of range: {home}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--home latitude/longitude out of range: {home}")
     outputs = args.out or [("127.0.0.1", 14540 + args.sysid - 1)]
     lockstep_master = None
     if args.lockstep == "auto":
@@ -215,13 +231,11 @@ def main(argv: list[str] | None = None) -> int:
         try:
             lockstep_master = parse_endpoint(args.lockstep)
         except ValueError as err:
-            print(f"sitl: --lockstep: {err}", file=sys.stderr)
-            return 2
+            raise ValueError(f"--lockstep: {err}") from None
     try:
         sensors = _sensors(args)
     except ValueError as err:
-        print(f"sitl: --baro-noise: {err}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--baro-noise: {err}") from None
     cfg = VehicleConfig(
         sysid=args.sysid,
         speedup=args.speedup,
@@ -247,39 +261,114 @@ def main(argv: list[str] | None = None) -> int:
         state = args.state_dir or Path("sitl-state") / f"{args.dialect}-{args.vehicle}-{args.sysid}"
         cfg.param_file = state / "params.parm"
         cfg.tlog = state / time.strftime("flight-%Y%m%d-%H%M%S.tlog", time.gmtime())
+    return cfg
+
+
+def counted_configs(cfg: VehicleConfig, count: int, explicit_state_dir: bool) -> list[VehicleConfig]:
+    """--count N, as ArduPilot's sim_vehicle.py --count: vehicle k has sysid + k, every port + k
+    (its outputs and its lockstep master's), a home COUNT_SPACING_M further east, its own state."""
+    out = []
+    for k in range(count):
+        home = ned_to_geodetic([0.0, COUNT_SPACING_M * k, 0.0], cfg.home)
+        c = dataclasses.replace(
+            cfg,
+            sysid=cfg.sysid + k,
+            home=home,
+            outputs=[(h, p + k) for h, p in cfg.outputs],
+            lockstep_master=None
+            if cfg.lockstep_master is None
+            else (cfg.lockstep_master[0], cfg.lockstep_master[1] + k),
+        )
+        if cfg.param_file is not None:
+            state = cfg.param_file.parent
+            state = (
+                state / f"vehicle{k + 1}"
+                if explicit_state_dir
+                else state.with_name(f"{state.name.rsplit('-', 1)[0]}-{cfg.sysid + k}")
+            )
+            c.param_file = state / "params.parm"
+            c.tlog = state / cfg.tlog.name
+        out.append(c)
+    return out
+
+
+def fleet_configs(path: Path) -> list[VehicleConfig]:
+    """--fleet FILE: a JSON list of command lines (without `python -m sitl`), one per vehicle,
+    each read exactly as a command line of its own (gcs/launcher.py writes these)."""
     try:
-        proc = VehicleProcess(cfg)
-    except ParamError as err:
-        print(f"sitl: --param: {err}", file=sys.stderr)
-        return 2
-    except AirframeError as err:
-        print(f"sitl: --airframe: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(f"sitl: cannot bind {cfg.bind[0]}:{cfg.bind[1]}: {err}", file=sys.stderr)
-        return 2
-    signal.signal(signal.SIGTERM, lambda *_: proc.stop())
-    signal.signal(signal.SIGINT, lambda *_: proc.stop())
+        lines = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise ValueError(f"--fleet {path}: {err}") from None
+    if not isinstance(lines, list) or not lines or not all(isinstance(x, list) for x in lines):
+        raise ValueError(f"--fleet {path}: expected a non-empty JSON list of argument lists")
+    parser = build_parser()
+    configs = []
+    for k, argv in enumerate(lines):
+        try:
+            configs.append(config_from_args(parser.parse_args([str(a) for a in argv])))
+        except ValueError as err:
+            raise ValueError(f"--fleet {path}: vehicle {k}: {err}") from None
+        except SystemExit:
+            raise ValueError(f"--fleet {path}: vehicle {k}: invalid arguments {argv}") from None
+    sysids = [c.sysid for c in configs]
+    if len(set(sysids)) != len(sysids):
+        raise ValueError(f"--fleet {path}: sysids repeat: {sysids}")
+    return configs
+
+
+def describe(cfg: VehicleConfig, proc: VehicleProcess) -> str:
     host, port = proc.link.local_address
-    outs = ", ".join(f"{h}:{p}" for h, p in outputs)
-    print(
-        f"sitl: sysid {args.sysid} {args.vehicle} {args.dialect}"
-        + (
-            f" {args.airframe} controller {args.controller}"
-            if args.vehicle == "quad"
-            else f" {args.plane_model}"
-        )
-        + (
-            f" lockstep (master {lockstep_master[0]}:{lockstep_master[1]})"
-            if lockstep_master
-            else f" speedup {args.speedup:g}"
-        )
-        + f" on {host}:{port} "
-        f"-> {outs}" + (f", state in {cfg.param_file.parent}" if cfg.param_file else ""),
-        file=sys.stderr,
-        flush=True,
+    outs = ", ".join(f"{h}:{p}" for h, p in cfg.outputs)
+    kind = f" {cfg.airframe} controller {cfg.controller}" if cfg.vehicle == "quad" else f" {cfg.plane_model}"
+    clock = (
+        f" lockstep (master {cfg.lockstep_master[0]}:{cfg.lockstep_master[1]})"
+        if cfg.lockstep_master
+        else f" speedup {cfg.speedup:g}"
     )
-    proc.run()
+    state = f", state in {cfg.param_file.parent}" if cfg.param_file else ""
+    return (
+        f"sitl: sysid {cfg.sysid} {cfg.vehicle} {cfg.dialect}{kind}{clock} on {host}:{port} -> {outs}{state}"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.fleet is not None:
+            configs = fleet_configs(args.fleet)
+        else:
+            cfg = config_from_args(args)
+            if not 1 <= args.count <= 250 or cfg.sysid + args.count - 1 > 250:
+                raise ValueError(f"--count must keep sysids within 1..250, got {args.count} from {cfg.sysid}")
+            configs = (
+                counted_configs(cfg, args.count, args.state_dir is not None) if args.count > 1 else [cfg]
+            )
+    except ValueError as err:
+        print(f"sitl: {err}", file=sys.stderr)
+        return 2
+    procs = []
+    for cfg in configs:
+        try:
+            procs.append(VehicleProcess(cfg))
+        except (ParamError, AirframeError, OSError) as err:
+            what = {ParamError: "--param", AirframeError: "--airframe"}.get(
+                type(err), f"cannot bind {cfg.bind[0]}:{cfg.bind[1]}"
+            )
+            print(f"sitl: sysid {cfg.sysid}: {what}: {err}", file=sys.stderr)
+            for p in procs:
+                p.close()
+            return 2
+
+    def stop(*_):
+        for p in procs:
+            p.stop()
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    for cfg, proc in zip(configs, procs):
+        print(describe(cfg, proc), file=sys.stderr, flush=True)
+    print(f"sitl: native vehicle code {native.status()[1]}", file=sys.stderr, flush=True)
+    run_vehicles(procs)
     return 0
 
 

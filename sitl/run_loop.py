@@ -22,6 +22,7 @@ import math
 import select
 import sys
 import time
+import traceback
 
 from mavproto.lockstep import TICK_US
 from sitl.clock import SpeedupClock
@@ -40,6 +41,19 @@ def run_vehicles(procs: list[VehicleProcess], until_sim_s: float = math.inf) -> 
     finally:
         for p in procs:
             p.close()
+
+
+def _frame(p: VehicleProcess, ticks: int = TICKS_PER_FRAME) -> bool:
+    """One frame of one vehicle; a vehicle whose frame raises is stopped, loudly, and the others
+    of its process fly on (a bug in one must not take its process-mates down)."""
+    try:
+        p.step_frame(ticks)
+        return True
+    except Exception:
+        print(f"sitl[{p.sysid}] internal error: this vehicle stops", file=sys.stderr, flush=True)
+        traceback.print_exc(file=sys.stderr)
+        p.stop()
+        return False
 
 
 def _say(p: VehicleProcess, text: str) -> None:
@@ -79,7 +93,8 @@ def _run_lockstep(procs: list[VehicleProcess]) -> str | None:
                 continue
             p.link.counted_addr = ls.master_mav_addr
             start = time.monotonic()
-            p.step_frame(min(TICKS_PER_FRAME, room))
+            if not _frame(p, min(TICKS_PER_FRAME, room)):
+                continue
             p.account_load(start)
             if room <= TICKS_PER_FRAME:
                 _report(p)
@@ -132,9 +147,8 @@ def _run_wall(procs: list[VehicleProcess], until_sim_s: float) -> str | None:
             return None
         now = time.monotonic()
         for p in live:
-            if now < next_frame[p]:
+            if now < next_frame[p] or not _frame(p):
                 continue
-            p.step_frame()
             p.account_load(now)
             wait = clocks[p].wall_seconds_until(p.autopilot.t_s)
             after = time.monotonic()

@@ -56,7 +56,8 @@ def vehicle_processes_streaming_to(base_port: int, count: int = 1) -> list[int]:
                     continue  # exited, not yet reaped
         except OSError:
             continue
-        if "sitl" in args and wanted & set(args):
+        # A process running several vehicles (sitl --fleet) lists their ports, comma-separated.
+        if "sitl" in args and wanted & {part for a in args for part in a.split(",")}:
             pids.append(int(entry))
     return pids
 

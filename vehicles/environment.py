@@ -282,8 +282,8 @@ class DrydenTurbulence:
         self._t_u = self._t_w = 1.0
         self._set_conditions(0.0, 0.0)
         self._coeffs: dict = {}
-        self._last_c_key = None
-        self._last_c = None
+        self._last_c_key: tuple[int, tuple[int, int]] | None = None
+        self._last_c: tuple[float, ...] = ()
         n = self._noise.next()
         # Stationary start: z_u ~ N(0, 1); the Jordan chains' covariance [[1/4, 1/4], [1/4, 1/2]].
         self._zu = n[0]

@@ -41,8 +41,10 @@ class NavigationFilter:
     ) -> None:
         self.gains = gains or FilterGains()
         self.use_baro = use_baro
-        self.position_ned_m = tuple(float(v) for v in position_ned_m)
-        self.velocity_ned_mps = tuple(float(v) for v in velocity_ned_mps)
+        pn, pe, pd = position_ned_m
+        vn, ve, vd = velocity_ned_mps
+        self.position_ned_m: tuple[float, float, float] = (float(pn), float(pe), float(pd))
+        self.velocity_ned_mps: tuple[float, float, float] = (float(vn), float(ve), float(vd))
         # Barometric altitude minus true altitude, as estimated from GPS (0: zeroed at boot).
         self.baro_offset_m = 0.0
         self._ground_down_m = self.position_ned_m[2]  # down at boot, where the baro reads 0 + offset
@@ -67,12 +69,10 @@ class NavigationFilter:
             self.baro_offset_m += ko * (fd - pd)
             self.position_ned_m = (pn + kp * (fn - pn), pe + kp * (fe - pe), pd)
         else:
-            self.position_ned_m = tuple(
-                e + kp * (m - e) for e, m in zip(self.position_ned_m, fix.position_ned_m)
-            )
-        self.velocity_ned_mps = tuple(
-            e + kv * (m - e) for e, m in zip(self.velocity_ned_mps, fix.velocity_ned_mps)
-        )
+            (pn, pe, pd), (fn, fe, fd) = self.position_ned_m, fix.position_ned_m
+            self.position_ned_m = (pn + kp * (fn - pn), pe + kp * (fe - pe), pd + kp * (fd - pd))
+        (vn, ve, vd), (gn, ge, gd) = self.velocity_ned_mps, fix.velocity_ned_mps
+        self.velocity_ned_mps = (vn + kv * (gn - vn), ve + kv * (ge - ve), vd + kv * (gd - vd))
 
     def correct_baro(self, baro_altitude_m: float, dt_since_last_s: float) -> None:
         """A barometer sample: altitude above the boot point (m, up), drift included."""
@@ -86,5 +86,7 @@ class NavigationFilter:
         self.velocity_ned_mps = (vn, ve, vd + k * r / tau)
 
     def reset(self, position_ned_m, velocity_ned_mps) -> None:
-        self.position_ned_m = tuple(float(v) for v in position_ned_m)
-        self.velocity_ned_mps = tuple(float(v) for v in velocity_ned_mps)
+        pn, pe, pd = position_ned_m
+        vn, ve, vd = velocity_ned_mps
+        self.position_ned_m = (float(pn), float(pe), float(pd))
+        self.velocity_ned_mps = (float(vn), float(ve), float(vd))

@@ -88,6 +88,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 from vehicles.frames import quat_from_euler
 
@@ -232,7 +233,16 @@ def state_in_flight(
     )
 
 
-def propulsion_power_w(state: FixedWingState, params: FixedWingParams) -> float:
+class PoweredState(Protocol):
+    """What the power model reads of a plane's state (FixedWingState or the 6-DOF SixDofState)."""
+
+    @property
+    def thrust_n(self) -> float: ...
+    @property
+    def airspeed_mps(self) -> float: ...
+
+
+def propulsion_power_w(state: PoweredState, params: FixedWingParams) -> float:
     """Electrical power the motor draws: T max(V, v_i0) / eta (see the module docstring)."""
     p = params
     thrust = state.thrust_n
@@ -244,7 +254,7 @@ def propulsion_power_w(state: FixedWingState, params: FixedWingParams) -> float:
     return thrust * speed / p.propulsion_efficiency
 
 
-def electrical_power_w(state: FixedWingState, params: FixedWingParams) -> float:
+def electrical_power_w(state: PoweredState, params: FixedWingParams) -> float:
     """Propulsion plus avionics power."""
     return propulsion_power_w(state, params) + params.avionics_power_w
 

@@ -128,16 +128,18 @@ class OnboardNavigation:
             self._last_fix = fix
 
     def _measured_acceleration(self, ov, nv, t_s: float, dt_s: float):
+        imu, ahrs = self.imu, self.ahrs
+        assert imu is not None and ahrs is not None  # only called with a noisy IMU
         if t_s + 1e-9 >= self._next_slow_s:
             dt_slow = round(t_s - self._last_slow_s, 6)
             self._last_slow_s = t_s
             while self._next_slow_s <= t_s + 1e-9:
                 self._next_slow_s += SLOW_TICK_S
-            self.imu.update_biases(dt_slow)
-            self.ahrs.update_reference(dt_slow)
-        gx, gy, gz, ban, bae, bad = self.imu.sample(dt_s)
+            imu.update_biases(dt_slow)
+            ahrs.update_reference(dt_slow)
+        gx, gy, gz, ban, bae, bad = imu.sample(dt_s)
         self._gyro_error = (gx, gy, gz)
-        ex, ey, ez = self._attitude_error = self.ahrs.step(gx, gy, gz, dt_s)
+        ex, ey, ez = self._attitude_error = ahrs.step(gx, gy, gz, dt_s)
         inv = 1.0 / dt_s
         an, ae, ad = (nv[0] - ov[0]) * inv, (nv[1] - ov[1]) * inv, (nv[2] - ov[2]) * inv
         fd = ad - GRAVITY_MPS2  # specific force, NED (fn = an, fe = ae)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 from vehicles import quadcopter
+from vehicles.control.pid import ControlOutput
 from vehicles.environment import GpsFix, GpsSpec, SteadyWind, WindModel
 from vehicles.onboard_navigation import NavEstimate, OnboardNavigation
 from vehicles.quadcopter import QuadParams, QuadState
@@ -71,7 +72,7 @@ class SimulatedQuad:
         self.gps_spec = self.navigation.gps_spec
         self.t_s = 0.0
         self.supply_voltage_ratio = 1.0  # battery voltage / full charge (see quadcopter.step)
-        self.last_control = None
+        self.last_control: ControlOutput | None = None
         self.control_report = ControlReport()
         self._control_phase_s = 0.0
 
@@ -82,9 +83,10 @@ class SimulatedQuad:
     @wind.setter
     def wind(self, model: WindModel) -> None:
         self._wind = model
-        self._steady_wind = isinstance(model, SteadyWind)  # constant: no need to ask each step
+        # A steady wind is constant: no need to ask it each step.
+        self._steady_wind = isinstance(model, SteadyWind)
         # The air's velocity over the last step.
-        self._wind_ned_mps = model.velocity_ned_mps if self._steady_wind else (0.0, 0.0, 0.0)
+        self._wind_ned_mps = model.velocity_ned_mps if isinstance(model, SteadyWind) else (0.0, 0.0, 0.0)
 
     @property
     def wind_ned_mps(self) -> tuple[float, float, float]:
@@ -131,7 +133,9 @@ class SimulatedQuad:
                 self.last_control = out
                 self.control_report.add(out)
             h = min(remaining, period - self._control_phase_s)
-            self.advance(self.last_control.rotor_cmd_rpm, h)
+            last = self.last_control
+            assert last is not None  # the first pass through the loop called the controller
+            self.advance(last.rotor_cmd_rpm, h)
             self._control_phase_s += h
             if self._control_phase_s >= period - 1e-12:
                 self._control_phase_s = 0.0

@@ -121,7 +121,12 @@ class LockstepMaster:
                     f"{err.strerror or err}"
                 ) from None
 
-    async def wait_for_vehicles(self, timeout_wall_s: float, heard: Callable[[str], bool]) -> None:
+    async def wait_for_vehicles(
+        self,
+        timeout_wall_s: float,
+        heard: Callable[[str], bool],
+        check_alive: Callable[[], None] = lambda: None,
+    ) -> None:
         """Until every vehicle has said where it is; TimeoutError names the silent ones. One that
         speaks MAVLink but not the clock for FREE_RUNNING_WALL_S runs on its own wall clock: that
         is said at once."""
@@ -131,6 +136,7 @@ class LockstepMaster:
             silent = [v for v in self.vehicles.values() if v.addr is None]
             if not silent:
                 return
+            check_alive()  # raises if a vehicle process has exited (its log says why)
             now = time.monotonic()
             for v in silent:
                 if heard(v.vehicle_id):

@@ -1,0 +1,3 @@
+from vehicles.native import extend_package_path
+
+extend_package_path(__path__, __name__)

@@ -340,7 +340,7 @@ class NnAdaptiveController:
         self._zw2 = tuple(2.0 * cfg.rm_zeta * w for w in cfg.rm_omega_radps)
         self._rate_scale = cfg.rate_input_scale_s
         self._accel_scale = cfg.accel_input_scale_s2
-        self._const_params = None
+        self._const_params: QuadParams | None = None
         self._zero_w = [0.0] * (cfg.hidden_neurons + 1)  # W of a network that has learned nothing
         self._set_clamps(self.translational.limits)
         self.reset(0.0)
@@ -408,7 +408,8 @@ class NnAdaptiveController:
         self.translational.hold_yaw(yaw_rad)
 
     def weight_norms(self) -> tuple[float, float, float]:
-        return tuple(nn.weight_norm() for nn in self.networks)
+        a, b, c = (nn.weight_norm() for nn in self.networks)
+        return a, b, c
 
     def update(
         self, position_ned_m, velocity_ned_mps, attitude_q, body_rates_radps, sp: Setpoint, dt_s: float

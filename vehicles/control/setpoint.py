@@ -38,7 +38,8 @@ class Setpoint:
 
 
 def hold_position(position_ned_m, yaw_rad: float) -> Setpoint:
-    return Setpoint(position_ned_m=tuple(float(v) for v in position_ned_m), yaw_rad=float(yaw_rad))
+    n, e, d = position_ned_m
+    return Setpoint(position_ned_m=(float(n), float(e), float(d)), yaw_rad=float(yaw_rad))
 
 
 @dataclass(frozen=True, slots=True)

@@ -185,7 +185,7 @@ class TranslationalLoop:
         if self._f_max <= self._f_min:
             raise ValueError("the rotors cannot lift this vehicle within the thrust fractions")
         self._f_max_sq = self._f_max**2
-        self._lim_cached = None  # the FlightLimits _tan_tilt was computed for
+        self._lim_cached: FlightLimits | None = None  # the FlightLimits _tan_tilt was computed for
         self._tan_tilt = 0.0
         self.reset(0.0)
 
