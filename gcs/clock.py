@@ -9,7 +9,7 @@
   does at a simulated time never depends on how fast the machine is.
 
 Both have the same interface, so the mission runner is written once: `now_s()`, `sleep(s)`,
-`sleep_until(t)`, `call_at(t, fn)` and `busy()`.
+`sleep_until(t)` and `busy()`.
 """
 
 from __future__ import annotations
@@ -18,10 +18,9 @@ import asyncio
 import heapq
 import itertools
 import time
-from collections.abc import Callable
 from contextlib import asynccontextmanager
 
-from mavproto.lockstep import TICK_US, ticks_ceil_us
+from mavproto.lockstep import ticks_ceil_us
 
 SETTLE_MAX_YIELDS = 100_000  # a task that never waits on the clock would otherwise stop time
 
@@ -49,9 +48,6 @@ class WallClock:
     async def sleep_until(self, sim_t_s: float) -> None:
         await asyncio.sleep(max(0.0, sim_t_s - self.now_s()) / self.speedup)
 
-    def call_at(self, sim_t_s: float, fn: Callable[[], None]) -> None:
-        asyncio.get_running_loop().call_later(max(0.0, sim_t_s - self.now_s()) / self.speedup, fn)
-
     @asynccontextmanager
     async def busy(self):
         yield
@@ -67,11 +63,12 @@ class LockstepClock:
             raise ValueError(f"speedup cap must be > 0, got {speedup_cap}")
         self.speedup_cap = speedup_cap
         self._now_us = 0
-        self._queue: list[tuple[int, int, asyncio.Future | Callable[[], None]]] = []
+        self._queue: list[tuple[int, int, asyncio.Future]] = []
         self._seq = itertools.count()
         self._busy = 0
         self._idle: asyncio.Event | None = None
         self._failed: BaseException | None = None
+        self.uplink_latency_us = 0
         self.runaway_settles = 0  # settles cut short because a task never waited (logged by the master)
 
     # ------------------------------------------------------------------ the runner's side
@@ -96,11 +93,10 @@ class LockstepClock:
         heapq.heappush(self._queue, (when, next(self._seq), fut))
         await fut
 
-    def call_at(self, sim_t_s: float, fn: Callable[[], None]) -> None:
-        """Run `fn` when simulated time reaches `sim_t_s` (rounded up to the physics tick), before
-        the tasks that wake then: a planner's setpoints taking effect after its latency."""
-        when = max(ticks_ceil_us(sim_t_s), self._now_us + TICK_US)
-        heapq.heappush(self._queue, (when, next(self._seq), fn))
+    def set_uplink_latency(self, latency_s: float) -> None:
+        """What the GCS sends from now on reaches the vehicles `latency_s` later (simulated;
+        rounded up to the physics tick): the master tells them in each grant."""
+        self.uplink_latency_us = ticks_ceil_us(latency_s)
 
     @asynccontextmanager
     async def busy(self):
@@ -115,10 +111,10 @@ class LockstepClock:
 
     # ------------------------------------------------------------------ the master's side
     def next_due_us(self) -> int | None:
-        """When the earliest sleeper or callback is due (None: nobody waits on the clock)."""
+        """When the earliest sleeper is due (None: nobody waits on the clock)."""
         while self._queue:
             when, _, item = self._queue[0]
-            if isinstance(item, asyncio.Future) and item.cancelled():
+            if item.cancelled():
                 heapq.heappop(self._queue)  # a cancelled sleeper (a task that was stopped)
                 continue
             return when
@@ -131,20 +127,17 @@ class LockstepClock:
         """The master cannot go on: wake every sleeper with ClockFailed."""
         self._failed = err
         for _, _, item in self._queue:
-            if isinstance(item, asyncio.Future) and not item.done():
+            if not item.done():
                 item.set_exception(ClockFailed(f"the lockstep clock stopped: {err!r}"))
         self._queue.clear()
 
     def fire_due(self) -> None:
-        """Callbacks and sleepers due by now, in time order (then in the order they were set)."""
+        """Wake the sleepers due by now, in time order (then in the order they went to sleep)."""
         queue = self._queue
         while queue and queue[0][0] <= self._now_us:
-            _, _, item = heapq.heappop(queue)
-            if isinstance(item, asyncio.Future):
-                if not item.done():
-                    item.set_result(None)
-            else:
-                item()
+            fut = heapq.heappop(queue)[2]
+            if not fut.done():
+                fut.set_result(None)
 
     async def settle(self) -> None:
         """Return once every task that can run at this simulated time has run until it waits on

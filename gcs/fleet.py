@@ -207,3 +207,11 @@ _HANDLERS = {
 MESSAGE_IDS_USED = frozenset(
     getattr(MAV, f"MAVLINK_MSG_ID_{name}") for name in (*_HANDLERS, "COMMAND_ACK", "PARAM_VALUE")
 )
+# Of these the fleet keeps only the newest: in a bundle of several, only the last is decoded.
+MESSAGE_IDS_LATEST_ONLY = frozenset(
+    (
+        MAV.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+        MAV.MAVLINK_MSG_ID_ATTITUDE,
+        MAV.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+    )
+)

@@ -63,6 +63,7 @@ WALL_WARN_EVERY_WALL_S = 10.0
 # Streams this GCS does not read, lowered in preflight as a MAVSDK client sets the rates it
 # needs (cheaper for the vehicles and for us; left alone with --qgc, which reads them).
 QUIET_STREAMS_HZ = {
+    MAV.MAVLINK_MSG_ID_ATTITUDE: 10.0,  # the planners read the yaw only
     MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0,
     MAV.MAVLINK_MSG_ID_VFR_HUD: 1.0,
     MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 1.0,
@@ -125,6 +126,10 @@ class MissionRunner:
         self.options = options
         self.lockstep = options.clock == "lockstep"
         self.clock = LockstepClock(options.speedup) if self.lockstep else WallClock(options.speedup)
+        if isinstance(self.clock, LockstepClock) and mission.planner.latency_s != "measured":
+            # Lockstep: what the GCS sends reaches the vehicles this much later (simulated), the
+            # planner's setpoints included: a fixed link and solve delay, the same in every run.
+            self.clock.set_uplink_latency(float(mission.planner.latency_s))
         self.master: LockstepMaster | None = None
         self.timeline = MissionTimeline(mission)
         self.ids = mission.vehicle_ids
@@ -148,7 +153,6 @@ class MissionRunner:
         self._abort_for_lost: str = ""
         self._phase_marks: list[tuple[str, float, float, float]] = []  # (phase, sim s, wall s, GCS CPU s)
         self._latency = mission.planner.latency_s  # seconds, or "measured"
-        self._measured_latency = False
         self.unfaithful: list[str] = []  # wall clock: what fell behind, when
         self.wall_lag_max_s = 0.0
         self._last_wall_warning = -math.inf
@@ -623,23 +627,14 @@ class MissionRunner:
             self.trace.add_planner_step(planner.last_info)
             for vid, kind in planner.last_info.fallbacks.items():
                 self._log_fallback(vid, kind)
-            if self.lockstep:
-                self.clock.call_at(
-                    now + self._latency_s(planner.last_info), lambda c=commands: self._send_setpoints(c)
-                )
-            else:
-                self._send_setpoints(commands)
+            if self.lockstep and self._latency == "measured":
+                self.clock.set_uplink_latency(max(planner.last_info.solve_ms, 0.0) * 1e-3)
+            self._send_setpoints(commands)
+            if not self.lockstep:
                 self._watch_wall_clock(now - (t0 + t_mission), period_s)
             if k % max(1, int(planner.rate_hz)) == 0:
                 self._notify()
         self._log(f"formation phase complete (t = {duration:g} s)")
-
-    def _latency_s(self, info: PlannerStepInfo) -> float:
-        """Lockstep: when this step's setpoints take effect (planner.latency_s)."""
-        if self._latency == "measured":
-            self._measured_latency = True
-            return max(info.solve_ms, 0.0) * 1e-3
-        return float(self._latency)
 
     async def _planner_step(self, planner, t_mission: float, obs) -> dict[str, SetpointCommand]:
         """One planner step in a worker thread (OSQP and numpy release the GIL), so that a long

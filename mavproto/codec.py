@@ -35,35 +35,47 @@ class DatagramParser:
     of message ids worth decoding at all (a ground station ignores most of a vehicle's streams).
     """
 
-    def __init__(self, mav: mavlink2.MAVLink, wanted: frozenset[int] | None = None) -> None:
+    def __init__(
+        self,
+        mav: mavlink2.MAVLink,
+        wanted: frozenset[int] | None = None,
+        latest_only: frozenset[int] = frozenset(),
+    ) -> None:
+        """`latest_only`: ids of which only the last frame of a datagram is decoded (a state the
+        reader keeps only the newest of, when the sender bundles several samples together)."""
         self._mav = mav
         self.wanted = wanted
+        self.latest_only = latest_only
         self.bad_frames = 0
-        self.skipped = 0  # frames not decoded because their id is not wanted
+        self.skipped = 0  # frames not decoded because their id is not wanted (or superseded)
 
     def parse(self, datagram: bytes) -> list:
         """The valid messages of one datagram: MAVLink 2 frames one after the other are split by
         their header lengths and decoded one call each; anything else (MAVLink 1, a frame cut
         short, garbage between frames) goes through pymavlink's resynchronising parser."""
         n = len(datagram)
-        out = []
+        spans = []
         i = 0
-        decode, wanted = self._mav.decode, self.wanted
         while i < n:
             if datagram[i] != MAGIC_V2 or n - i < HEADER_LEN_V2 + 2:
                 break
             length = HEADER_LEN_V2 + 2 + datagram[i + 1] + (SIGNATURE_LEN if datagram[i + 2] & 1 else 0)
             if i + length > n:
                 break
-            msg_id = datagram[i + 7] | datagram[i + 8] << 8 | datagram[i + 9] << 16
-            if wanted is not None and msg_id not in wanted:
-                self.skipped += 1
-            else:
+            spans.append((i, length, datagram[i + 7] | datagram[i + 8] << 8 | datagram[i + 9] << 16))
+            i += length
+        out = []
+        if spans:
+            wanted, latest_only, decode = self.wanted, self.latest_only, self._mav.decode
+            last = {msg_id: k for k, (_, _, msg_id) in enumerate(spans) if msg_id in latest_only}
+            for k, (start, length, msg_id) in enumerate(spans):
+                if (wanted is not None and msg_id not in wanted) or last.get(msg_id, k) != k:
+                    self.skipped += 1
+                    continue
                 try:
-                    out.append(decode(bytearray(datagram[i : i + length])))
+                    out.append(decode(bytearray(datagram[start : start + length])))
                 except Exception:  # bad CRC, unknown id, bad length: pymavlink raises MAVError
                     self.bad_frames += 1
-            i += length
         if i < n:
             out.extend(self._parse_frames(datagram[i:]))
         return out

@@ -6,9 +6,9 @@ side channel of its own: one UDP datagram per grant or report, on its own ports.
 
 - GRANT, master -> vehicle: "you may advance to `until_us`". `mav_datagrams` is how many MAVLink
   datagrams the master sent to the vehicle's MAVLink socket since its previous grant: the
-  vehicle processes exactly those before it steps, so a setpoint sent before a grant takes
-  effect at the grant's start whatever the sockets' relative timing. `pace` is the speed-up the
-  vehicle goes on at in wall time should the master vanish.
+  vehicle processes exactly those, at simulated time `apply_at_us` (the time the master sent
+  them plus the uplink latency), whatever the sockets' relative timing. `pace` is the speed-up
+  the vehicle goes on at in wall time should the master vanish.
 - REPORT, vehicle -> master: "I am at `at_us`", with the MAVLink datagrams it sent to the
   master's MAVLink socket since its previous report (the master dispatches exactly those before
   it treats the frame as done). A vehicle also reports while it waits (hello, re-sends).
@@ -32,8 +32,9 @@ KIND_REPORT = 2
 LOCKSTEP_PORT_OFFSET = 1000
 TICK_US = 2500  # one 400 Hz physics tick: the clock's resolution
 
-# magic, version, kind, sysid, run id, time (us), MAVLink datagram count, MAVLink port, pace (x wall)
-_FORMAT = struct.Struct("<4sBBBxIQIHf")
+# magic, version, kind, sysid, run id, time (us), apply at (us), MAVLink datagram count, MAVLink
+# port, pace (x wall)
+_FORMAT = struct.Struct("<4sBBBxIQQIHf")
 SIZE = _FORMAT.size
 
 
@@ -42,6 +43,7 @@ class Grant:
     sysid: int
     run_id: int
     until_us: int
+    apply_at_us: int  # when the MAVLink datagrams this grant counts take effect
     mav_datagrams: int
     mav_port: int  # the port the master's MAVLink socket for this vehicle is bound to
     pace: float  # speed-up to go on at in wall time if the master vanishes
@@ -57,19 +59,21 @@ class Report:
 
 
 def encode_grant(g: Grant) -> bytes:
-    return pack_grant(g.sysid, g.run_id, g.until_us, g.mav_datagrams, g.mav_port, g.pace)
+    return pack_grant(g.sysid, g.run_id, g.until_us, g.apply_at_us, g.mav_datagrams, g.mav_port, g.pace)
 
 
 def pack_grant(
-    sysid: int, run_id: int, until_us: int, mav_datagrams: int, mav_port: int, pace: float
+    sysid: int, run_id: int, until_us: int, apply_at_us: int, mav_datagrams: int, mav_port: int, pace: float
 ) -> bytes:
     """encode_grant without building a Grant (the master sends one per vehicle per frame)."""
-    return _FORMAT.pack(MAGIC, VERSION, KIND_GRANT, sysid, run_id, until_us, mav_datagrams, mav_port, pace)
+    return _FORMAT.pack(
+        MAGIC, VERSION, KIND_GRANT, sysid, run_id, until_us, apply_at_us, mav_datagrams, mav_port, pace
+    )
 
 
 def encode_report(r: Report) -> bytes:
     return _FORMAT.pack(
-        MAGIC, VERSION, KIND_REPORT, r.sysid, r.run_id, r.at_us, r.mav_datagrams, r.mav_port, 0.0
+        MAGIC, VERSION, KIND_REPORT, r.sysid, r.run_id, r.at_us, 0, r.mav_datagrams, r.mav_port, 0.0
     )
 
 
@@ -77,11 +81,11 @@ def decode(data: bytes) -> Grant | Report | None:
     """A grant or a report, or None for anything else (wrong size, magic, version or kind)."""
     if len(data) != SIZE:
         return None
-    magic, version, kind, sysid, run_id, t_us, count, port, pace = _FORMAT.unpack(data)
+    magic, version, kind, sysid, run_id, t_us, apply_us, count, port, pace = _FORMAT.unpack(data)
     if magic != MAGIC or version != VERSION:
         return None
     if kind == KIND_GRANT:
-        return Grant(sysid, run_id, t_us, count, port, pace)
+        return Grant(sysid, run_id, t_us, apply_us, count, port, pace)
     if kind == KIND_REPORT:
         return Report(sysid, run_id, t_us, count, port)
     return None

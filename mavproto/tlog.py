@@ -22,6 +22,21 @@ from collections.abc import Callable
 
 from pymavlink.generator.mavcrc import x25crc
 
+try:  # the C CRC pymavlink itself uses when it is there (a declared dependency)
+    from fastcrc.crc16 import mcrf4xx as _mcrf4xx
+except ImportError:  # pragma: no cover - fastcrc ships wheels for every platform we run on
+    _mcrf4xx = None
+
+
+def _mavlink_crc(data: bytes, extra: int) -> int:
+    """CRC-16/MCRF4XX of a frame's bytes after the magic, then its message's CRC_EXTRA."""
+    if _mcrf4xx is not None:
+        return _mcrf4xx(bytes((extra,)), _mcrf4xx(data, 0xFFFF))
+    crc = x25crc(data)
+    crc.accumulate(bytes((extra,)))
+    return crc.crc
+
+
 from mavproto.codec import MAV
 
 _TIMESTAMP = struct.Struct(">Q")
@@ -92,11 +107,10 @@ def _frame_length(data, i: int, n: int) -> int:
     if i + length > n:
         return 0
     extra = _CRC_EXTRA.get(msgid)
-    if extra is not None:
-        crc = x25crc(bytes(data[i + 1 : crc_at]))
-        crc.accumulate(bytes((extra,)))
-        if crc.crc != data[crc_at] | (data[crc_at + 1] << 8):
-            return 0
+    if extra is not None and _mavlink_crc(bytes(data[i + 1 : crc_at]), extra) != data[crc_at] | (
+        data[crc_at + 1] << 8
+    ):
+        return 0
     return length
 
 

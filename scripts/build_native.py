@@ -30,7 +30,10 @@ def up_to_date() -> bool:
         stamp = json.loads((native.NATIVE_DIR / native.STAMP).read_text())
     except (OSError, ValueError):
         return False
-    return stamp.get("python") == sys.implementation.cache_tag and stamp.get("modules") == native.source_digests()
+    return (
+        stamp.get("python") == sys.implementation.cache_tag
+        and stamp.get("modules") == native.source_digests()
+    )
 
 
 def build() -> int:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import socket
 import sys
 import time
+from collections import deque
 
 from mavproto import lockstep as wire
 
@@ -30,8 +31,12 @@ class LockstepClient:
         self.sock.setblocking(False)
         self.run_id = 0  # the master's run we follow; 0 until the first grant
         self.granted_us = 0  # the furthest simulated time granted
-        self.master_datagrams_allowed = 0  # MAVLink datagrams from the master we may process
-        self.master_datagrams_received = 0  # ... and have processed (both since adopting it)
+        # MAVLink datagrams from the master: how many its grants counted, how many of those are
+        # due by now (each grant's come due at its apply_at_us), how many we have processed.
+        self._counted = 0
+        self._releases: deque[tuple[int, int]] = deque()  # (apply_at_us, counted up to then)
+        self.master_datagrams_allowed = 0
+        self.master_datagrams_received = 0
         self.now_us = 0  # where the vehicle is (kept by the process loop)
         self.master_mav_addr: tuple[str, int] | None = None
         self.pace = 1.0
@@ -93,16 +98,30 @@ class LockstepClient:
                 continue  # the master we gave up on: we have gone on without it
             if grant.until_us > self.granted_us:
                 self.granted_us = grant.until_us
-                self.master_datagrams_allowed += grant.mav_datagrams
+                self._counted += grant.mav_datagrams
+                self._releases.append((max(grant.apply_at_us, self.now_us), self._counted))
                 self.pace = grant.pace if grant.pace > 0 else self.pace
                 new_grant = True
             elif self._reported_us >= grant.until_us:
                 self._send_report()
 
+    def release_due(self, now_us: int) -> int:
+        """How many of the master's datagrams may be processed at `now_us` (in total)."""
+        releases = self._releases
+        while releases and releases[0][0] <= now_us:
+            self.master_datagrams_allowed = releases.popleft()[1]
+        return self.master_datagrams_allowed
+
+    def next_release_us(self) -> int | None:
+        """When the next counted datagrams come due (a frame must end there)."""
+        return self._releases[0][0] if self._releases else None
+
     def _adopt(self, grant: wire.Grant, addr: tuple[str, int]) -> None:
         """A (new) master's first grant: from now on its MAVLink datagrams are counted."""
         self.run_id = grant.run_id
         self.master_mav_addr = (addr[0], grant.mav_port)
+        self._counted = 0
+        self._releases.clear()
         self.master_datagrams_allowed = 0
         self.master_datagrams_received = 0
         self.granted_us = self.now_us  # a master met after running on alone starts from here

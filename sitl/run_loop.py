@@ -43,11 +43,11 @@ def run_vehicles(procs: list[VehicleProcess], until_sim_s: float = math.inf) -> 
             p.close()
 
 
-def _frame(p: VehicleProcess, ticks: int = TICKS_PER_FRAME) -> bool:
+def _frame(p: VehicleProcess, ticks: int = TICKS_PER_FRAME, merge: bool = False) -> bool:
     """One frame of one vehicle; a vehicle whose frame raises is stopped, loudly, and the others
     of its process fly on (a bug in one must not take its process-mates down)."""
     try:
-        p.step_frame(ticks)
+        p.step_frame(ticks, merge)
         return True
     except Exception:
         print(f"sitl[{p.sysid}] internal error: this vehicle stops", file=sys.stderr, flush=True)
@@ -87,18 +87,10 @@ def _run_lockstep(procs: list[VehicleProcess]) -> str | None:
             return None
         progressed = False
         for p in live:
-            ls = p.lockstep
-            room = ls.granted_us // TICK_US - p.ticks
-            if room <= 0:
-                continue
-            p.link.counted_addr = ls.master_mav_addr
-            start = time.monotonic()
-            if not _frame(p, min(TICKS_PER_FRAME, room)):
-                continue
-            p.account_load(start)
-            if room <= TICKS_PER_FRAME:
-                _report(p)
-            progressed = True
+            # One vehicle's whole grant, then the next's: its report (and its telemetry) leave
+            # while the others still compute, so the master reads them meanwhile.
+            while _lockstep_frame(p):
+                progressed = True
         if progressed:
             continue
         readable, _, _ = select.select(sockets, [], [], REPORT_RESEND_WALL_S)
@@ -125,6 +117,26 @@ def _run_lockstep(procs: list[VehicleProcess]) -> str | None:
         if now - notice_wall_s > WAITING_NOTICE_WALL_S and all(p.lockstep.run_id == 0 for p in live):
             notice_wall_s = now
             _say(live[0], "still waiting for the clock master")
+
+
+def _lockstep_frame(p: VehicleProcess) -> bool:
+    """One frame within the vehicle's grant (ending where the master's datagrams come due);
+    the report when the grant is done. False when there is nothing granted to run."""
+    ls = p.lockstep
+    room = ls.granted_us // TICK_US - p.ticks
+    if room <= 0 or p.stopped:
+        return False
+    release_us = ls.next_release_us()
+    if release_us is not None and release_us > p.ticks * TICK_US:
+        room = min(room, (release_us - p.ticks * TICK_US) // TICK_US)
+    p.link.counted_addr = ls.master_mav_addr
+    start = time.monotonic()
+    if not _frame(p, room, merge=True):
+        return False
+    p.account_load(start)
+    if p.ticks * TICK_US >= ls.granted_us:
+        _report(p)
+    return True
 
 
 def _run_wall(procs: list[VehicleProcess], until_sim_s: float) -> str | None:

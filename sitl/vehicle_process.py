@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mavproto.codec import MAV, DatagramParser, new_mavlink
+from mavproto.lockstep import TICK_US
 from mavproto.modes import codec_for
 from mavproto.tlog import TlogWriter, sim_time_clock_us
 from sitl.autopilot.airframes import QuadAirframe
@@ -38,6 +39,7 @@ from vehicles.sensors import SensorSpec
 from vehicles.simulated_quad import PHYSICS_RATE_HZ, SimulatedQuad
 
 TICKS_PER_FRAME = 4
+MAX_MERGED_FRAMES = 25  # lockstep: at most 0.25 s of ticks between two looks at the output
 LATE_DATAGRAM_WAIT_WALL_S = 0.5  # lockstep: how long a frame waits for a counted datagram
 PX4_DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)  # PX4 SITL's default home (Zurich)
 STEPPED_BOOT_UNIX_US = 1_767_225_600_000_000  # 2026-01-01T00:00Z: a stepped run's fixed wall clock
@@ -216,16 +218,43 @@ class VehicleProcess:
         if self.tlog is not None:
             self.tlog.close()
 
-    def step_frame(self, ticks: int = TICKS_PER_FRAME) -> None:
-        """One frame of simulated time: pending input, `ticks` physics ticks, due output."""
+    def step_frame(self, ticks: int = TICKS_PER_FRAME, merge: bool = False) -> None:
+        """One frame of simulated time: pending input, `ticks` physics ticks, due output.
+        `merge` (lockstep): at most `ticks`, fewer if output falls due sooner (ticks_until_output,
+        judged after the input, which may change the streams)."""
         self._service_input(self._take_input())
-        tick = self.autopilot.tick
-        for _ in range(ticks):
-            tick()
-        self.ticks += ticks
+        ap = self.autopilot
+        tick = ap.tick
+        if merge:
+            # Frame by frame, but without looking at the output in between unless something
+            # was said (a status text, home set): it leaves at the frame end it would have.
+            remaining = min(ticks, self.ticks_until_output())
+            while remaining > 0:
+                n = TICKS_PER_FRAME if remaining > TICKS_PER_FRAME else remaining
+                for _ in range(n):
+                    tick()
+                self.ticks += n
+                remaining -= n
+                if ap.status_texts or (not self._home_sent and ap.position_valid):
+                    break
+        else:
+            for _ in range(ticks):
+                tick()
+            self.ticks += ticks
         self._send_due()
         if self.flush_each_frame:
             self.link.flush()
+
+    def ticks_until_output(self) -> int:
+        """Lockstep: how many ticks the next frame may run before anything is due out (whole
+        frames, at least one): in a grant nothing comes in, so frames in which nothing would be
+        sent are merged, and telemetry still leaves at the same frame ends as frame by frame."""
+        ap = self.autopilot
+        if ap.status_texts or (not self._home_sent and ap.position_valid):
+            return TICKS_PER_FRAME
+        frame_s = TICKS_PER_FRAME * self.dt_s
+        frames = math.ceil((self.streams.next_due_s() - ap.t_s) / frame_s - 1e-6)
+        return TICKS_PER_FRAME * max(1, min(frames, MAX_MERGED_FRAMES))
 
     def run(self, until_sim_s: float = math.inf) -> None:
         """Run until stopped (or `until_sim_s`), on the wall clock or in lockstep."""
@@ -257,7 +286,8 @@ class VehicleProcess:
             self._held = []
             return incoming
         master = ls.master_mav_addr
-        missing = ls.master_datagrams_allowed - ls.master_datagrams_received
+        allowed = ls.release_due(self.ticks * TICK_US)
+        missing = allowed - ls.master_datagrams_received
         missing -= sum(1 for _, addr in self._held if addr == master)
         if missing > 0:
             deadline = time.monotonic() + LATE_DATAGRAM_WAIT_WALL_S
@@ -279,7 +309,7 @@ class VehicleProcess:
         out, keep = [], []
         for item in self._held:
             if item[1] == master:
-                if ls.master_datagrams_received >= ls.master_datagrams_allowed:
+                if ls.master_datagrams_received >= allowed:
                     keep.append(item)
                     continue
                 ls.master_datagrams_received += 1

@@ -36,6 +36,7 @@ MODULES = (
     "vehicles/control/setpoint.py",
     "vehicles/control/pid.py",
     "sitl/autopilot/airframes.py",
+    "sitl/autopilot/commander.py",
 )
 
 _state: tuple[bool, str] | None = None  # (in use, why not)

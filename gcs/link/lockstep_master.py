@@ -4,13 +4,13 @@ One frame, from simulated time T to T':
 
 1. Every vehicle has reported reaching T, and every MAVLink datagram it says it sent during
    the frame has arrived: they are delivered to the fleet state in vehicle order.
-2. The clock's callbacks and sleepers due by T run (a planner's setpoints whose latency has
-   passed, the planner's next step, polls), and the master waits until every task has run
-   until it waits again and every busy() section (a planner step in a thread) is done: what
-   the GCS does at T is complete, its setpoints sent.
+2. The clock's sleepers due by T wake (the planner's next step, polls, heartbeats), and the
+   master waits until every task has run until it waits again and every busy() section (a
+   planner step in a thread) is done: what the GCS does at T is complete, its setpoints sent.
 3. T' is the next time anything waits for (at most MAX_FRAME_US ahead). With a speed-up cap
    the master waits for the wall clock; then it grants T' to every vehicle with the number of
-   MAVLink datagrams it sent that vehicle since the last grant.
+   MAVLink datagrams it sent that vehicle since the last grant, which the vehicle processes at
+   T + the uplink latency (the clock's, set from the mission's planner.latency_s).
 
 Simulated time thus runs as fast as the slowest participant allows, and the outcome does not
 depend on how fast that is. A vehicle that does not report for `lost_after_wall_s` is dropped
@@ -298,10 +298,12 @@ class LockstepMaster:
     def _grant(self, until_us: int) -> None:
         pace = self.pace
         now = time.monotonic()
+        apply_at_us = self.clock.now_us + self.clock.uplink_latency_us
         for v in self._live:
             link = self.links[v.vehicle_id]
+            sent = link.take_sent_count()
             v.last_grant = wire.pack_grant(
-                v.sysid, self.run_id, until_us, link.take_sent_count(), v.mav_port, pace
+                v.sysid, self.run_id, until_us, apply_at_us, sent, v.mav_port, pace
             )
             v.last_send_wall_s = now
             v.transport.sendto(v.last_grant, v.addr)

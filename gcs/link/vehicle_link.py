@@ -23,7 +23,7 @@ from collections.abc import Callable
 import numpy as np
 
 from gcs.clock import Clock
-from gcs.fleet import MESSAGE_IDS_USED
+from gcs.fleet import MESSAGE_IDS_LATEST_ONLY, MESSAGE_IDS_USED
 from gcs.planners.base import SetpointCommand
 from mavproto.codec import BUNDLE_MAX_BYTES, MAV, DatagramParser, new_mavlink
 from mavproto.setpoints import type_mask_for
@@ -73,7 +73,9 @@ class VehicleLink(asyncio.DatagramProtocol):
         self.clock = clock
         self.on_message = on_message
         self.mav = new_mavlink(GCS_SYSID, GCS_COMPID)
-        self.parser = DatagramParser(new_mavlink(GCS_SYSID, GCS_COMPID), wanted=MESSAGE_IDS_USED)
+        self.parser = DatagramParser(
+            new_mavlink(GCS_SYSID, GCS_COMPID), wanted=MESSAGE_IDS_USED, latest_only=MESSAGE_IDS_LATEST_ONLY
+        )
         self.transport: asyncio.DatagramTransport | None = None
         self.peer: tuple[str, int] | None = None
         self.foreign_messages = 0

@@ -444,7 +444,7 @@ class Autopilot:
             self.say(SEV_INFO, "GCS link regained" if self.dialect == "ardupilot" else "Data link regained")
 
     # ------------------------------------------------------------------ missions
-    def _mission_nav_items(self) -> list[MissionItem]:
+    def _mission_nav_items(self) -> tuple[MissionItem, ...]:
         items = self.missions.items(0)
         first = 1 if self.dialect == "ardupilot" else 0  # ArduPilot's item 0 is home
         return items[first:]
@@ -487,7 +487,7 @@ class Autopilot:
         self._load_current_item()
 
     @property
-    def mission_state(self) -> int:
+    def mission_state(self) -> int | None:
         """MISSION_STATE for MISSION_CURRENT: 3 active, 4 paused, 5 complete, None: the default."""
         if self.mission_finished:
             return 5

@@ -463,6 +463,10 @@ class StreamScheduler:
         self._interval_s[msg_id] = interval_s
         self._next_s[msg_id] = 0.0  # the new interval starts now, not after the old one
 
+    def next_due_s(self) -> float:
+        """When the next streamed message is due (inf: nothing streams)."""
+        return min(self._next_s.values(), default=math.inf)
+
     def due(self, t_s: float) -> list[int]:
         out = []
         for msg_id, nxt in self._next_s.items():
