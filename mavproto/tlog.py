@@ -22,6 +22,8 @@ from collections.abc import Callable
 
 from pymavlink.generator.mavcrc import x25crc
 
+from mavproto.codec import MAV
+
 try:  # the C CRC pymavlink itself uses when it is there (a declared dependency)
     from fastcrc.crc16 import mcrf4xx as _mcrf4xx
 except ImportError:  # pragma: no cover - fastcrc ships wheels for every platform we run on
@@ -36,8 +38,6 @@ def _mavlink_crc(data: bytes, extra: int) -> int:
     crc.accumulate(bytes((extra,)))
     return crc.crc
 
-
-from mavproto.codec import MAV
 
 _TIMESTAMP = struct.Struct(">Q")
 _FLUSH_INTERVAL_S = 1.0
