@@ -36,6 +36,7 @@ MODULES = (
     "vehicles/control/setpoint.py",
     "vehicles/control/pid.py",
     "sitl/autopilot/airframes.py",
+    "sitl/autopilot/settings.py",
     "sitl/autopilot/commander.py",
 )
 

@@ -33,7 +33,7 @@ SLOW_TICK_S = 0.02  # biases and the AHRS reference error move at 50 Hz (their t
 
 # Not frozen: built every physics step (or position-loop step), and a frozen dataclass costs 1.7 us
 # to build against 0.35 us. Treat it as immutable all the same: every step returns a new one.
-@dataclass(slots=True)
+@dataclass(slots=True, init=False)  # the constructor written out: see quadcopter.QuadState
 class NavEstimate:
     """What the vehicle believes of itself."""
 
@@ -41,6 +41,18 @@ class NavEstimate:
     velocity_ned_mps: tuple[float, float, float]
     attitude_q: tuple[float, float, float, float]
     body_rates_radps: tuple[float, float, float]
+
+    def __init__(
+        self,
+        position_ned_m: tuple[float, float, float],
+        velocity_ned_mps: tuple[float, float, float],
+        attitude_q: tuple[float, float, float, float],
+        body_rates_radps: tuple[float, float, float],
+    ) -> None:
+        self.position_ned_m = position_ned_m
+        self.velocity_ned_mps = velocity_ned_mps
+        self.attitude_q = attitude_q
+        self.body_rates_radps = body_rates_radps
 
 
 class OnboardNavigation:

@@ -215,17 +215,37 @@ class QuadParams:
 
 
 # Not frozen: built every physics step (or position-loop step), and a frozen dataclass costs 1.7 us
-# to build against 0.35 us. Treat it as immutable all the same: every step returns a new one.
-@dataclass(slots=True)
+# to build against 0.35 us. Treat it as immutable all the same: every step returns a new one. The
+# constructor is written out (init=False) so that the compiled build (vehicles/native.py) compiles
+# it too; the dataclass's generated one would stay interpreted.
+@dataclass(slots=True, init=False)
 class QuadState:
-    position_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    velocity_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    attitude_q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
-    body_rates_radps: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rotor_speeds_rpm: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    position_ned_m: tuple[float, float, float]
+    velocity_ned_mps: tuple[float, float, float]
+    attitude_q: tuple[float, float, float, float]
+    body_rates_radps: tuple[float, float, float]
+    rotor_speeds_rpm: tuple[float, float, float, float]
     # Acceleration over the last step (what an ideal accelerometer plus gravity would give).
-    acceleration_ned_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    on_ground: bool = True
+    acceleration_ned_mps2: tuple[float, float, float]
+    on_ground: bool
+
+    def __init__(
+        self,
+        position_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        velocity_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        attitude_q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
+        body_rates_radps: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        rotor_speeds_rpm: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+        acceleration_ned_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        on_ground: bool = True,
+    ) -> None:
+        self.position_ned_m = position_ned_m
+        self.velocity_ned_mps = velocity_ned_mps
+        self.attitude_q = attitude_q
+        self.body_rates_radps = body_rates_radps
+        self.rotor_speeds_rpm = rotor_speeds_rpm
+        self.acceleration_ned_mps2 = acceleration_ned_mps2
+        self.on_ground = on_ground
 
 
 def level_state_on_ground(position_ned_m=(0.0, 0.0, 0.0), yaw_rad: float = 0.0) -> QuadState:

@@ -58,15 +58,29 @@ class PidGains:
 SAT_THRUST, SAT_ROLL, SAT_PITCH, SAT_YAW = 1, 2, 4, 8  # bits of ControlOutput.saturated_axes
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, init=False)  # the constructor written out: see quadcopter.QuadState
 class ControlOutput:
     rotor_cmd_rpm: tuple[float, float, float, float]
     collective_thrust_n: float
     saturated: bool  # the mixer had to give up part of the demanded torque or thrust
-    saturated_axes: int = 0  # which: SAT_THRUST | SAT_ROLL | SAT_PITCH | SAT_YAW
+    saturated_axes: int  # which: SAT_THRUST | SAT_ROLL | SAT_PITCH | SAT_YAW
     # Pseudo-control hedge (rad/s^2 about roll, pitch, yaw): the angular acceleration the
     # controller asked for and did not get because of saturation (nn_adaptive's PCH; others 0).
-    hedge_radps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    hedge_radps2: tuple[float, float, float]
+
+    def __init__(
+        self,
+        rotor_cmd_rpm: tuple[float, float, float, float],
+        collective_thrust_n: float,
+        saturated: bool,
+        saturated_axes: int = 0,
+        hedge_radps2: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        self.rotor_cmd_rpm = rotor_cmd_rpm
+        self.collective_thrust_n = collective_thrust_n
+        self.saturated = saturated
+        self.saturated_axes = saturated_axes
+        self.hedge_radps2 = hedge_radps2
 
 
 class CascadedPidController:
