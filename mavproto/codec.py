@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from mavproto import fastcodec
+
 MAV = mavlink2
 
 
@@ -66,15 +68,15 @@ class DatagramParser:
             i += length
         out = []
         if spans:
-            wanted, latest_only, decode = self.wanted, self.latest_only, self._mav.decode
+            wanted, latest_only, mav = self.wanted, self.latest_only, self._mav
             last = {msg_id: k for k, (_, _, msg_id) in enumerate(spans) if msg_id in latest_only}
             for k, (start, length, msg_id) in enumerate(spans):
                 if (wanted is not None and msg_id not in wanted) or last.get(msg_id, k) != k:
                     self.skipped += 1
                     continue
                 try:
-                    out.append(decode(bytearray(datagram[start : start + length])))
-                except Exception:  # bad CRC, unknown id, bad length: pymavlink raises MAVError
+                    out.append(fastcodec.decode(mav, datagram[start : start + length]))
+                except Exception:  # bad CRC, unknown id, bad length (BadFrame, pymavlink's MAVError)
                     self.bad_frames += 1
         if i < n:
             out.extend(self._parse_frames(datagram[i:]))

@@ -15,6 +15,7 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mavproto import fastcodec
 from mavproto.codec import MAV, DatagramParser, new_mavlink
 from mavproto.lockstep import TICK_US
 from mavproto.modes import codec_for
@@ -203,7 +204,7 @@ class VehicleProcess:
 
     def _broadcast(self, msg) -> None:
         if msg is not None:
-            self.link.broadcast(msg.pack(self.mav))
+            self.link.broadcast(fastcodec.pack(self.mav, msg))
 
     def _announce_item_reached(self, seq: int) -> None:
         self._broadcast(self.mission_server.item_reached_msg(seq))

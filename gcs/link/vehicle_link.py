@@ -25,6 +25,7 @@ import numpy as np
 from gcs.clock import Clock
 from gcs.fleet import MESSAGE_IDS_LATEST_ONLY, MESSAGE_IDS_USED
 from gcs.planners.base import SetpointCommand
+from mavproto import fastcodec
 from mavproto.codec import BUNDLE_MAX_BYTES, MAV, DatagramParser, new_mavlink
 from mavproto.setpoints import type_mask_for
 from mavproto.tlog import TlogWriter
@@ -197,7 +198,9 @@ class VehicleLink(asyncio.DatagramProtocol):
     def send(self, msg) -> None:
         if self.transport is None or self.peer is None:
             return
-        data = msg.pack(self.mav)
+        self._queue(fastcodec.pack(self.mav, msg))
+
+    def _queue(self, data: bytes) -> None:
         if self.tlog is not None:
             self.tlog.write(data)
         outbox = self._outbox
@@ -295,8 +298,12 @@ class VehicleLink(asyncio.DatagramProtocol):
         mask = type_mask_for(
             has_pos, has_vel, has_acc, cmd.yaw_rad is not None, cmd.yaw_rate_radps is not None
         )
-        self.send(
-            self.mav.set_position_target_local_ned_encode(
+        if self.transport is None or self.peer is None:
+            return
+        self._queue(
+            fastcodec.pack_fields(
+                self.mav,
+                MAV.MAVLink_set_position_target_local_ned_message,
                 time_boot_ms,
                 self.sysid,
                 1,

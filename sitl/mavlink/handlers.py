@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from mavproto import fastcodec
 from mavproto.codec import MAV
 from mavproto.setpoints import (
     FORCE_SET,
@@ -109,7 +110,7 @@ class MessageHandler:
     # ------------------------------------------------------------------ commands
     def _ack(self, msg, command: int, result: int, reply: Reply) -> None:
         ack = self.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
-        reply(ack.pack(self.mav))
+        reply(fastcodec.pack(self.mav, ack))
 
     def _command_long(self, msg, reply: Reply) -> None:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
@@ -339,13 +340,14 @@ class MessageHandler:
     # ------------------------------------------------------------------ params
     def _param_value(self, name: str):
         d = self.params.definition(name)
-        return self.mav.param_value_encode(
+        value = self.mav.param_value_encode(
             name.encode(),
             self.params.encode(name),
             d.param_type,
             len(self.params),
             self.params.index_of(name),
-        ).pack(self.mav)
+        )
+        return fastcodec.pack(self.mav, value)
 
     def _param_request_list(self, msg, reply: Reply) -> None:
         for name in self.params.names():
@@ -380,7 +382,7 @@ class MessageHandler:
     def _ping(self, msg, reply: Reply) -> None:
         if msg.target_system == 0:
             pong = self.mav.ping_encode(msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent())
-            reply(pong.pack(self.mav))
+            reply(fastcodec.pack(self.mav, pong))
 
     def _timesync(self, msg, reply: Reply) -> None:
         if msg.tc1 == 0:
@@ -388,7 +390,7 @@ class MessageHandler:
             # TIMESYNC's target_system/component are a newer extension some pymavlink releases lack.
             to = (msg.get_srcSystem(), msg.get_srcComponent()) if _TIMESYNC_HAS_TARGET else ()
             out = self.mav.timesync_encode(now_ns, msg.ts1, *to)
-            reply(out.pack(self.mav))
+            reply(fastcodec.pack(self.mav, out))
 
     def _mission(self, msg, reply: Reply) -> None:
         if self.missions is None or not self.missions.handle(msg, reply):

@@ -39,6 +39,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
+from mavproto import fastcodec
 from sitl.autopilot.mission_items import (
     ACCEPTED,
     ALL_TYPES,
@@ -219,7 +220,7 @@ class MissionServer:
 
     # ------------------------------------------------------------------ helpers
     def _send(self, reply: Reply, msg) -> None:
-        reply(msg.pack(self.mav))
+        reply(fastcodec.pack(self.mav, msg))
 
     def _send_ack(self, reply: Reply, to: Partner, result: int, mission_type: int) -> None:
         self._send(reply, self.mav.mission_ack_encode(to[0], to[1], result, mission_type))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from mavproto import fastcodec
 from mavproto.codec import MAV
 from mavproto.modes import FlightMode
 from mavproto.setpoints import type_mask_for
@@ -108,6 +109,14 @@ class TelemetryEncoder:
             MAV.MAVLINK_MSG_ID_NAMED_VALUE_INT: self.control_saturation,
             MAV.MAVLINK_MSG_ID_DEBUG_VECT: self.control_hedge,
         }
+        self._fast = {
+            MAV.MAVLINK_MSG_ID_LOCAL_POSITION_NED: (
+                MAV.MAVLink_local_position_ned_message,
+                self._local_position_ned,
+            ),
+            MAV.MAVLINK_MSG_ID_ATTITUDE: (MAV.MAVLink_attitude_message, self._attitude),
+            MAV.MAVLINK_MSG_ID_SIM_STATE: (MAV.MAVLink_sim_state_message, self._sim_state),
+        }
         self.mission_server = None  # sitl.mavlink.mission_protocol.MissionServer, set by the process
         self.boot_unix_us = 0  # wall time at boot; SYSTEM_TIME = boot + simulated time
 
@@ -115,11 +124,15 @@ class TelemetryEncoder:
         return msg_id in self._encoders
 
     def encode(self, msg_id: int) -> bytes | None:
+        fast = self._fast.get(msg_id)
+        if fast is not None:  # the streams sent most: fields straight into the frame
+            cls, fields = fast
+            return fastcodec.pack_fields(self.mav, cls, *fields())
         fn = self._encoders.get(msg_id)
         if fn is None:
             return None
         msg = fn()
-        return None if msg is None else msg.pack(self.mav)
+        return None if msg is None else fastcodec.pack(self.mav, msg)
 
     @property
     def _time_boot_ms(self) -> int:
@@ -237,16 +250,22 @@ class TelemetryEncoder:
         )
 
     def local_position_ned(self):
+        return self.mav.local_position_ned_encode(*self._local_position_ned())
+
+    def _local_position_ned(self) -> tuple:
         est = self.ap.sim.estimate()
         x, y, z = est.position_ned_m
         vx, vy, vz = est.velocity_ned_mps
-        return self.mav.local_position_ned_encode(self._time_boot_ms, x, y, z, vx, vy, vz)
+        return self._time_boot_ms, x, y, z, vx, vy, vz
 
     def attitude(self):
+        return self.mav.attitude_encode(*self._attitude())
+
+    def _attitude(self) -> tuple:
         s = self.ap.sim.state
         roll, pitch, yaw = euler_from_quat(s.attitude_q)
         p, q, r = s.body_rates_radps
-        return self.mav.attitude_encode(self._time_boot_ms, roll, pitch, yaw, p, q, r)
+        return self._time_boot_ms, roll, pitch, yaw, p, q, r
 
     def attitude_quaternion(self):
         """On request or SET_MESSAGE_INTERVAL only (MAVSDK's attitude_quaternion telemetry)."""
@@ -309,6 +328,9 @@ class TelemetryEncoder:
     def sim_state(self):
         """Ground truth (position, velocity, attitude) for metrics: SIM_STATE is the standard
         message for "the simulation's state", distinct from what the vehicle estimates."""
+        return self.mav.sim_state_encode(*self._sim_state())
+
+    def _sim_state(self) -> tuple:
         ap = self.ap
         s = ap.sim.state
         geo = self._geodetic(s.position_ned_m)
@@ -316,7 +338,7 @@ class TelemetryEncoder:
         p, q, r = s.body_rates_radps
         an, ae, ad = s.acceleration_ned_mps2
         spec = ap.sim.gps_spec
-        return self.mav.sim_state_encode(
+        return (
             s.attitude_q[0],
             s.attitude_q[1],
             s.attitude_q[2],
@@ -410,10 +432,11 @@ class TelemetryEncoder:
         """STATUSTEXT, split in 50-byte chunks sharing an id when longer (MAVLink 2 rule)."""
         data = text.encode("utf-8", "replace")
         if len(data) <= 50:
-            return [self.mav.statustext_encode(severity, data, 0, 0).pack(self.mav)]
+            return [fastcodec.pack(self.mav, self.mav.statustext_encode(severity, data, 0, 0))]
         chunks = [data[i : i + 50] for i in range(0, len(data), 50)]
         return [
-            self.mav.statustext_encode(severity, c, chunk_id, n).pack(self.mav) for n, c in enumerate(chunks)
+            fastcodec.pack(self.mav, self.mav.statustext_encode(severity, c, chunk_id, n))
+            for n, c in enumerate(chunks)
         ]
 
 
