@@ -26,4 +26,10 @@ if [ ! -f "$stamp" ]; then
   rm -f "$VENV"/.installed-*
   touch "$stamp"
 fi
+# The vehicles' 400 Hz hot path compiled with mypyc (vehicles/native.py); rebuilt when a compiled
+# source changed. Without a C compiler the vehicles run interpreted: slower, the same numbers.
+if ! "$PY" "$ROOT/scripts/build_native.py" --if-stale --check; then
+  echo "bootstrap: compiling the vehicles' hot path (scripts/build_native.py, about a minute)" >&2
+  "$PY" "$ROOT/scripts/build_native.py" || echo "bootstrap: going on with the interpreted vehicles" >&2
+fi
 export PY ROOT

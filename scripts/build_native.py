@@ -74,9 +74,18 @@ def build() -> int:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--if-stale", action="store_true", help="do nothing when the build matches the sources")
+    ap.add_argument("--check", action="store_true", help="with --if-stale: exit 1 when a build is due")
     args = ap.parse_args()
     if args.if_stale and up_to_date():
         return 0
+    if args.check:
+        return 1
+    try:
+        import mypyc  # noqa: F401
+    except ImportError:
+        print("build_native: mypyc is not installed (pip install mypy); the vehicles run as pure Python",
+              file=sys.stderr)  # fmt: skip
+        return 1
     if shutil.which("cc") is None and shutil.which("gcc") is None:
         print("build_native: no C compiler (cc/gcc); the vehicles run as pure Python", file=sys.stderr)
         return 1

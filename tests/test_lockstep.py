@@ -225,7 +225,7 @@ class ScriptedMaster:
         return report, addr
 
     def grant(self, until_us: int, sock: socket.socket | None = None, pace: float = 1.0) -> None:
-        data = wire.encode_grant(wire.Grant(1, self.run_id, until_us, 0, self.mav_port, pace))
+        data = wire.encode_grant(wire.Grant(1, self.run_id, until_us, 0, 0, self.mav_port, pace))
         (sock or self.clock).sendto(data, self.vehicle_addr)
 
     def run_to(self, until_us: int) -> wire.Report:
