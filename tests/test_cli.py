@@ -63,3 +63,41 @@ def test_fleet_commands_match_the_port_layout():
     for k, line in enumerate(lines):
         assert f"--sysid {k + 1}" in line and f"--out 127.0.0.1:{15000 + k}" in line
         assert "--speedup 5" in line and "--gps-noise 1,3,0.1" in line and "--wind-ned=-2.828,2.828,0" in line
+
+
+def test_clock_and_speedup_values_that_make_no_sense_are_refused_with_the_accepted_ones(tmp_path):
+    mission = "mission_files/liao2014_reconfiguration.yaml"
+    cases = [
+        (["--clock", "fast"], "invalid choice: 'fast' (choose from 'lockstep', 'wall')"),
+        (["--speedup", "0"], "'0': give a number > 0 or 'max'"),
+        (["--speedup", "-3"], "'-3': give a number > 0 or 'max'"),
+        (["--speedup", "nan"], "'nan': give a number > 0 or 'max'"),
+        (["--speedup", "inf"], "'inf': give a number > 0 or 'max'"),
+        (["--speedup", "quick"], "'quick': give a number > 0 or 'max'"),
+        (["--clock", "wall", "--speedup", "max"], "--speedup max needs --clock lockstep"),
+        (["--vehicles-per-process", "0"], "'0': give a whole number >= 1 or 'auto'"),
+    ]
+    for args, message in cases:
+        r = gcs("run", mission, "--headless", "--log-dir", str(tmp_path / "logs"), *args)
+        assert r.returncode == 2 and message in r.stderr, (args, r.stderr)
+    assert not (tmp_path / "logs").exists()  # nothing was started
+
+
+def test_fleet_commands_in_lockstep_point_every_vehicle_at_its_clock_port():
+    r = gcs("fleet-commands", "mission_files/liao2014_reconfiguration.yaml", "--base-port", "15000")
+    lines = r.stdout.strip().splitlines()
+    assert r.returncode == 0 and len(lines) == 3
+    for k, line in enumerate(lines):
+        assert f"--out 127.0.0.1:{15000 + k}" in line and f"--lockstep 127.0.0.1:{16000 + k}" in line
+    wall = gcs("fleet-commands", "mission_files/liao2014_reconfiguration.yaml", "--clock", "wall")
+    assert "--lockstep" not in wall.stdout
+
+
+def test_a_vehicle_refuses_a_lockstep_master_it_cannot_read():
+    r = subprocess.run(
+        [sys.executable, "-m", "sitl", "--sysid", "1", "--ephemeral", "--lockstep", "nowhere"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert r.returncode == 2 and "--lockstep: endpoint 'nowhere' must look like HOST:PORT" in r.stderr

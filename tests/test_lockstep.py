@@ -383,3 +383,14 @@ def test_a_failed_clock_master_ends_the_run_with_its_error_instead_of_a_hang(tmp
     assert any("the clock master failed" in e for e in report["events"])
     assert not report["ok"]
     assert vehicle_processes_streaming_to(base, 1) == []
+
+
+def test_the_wall_clock_says_while_running_and_in_the_report_when_the_machine_falls_behind(tmp_path):
+    # Three quads asked to fly at 80x on the wall clock: a 2-core machine cannot; the run says so.
+    mission = write_mission(tmp_path, grid_mission(3, duration_s=10.0, name="too_fast"))
+    report = gcs_run(mission, tmp_path, "--clock", "wall", "--speedup", "80", label="wall80")
+    assert "WARNING: the machine does not keep up at 80x" in report["_output"]
+    assert "NOT FAITHFUL to the mission" in report["_output"] and "use --clock lockstep" in report["_output"]
+    clock = report["clock"]
+    assert clock["mode"] == "wall" and not clock["faithful"] and not clock["deterministic"]
+    assert clock["behind"] and "behind the GCS" in clock["behind"][0]

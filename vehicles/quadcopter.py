@@ -100,6 +100,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 GRAVITY_MPS2 = 9.81
 GROUND_EFFECT_MAX_RATIO = 4.0 / 3.0  # Cheeseman-Bennett at z = R/2, see the module docstring
@@ -138,7 +139,10 @@ _NON_NEGATIVE = (
 )
 
 
-@dataclass(frozen=True, slots=True)
+# init=False: the constructor below checks every value's type before it is stored, so a wrong type
+# is refused by name (InvalidQuadParams) in the compiled build too, whose typed attributes would
+# otherwise raise a bare TypeError first (vehicles/native.py).
+@dataclass(frozen=True, slots=True, init=False)
 class QuadParams:
     mass_kg: float = 0.68
     ixx_kgm2: float = 0.007
@@ -161,19 +165,27 @@ class QuadParams:
     body_drag_xy_n_per_mps: float = field(init=False, repr=False, compare=False)
     rotor_drag_n_per_mps_per_rpm: float = field(init=False, repr=False, compare=False)
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
+    def __init__(self, **values: Any) -> None:
+        """Keyword arguments only, every field optional (its default above)."""
+        for f in fields(QuadParams):
             if not f.init:
                 continue
-            v = getattr(self, f.name)
+            v = values.pop(f.name, f.default)
             if f.name == "ground_effect_enabled":
                 if not isinstance(v, bool):
                     raise InvalidQuadParams(f.name, f"must be true or false, got {v!r}")
-                continue
-            if isinstance(v, bool) or not isinstance(v, int | float):
+            elif isinstance(v, bool) or not isinstance(v, int | float):
                 raise InvalidQuadParams(f.name, f"must be a number, got {v!r}")
-            if not math.isfinite(v):
+            elif not math.isfinite(v):
                 raise InvalidQuadParams(f.name, f"must be finite, got {v!r}")
+            else:
+                v = float(v)
+            object.__setattr__(self, f.name, v)
+        if values:
+            raise TypeError(f"QuadParams got unknown parameter(s): {', '.join(sorted(values))}")
+        self._check_ranges()
+
+    def _check_ranges(self) -> None:
         for name in _POSITIVE:
             if not getattr(self, name) > 0.0:
                 raise InvalidQuadParams(name, f"must be > 0, got {getattr(self, name)!r}")
