@@ -12,7 +12,7 @@ For each fleet size N it writes a potential-field grid mission for N quads (gcs.
   report's clock.faithful: no vehicle fell behind, no planner tick ran late).
 
     .venv/bin/python benchmarks/bench_fleet_scale.py [--sizes 10,30,100] [--duration S]
-        [--no-wall] [--no-capped] [--quick]
+        [--no-wall] [--no-capped] [--vehicles-per-process K|auto] [--repeat R] [--quick]
 
 Last line: `rtf_lockstep_N1 X ... cpu_per_vehicle_ms Y ...` (simulated s per wall s, and CPU ms per
 vehicle per simulated second, per size).
@@ -170,6 +170,8 @@ def main() -> int:
     ap.add_argument("--no-wall", action="store_true", help="skip the wall-clock runs")
     ap.add_argument("--no-capped", action="store_true", help="skip the lockstep run capped at 1x")
     ap.add_argument("--quick", action="store_true", help="sizes 3 and 5, 10 s: checks the script works")
+    ap.add_argument("--vehicles-per-process", default="auto", help="passed to gcs run (default auto)")
+    ap.add_argument("--repeat", type=int, default=1, help="uncapped lockstep runs per size (median reported)")
     args = ap.parse_args()
     sizes = [3, 5] if args.quick else [int(x) for x in args.sizes.split(",")]
     duration = 10.0 if args.quick else args.duration

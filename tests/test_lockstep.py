@@ -215,6 +215,7 @@ class ScriptedMaster:
         self.proc = subprocess.Popen(argv, stdout=self.log, stderr=subprocess.STDOUT)
         hello, self.vehicle_addr = self.next_report()
         assert hello.run_id == 0 and hello.at_us == 0
+        self.vehicle_mav_addr = (self.vehicle_addr[0], hello.mav_port)  # its MAVLink socket
         self.run_id = 0x5EED
 
     def next_report(self, timeout_s: float = 10.0):
@@ -394,3 +395,23 @@ def test_the_wall_clock_says_while_running_and_in_the_report_when_the_machine_fa
     clock = report["clock"]
     assert clock["mode"] == "wall" and not clock["faithful"] and not clock["deterministic"]
     assert clock["behind"] and "behind the GCS" in clock["behind"][0]
+
+
+def test_an_external_client_is_served_on_the_vehicles_simulated_time(master):
+    # A pymavlink script talking to a lockstepped vehicle from its own port: its request is read,
+    # and answered in the next granted frame, at that frame's simulated time; while no time is
+    # granted, nothing is answered (the vehicle's time stands still).
+    master.run_to(300_000)
+    client = mavutil.mavlink_connection(
+        f"udpout:{master.vehicle_mav_addr[0]}:{master.vehicle_mav_addr[1]}", source_system=200, dialect="common"
+    )
+    try:
+        client.mav.param_request_read_send(1, 1, b"MPC_XY_VEL_MAX", -1)
+        assert client.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0) is None
+        master.run_to(400_000)
+        reply = client.recv_match(type="PARAM_VALUE", blocking=True, timeout=5.0)
+        assert reply is not None and reply.param_id == "MPC_XY_VEL_MAX"
+        status = client.recv_match(type="ATTITUDE", blocking=True, timeout=5.0)  # it streams to its peer
+        assert status is not None and 0.3 <= status.time_boot_ms * 1e-3 <= 0.4
+    finally:
+        client.close()
