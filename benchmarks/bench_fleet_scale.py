@@ -183,16 +183,26 @@ def main() -> int:
             mission = work / f"grid{n}.yaml"
             mission.write_text(yaml.safe_dump(grid_mission(n, duration_s=duration), sort_keys=False))
             rows = []
-            lockstep = fly(mission, n, work, f"lockstep-uncapped-{n}")
-            rows.append(describe(lockstep, n))
+            per = ("--vehicles-per-process", args.vehicles_per_process)
+            uncapped = [
+                describe(fly(mission, n, work, f"lockstep-uncapped-{n}-{r}", *per), n)
+                for r in range(args.repeat)
+            ]
+            ok_runs = sorted((r for r in uncapped if "failed" not in r), key=lambda r: r["rtf_formation"])
+            rows.extend(uncapped)
+            if len(uncapped) > 1 and ok_runs:
+                median = ok_runs[len(ok_runs) // 2]
+                print(
+                    f"  median of {len(ok_runs)} uncapped runs: rtf_formation {median['rtf_formation']:.2f}"
+                )
+                rows = [median] + [r for r in rows if r is not median]
             if not args.no_capped:
-                rows.append(describe(fly(mission, n, work, f"lockstep-1x-{n}", "--speedup", "1"), n))
+                rows.append(describe(fly(mission, n, work, f"lockstep-1x-{n}", "--speedup", "1", *per), n))
             best_wall = None
             if not args.no_wall:
                 for k in WALL_SPEEDUPS:
-                    row = describe(
-                        fly(mission, n, work, f"wall-{k}x-{n}", "--clock", "wall", "--speedup", str(k)), n
-                    )
+                    wall_args = ("--clock", "wall", "--speedup", str(k), *per)
+                    row = describe(fly(mission, n, work, f"wall-{k}x-{n}", *wall_args), n)
                     rows.append(row)
                     if not (row.get("ok") and row.get("faithful")):
                         break

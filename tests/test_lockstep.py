@@ -402,9 +402,8 @@ def test_an_external_client_is_served_on_the_vehicles_simulated_time(master):
     # and answered in the next granted frame, at that frame's simulated time; while no time is
     # granted, nothing is answered (the vehicle's time stands still).
     master.run_to(300_000)
-    client = mavutil.mavlink_connection(
-        f"udpout:{master.vehicle_mav_addr[0]}:{master.vehicle_mav_addr[1]}", source_system=200, dialect="common"
-    )
+    host, port = master.vehicle_mav_addr
+    client = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=200, dialect="common")
     try:
         client.mav.param_request_read_send(1, 1, b"MPC_XY_VEL_MAX", -1)
         assert client.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0) is None
