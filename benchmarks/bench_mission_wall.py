@@ -1,10 +1,13 @@
 """Wall time of the full integration scenario: `gcs run` on a mission, SITL fleet and all.
 
-Run: .venv/bin/python benchmarks/bench_mission_wall.py [--quick] [--mission FILE] [--speedup K]
+Run: .venv/bin/python benchmarks/bench_mission_wall.py [--quick] [--mission FILE] [--speedup K|max]
+         [--clock wall|lockstep]
 
 Runs, as a subprocess (its own session, so every vehicle it starts can be accounted for):
-  python -m gcs run MISSION --headless --speedup K --base-port 16540 --report TMP/r.json
-      --log-dir TMP/logs
+  python -m gcs run MISSION --headless --clock CLOCK --speedup K --base-port 16540
+      --report TMP/r.json --log-dir TMP/logs
+(default: the wall clock at 20x, as this benchmark has always measured; --clock lockstep
+--speedup max is the lockstep run as fast as the machine allows)
 times it, reads the JSON report and prints what the run cost and what it achieved.
 
 - wall (process): start to exit of the `gcs run` process, Python start-up and fleet launch
@@ -90,9 +93,20 @@ def _end_group(pgid: int) -> None:
         os.killpg(pgid, signal.SIGKILL)
 
 
-def run_mission(mission: Path, speedup: float, base_port: int, tmp: Path, timeout_s: float):
+def run_mission(mission: Path, speedup: str, clock: str, base_port: int, tmp: Path, timeout_s: float):
     report_path = tmp / "r.json"
-    argv = [sys.executable, "-m", "gcs", "run", str(mission), "--headless", "--speedup", f"{speedup:g}"]
+    argv = [
+        sys.executable,
+        "-m",
+        "gcs",
+        "run",
+        str(mission),
+        "--headless",
+        "--clock",
+        clock,
+        "--speedup",
+        speedup,
+    ]
     argv += ["--base-port", str(base_port), "--report", str(report_path), "--log-dir", str(tmp / "logs")]
     t0 = time.perf_counter()
     proc = subprocess.Popen(
@@ -127,12 +141,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help=f"fly only the first {QUICK_DURATION_S:g} s")
     ap.add_argument("--mission", type=Path, default=DEFAULT_MISSION, help="mission YAML file")
-    ap.add_argument("--speedup", type=float, default=20.0, help="simulated seconds per wall second")
+    ap.add_argument("--speedup", default="20", help="simulated seconds per wall second, or max (lockstep)")
+    ap.add_argument("--clock", choices=["wall", "lockstep"], default="wall")
     ap.add_argument("--base-port", type=int, default=16540, help="UDP port of vehicle 0")
     ap.add_argument("--timeout", type=float, default=None, help="wall seconds before the run is killed")
     args = ap.parse_args()
-    if not args.speedup > 0:
-        ap.error("--speedup must be > 0")
+    pace = 20.0 if args.speedup == "max" else float(args.speedup)
+    if not pace > 0:
+        ap.error("--speedup must be > 0 or max")
     mission_path = args.mission.resolve()
     if not mission_path.is_file():
         ap.error(f"no mission file {args.mission}")
@@ -141,15 +157,16 @@ def main() -> int:
         tmp = Path(tmp_name)
         mission = trimmed_copy(mission_path, QUICK_DURATION_S, tmp) if args.quick else mission_path
         duration = float(yaml.safe_load(mission.read_text(encoding="utf-8")).get("duration_s", 400.0))
-        timeout_s = args.timeout or 120.0 + 3.0 * (duration + 120.0) / args.speedup
+        timeout_s = args.timeout or 120.0 + 3.0 * (duration + 120.0) / pace
         print(
             f"python {platform.python_version()}, nproc {os.cpu_count()}; "
-            f"mission {mission.name} ({duration:g} s formation phase), speedup {args.speedup:g}, "
+            f"mission {mission.name} ({duration:g} s formation phase), speedup {args.speedup}, "
+            f"clock {args.clock}, "
             f"base port {args.base_port}; load average {os.getloadavg()[0]:.2f}"
         )
         try:
             wall_s, code, out, report, leftovers = run_mission(
-                mission, args.speedup, args.base_port, tmp, timeout_s
+                mission, args.speedup, args.clock, args.base_port, tmp, timeout_s
             )
         except RuntimeError as err:
             print(f"bench_mission_wall: {err}", file=sys.stderr)
@@ -161,7 +178,9 @@ def main() -> int:
     stamps = STAMP.findall(out)
     gcs_clock_s = float(stamps[-1]) if stamps else math.nan
     m = report.get("metrics") or {}
-    solve = m.get("planner_solve_ms") or {}
+    timing = report.get("timing") or {}
+    clock = report.get("clock") or {}
+    solve = timing.get("planner_solve_ms") or {}
     sim_s = float(report.get("sim_duration_s") or 0.0)
     report_wall = float(report.get("wall_duration_s") or math.nan)
 
@@ -173,7 +192,7 @@ def main() -> int:
         ("wall (report)", num(report_wall, ".2f"), "s"),
         ("sim (report, formation phase)", num(sim_s, ".1f"), "s"),
         ("GCS clock at exit (whole run)", num(gcs_clock_s, ".1f"), "s"),
-        ("asked speed-up", f"{args.speedup:g}", "x"),
+        ("asked speed-up", args.speedup, "x"),
         ("achieved speed-up sim/wall(report)", num(sim_s / report_wall if report_wall else None, ".2f"), "x"),
         ("achieved speed-up sim/wall(process)", f"{sim_s / wall_s:.2f}", "x"),
         ("exit code", str(code), ""),
@@ -183,7 +202,9 @@ def main() -> int:
         ("planner_solve_ms median", num(solve.get("median")), "ms"),
         ("planner_solve_ms p95", num(solve.get("p95")), "ms"),
         ("planner_solve_ms max", num(solve.get("max")), "ms"),
-        ("vehicle_clock_lag_max_s", num(m.get("vehicle_clock_lag_max_s")), "s"),
+        ("vehicle_clock_lag_max_s", num(timing.get("vehicle_clock_lag_max_s")), "s"),
+        ("clock", f"{clock['mode']}, deterministic {clock.get('deterministic')}", ""),
+        ("faithful to the mission", str(clock.get("faithful")), ""),
         ("processes left behind", "yes (killed)" if leftovers else "none", ""),
     ]
     failed = [name for name, c in (m.get("criteria") or {}).items() if not c.get("held")]
