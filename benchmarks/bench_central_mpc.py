@@ -21,7 +21,7 @@ import numpy as np
 
 from gcs.obstacles import Prism
 from gcs.planners.base import ActiveObstacle, FormationReference, Group, VehicleObservation
-from gcs.planners.central_mpc import CentralMpcPlanner, CentralMpcSettings
+from gcs.planners.central_mpc.planner import CentralMpcPlanner, CentralMpcSettings
 from gcs.planners.quad_model import position_command_model
 
 SUBSTEPS = 20  # 10 ms

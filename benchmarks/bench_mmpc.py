@@ -23,7 +23,7 @@ import numpy as np
 from gcs.mission.loader import load_mission
 from gcs.mission.timeline import MissionTimeline
 from gcs.planners.linear_fleet import simulate_fleet
-from gcs.planners.mmpc import MmpcPlanner
+from gcs.planners.mmpc.planner import MmpcPlanner
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -37,7 +37,7 @@ from gcs.batch_plane import SimPlaneVehicle  # noqa: E402
 from gcs.batch_sim import to_setpoint  # noqa: E402
 from gcs.mission.loader import load_mission  # noqa: E402
 from gcs.planners.base import FormationReference, Group  # noqa: E402
-from gcs.planners.pair_mpc import (  # noqa: E402
+from gcs.planners.pair_mpc.planner import (  # noqa: E402
     PairMeasurement,
     PairMpc,
     PairMpcParams,

@@ -11,8 +11,9 @@ import time
 
 import numpy as np
 
-from gcs.planners.base import FormationReference, VehicleObservation
-from gcs.planners.potential_field import PotentialFieldGains, PotentialFieldPlanner, complete_graph
+from gcs.planners.base import FormationReference, PlannerContext, VehicleObservation
+from gcs.planners.potential_field.config import PotentialFieldConfig
+from gcs.planners.potential_field.planner import PotentialFieldPlanner
 
 REPEATS = 2000
 
@@ -20,7 +21,8 @@ REPEATS = 2000
 def bench(n: int) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(n)
     ids = [f"uav{k + 1}" for k in range(n)]
-    planner = PotentialFieldPlanner(ids, PotentialFieldGains(), complete_graph(n), np.ones(n))
+    config = PotentialFieldConfig(type="potential_field")  # the paper's gains, the complete graph
+    planner = PotentialFieldPlanner(PlannerContext.for_vehicles(ids), config)
     # A packed crowd so that many pairs are inside R_a and the avoidance term does real work.
     side_m = 4.0 * np.sqrt(n)
     slots = {vid: rng.uniform(-side_m, side_m, 3) for vid in ids}

@@ -47,7 +47,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gcs.planners.base import FormationReference, VehicleObservation  # noqa: E402
-from gcs.planners.hold_mpc import HoldMpc, HoldMpcPlanner, HoldMpcSettings  # noqa: E402
+from gcs.planners.hold_mpc.planner import HoldMpc, HoldMpcPlanner, HoldMpcSettings  # noqa: E402
 from vehicles.control.closed_loop import hover_state  # noqa: E402
 from vehicles.control.registry import make_controller  # noqa: E402
 from vehicles.control.setpoint import Setpoint  # noqa: E402

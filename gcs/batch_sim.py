@@ -16,7 +16,7 @@ import numpy as np
 
 from gcs.mission.schema import Mission, Vehicle
 from gcs.mission.timeline import MissionTimeline
-from gcs.mission.vehicle_config import fleet_limits, flight_limits, gps_spec, gusts, sensor_spec
+from gcs.mission.vehicle_config import flight_limits, gps_spec, gusts, planner_context, sensor_spec
 from gcs.planners import make_planner
 from gcs.planners.base import SetpointCommand, VehicleObservation
 from gcs.report import Trace, compute_metrics
@@ -103,7 +103,8 @@ def simulate(
     timeline = MissionTimeline(mission)
     ids = mission.vehicle_ids
     vehicles = [_make_vehicle(v, mission, k) for k, v in enumerate(mission.vehicles)]
-    planner = make_planner(ids, mission.planner, limits=fleet_limits(mission))
+    planner = make_planner(planner_context(mission, timeline), mission.planner)
+    planner.prepare()
     dt = 1.0 / PHYSICS_RATE_HZ
     gps = gps_spec(mission)
 

@@ -38,7 +38,7 @@ from gcs.link.lockstep_master import LockstepMaster
 from gcs.link.vehicle_link import CommandFailed, VehicleLink, open_link
 from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
-from gcs.mission.vehicle_config import fleet_limits, limit_params
+from gcs.mission.vehicle_config import limit_params, planner_context
 from gcs.planners import make_planner
 from gcs.planners.base import PlannerStepInfo, SetpointCommand, VehicleObservation
 from gcs.report import Trace, compute_metrics, criteria_held, timing_metrics
@@ -461,12 +461,9 @@ class MissionRunner:
         # numerics), which in the middle of the offboard stream would be a stall of the GCS loop
         # (at 10x, 0.3 wall s is 3 simulated s: longer than the vehicles' offboard timeout).
         async with self.clock.busy():  # in lockstep the fleet waits on the ground meanwhile
-            self._planner = await asyncio.to_thread(
-                make_planner, self.ids, self.mission.planner, limits=fleet_limits(self.mission)
-            )
-            prepare = getattr(self._planner, "prepare", None)
-            if prepare is not None:  # a planner that sets up per-obstacle solvers does it now
-                await asyncio.to_thread(prepare, len(self.mission.obstacles))
+            context = planner_context(self.mission, self.timeline)
+            self._planner = await asyncio.to_thread(make_planner, context, self.mission.planner)
+            await asyncio.to_thread(self._planner.prepare)  # e.g. solvers for every obstacle
 
         async def params(vid: str) -> None:
             vehicle = self.mission.vehicles[self.ids.index(vid)]

@@ -14,7 +14,7 @@ from gcs.mission.loader import parse_mission
 from gcs.mission.timeline import MissionTimeline
 from gcs.obstacles import Prism
 from gcs.planners.base import ActiveObstacle, FormationReference, VehicleObservation
-from gcs.planners.hold_mpc import NX, HoldMpc, HoldMpcPlanner, HoldMpcSettings, hover_model
+from gcs.planners.hold_mpc.planner import NX, HoldMpc, HoldMpcPlanner, HoldMpcSettings, hover_model
 from vehicles.control.closed_loop import hover_state
 from vehicles.control.registry import make_controller
 from vehicles.control.setpoint import Setpoint
@@ -363,7 +363,7 @@ def test_planner_streams_plan_between_updates_and_survives_bad_input():
     c2 = planner.step(0.22, {}, ref)["a"]
     assert np.allclose(c2.position_ned_m, c.position_ned_m)
     # The schema's config builds it.
-    from gcs.mission.schema import HoldMpcPlanner as HoldMpcConfig
+    from gcs.planners.hold_mpc.config import HoldMpcConfig
 
     built = HoldMpcPlanner.from_config(["a"], HoldMpcConfig(type="hold_mpc", hold_steps=6))
     assert built.settings.hold_steps == 6 and built.rate_hz == 50.0 and built.acceleration_feedforward

@@ -14,7 +14,7 @@ import pytest
 from gcs.obstacles import Cylinder, Prism
 from gcs.planners.base import ActiveObstacle, FormationReference, Group, VehicleObservation
 from gcs.planners.linear_fleet import simulate_fleet
-from gcs.planners.mmpc import MmpcPlanner, MmpcSettings
+from gcs.planners.mmpc.planner import MmpcPlanner, MmpcSettings
 from gcs.planners.qp import QpResult
 from gcs.planners.quad_model import PX4_HORIZONTAL, AxisLoop
 
@@ -446,7 +446,7 @@ def test_bad_observations_and_settings():
 
 
 def test_from_config_reads_the_mission_schema():
-    from gcs.mission.schema import MmpcPlanner as MmpcConfig
+    from gcs.planners.mmpc.config import MmpcConfig
 
     cfg = MmpcConfig(
         type="mmpc", schedule=["uav1", "uav2", "uav1", "uav3"], dims=3, d_safe_m=0.6, disturbance_m=0.05
@@ -480,7 +480,7 @@ def test_a_vehicle_inside_a_safety_margin_steps_out_and_carries_on():
 
 def test_pole_polygon_is_conservative_and_points_a_vertex_at_the_vehicle():
     from gcs.obstacles import polytope_segment_enters as _segment_enters
-    from gcs.planners.mmpc import _oriented_polygon
+    from gcs.planners.mmpc.planner import _oriented_polygon
 
     pole = Cylinder(np.array([3.0, -2.0]), 0.5, 0.0, 10.0)
     vehicle = np.array([3.0 - 4.0, -2.0])  # due south of it

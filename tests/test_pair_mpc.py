@@ -21,7 +21,7 @@ from gcs.batch_sim import to_setpoint
 from gcs.mission.loader import load_mission
 from gcs.mission.schema import Environment
 from gcs.planners.base import FormationReference, Group, VehicleObservation
-from gcs.planners.pair_mpc import (
+from gcs.planners.pair_mpc.planner import (
     PairMeasurement,
     PairMpc,
     PairMpcParams,

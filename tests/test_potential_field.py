@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from gcs.planners import make_planner, planner_class
-from gcs.planners.base import FormationReference, VehicleObservation
-from gcs.planners.potential_field import (
+from gcs.planners.base import FormationReference, Limits, PlannerContext, VehicleObservation
+from gcs.planners.potential_field.config import PotentialFieldConfig
+from gcs.planners.potential_field.planner import (
     GRAVITY_MPS2,
     PotentialFieldGains,
     PotentialFieldPlanner,
@@ -33,6 +34,13 @@ IDS = ["uav1", "uav2", "uav3"]
 LEADER_M = np.array([5.0, -3.0, -5.0])
 # Triangle of side 10 m (> 2 R_a, so no avoidance at rest); UAV 2 holds the leader's slot.
 TRIANGLE_M = np.array([[-8.66, -5.0, 0.0], [0.0, 0.0, 0.0], [-8.66, 5.0, 0.0]]) + [3.0, 4.0, 0.0]
+
+
+def team(leader_access=None, vehicle_ids=IDS) -> PotentialFieldPlanner:
+    """The planner with the paper's gains over the complete graph; c_i given as a list."""
+    access = None if leader_access is None else dict(zip(vehicle_ids, map(float, leader_access)))
+    config = PotentialFieldConfig(type="potential_field", leader_access=access)
+    return PotentialFieldPlanner(PlannerContext.for_vehicles(vehicle_ids), config)
 
 
 def path_graph(n: int) -> np.ndarray:
@@ -274,7 +282,7 @@ def fly(planner, p_m, slots_m, duration_s):
 
 @pytest.mark.parametrize("c", [[1.0, 1.0, 1.0], [0.0, 1.0, 0.0]])
 def test_triangle_converges_from_scattered_start(c):
-    planner = PotentialFieldPlanner(IDS, GAINS, complete_graph(3), c)
+    planner = team(c)
     start_m = np.array([[12.0, -7.0, -3.0], [-4.0, 9.0, -8.0], [-15.0, -12.0, -5.0]])
     p_m, closest_m = fly(planner, start_m, TRIANGLE_M, 400.0)
     target_m = LEADER_M + TRIANGLE_M - TRIANGLE_M[1]
@@ -285,7 +293,7 @@ def test_triangle_converges_from_scattered_start(c):
 
 @pytest.mark.parametrize("lateral_offset_m", [0.0, 0.3])
 def test_slot_swap_never_collides(lateral_offset_m):
-    planner = PotentialFieldPlanner(IDS, GAINS, complete_graph(3), np.ones(3))
+    planner = team()
     swapped_m = TRIANGLE_M[[2, 1, 0]]
     mid_m = LEADER_M + (TRIANGLE_M[0] + TRIANGLE_M[2]) / 2 - TRIANGLE_M[1]
     # UAV 1 and 3 start 6 m apart, each heading for the other's slot.
@@ -303,7 +311,7 @@ def test_slot_swap_never_collides(lateral_offset_m):
 
 
 def test_step_commands_velocity_acceleration_and_yaw_rate():
-    planner = PotentialFieldPlanner(IDS, GAINS, complete_graph(3), np.ones(3))
+    planner = team()
     p_m = np.array([[0.0, 0, -5], [10, 0, -5], [0, 10, -5]])
     v_mps = np.array([[1.0, 0, 0], [0, 0, 0], [0, -1, 0.5]])
     yaws = np.array([0.1, 0.2, 0.3])
@@ -323,7 +331,7 @@ def test_step_commands_velocity_acceleration_and_yaw_rate():
 
 def test_missing_observation_drops_the_vehicle_from_the_team():
     c = np.array([1.0, 0.5, 2.0])
-    planner = PotentialFieldPlanner(IDS, GAINS, complete_graph(3), c)
+    planner = team(c)
     p_m = np.array([[0.0, 0, -5], [3, 1, -5], [0, 10, -5]])
     obs = observe(p_m)
     del obs["uav2"]
@@ -340,37 +348,22 @@ def test_missing_observation_drops_the_vehicle_from_the_team():
     assert planner.step(0.1, {}, reference(TRIANGLE_M)) == {}
 
 
-def planner_config(**overrides):
-    cfg = dict(
-        type="potential_field",
-        rate_hz=10.0,
-        k_f=-0.1,
-        k_v=-0.35,
-        k_psi=-0.5,
-        eps_a=0.1,
-        rho_a_m=4.5,
-        r_a_m=5.0,
-        graph="complete",
-        leader_access=None,
-    )
-    cfg.update(overrides)
-    return SimpleNamespace(**cfg)
+def planner_config(**overrides) -> PotentialFieldConfig:
+    return PotentialFieldConfig(type="potential_field", **overrides)
 
 
 def test_make_planner_from_config_and_limits():
     assert planner_class("potential_field") is PotentialFieldPlanner
-    planner = make_planner(IDS, planner_config())
+    planner = make_planner(PlannerContext.for_vehicles(IDS), planner_config())
     assert planner.rate_hz == 10.0 and planner.gains == GAINS
     np.testing.assert_array_equal(planner.adjacency, complete_graph(3))
     np.testing.assert_array_equal(planner.leader_access, np.ones(3))
 
     cfg = planner_config(
-        rate_hz=5.0,
-        graph=SimpleNamespace(edges=[["uav1", "uav2"], ["uav3", "uav2"]]),
-        leader_access={"uav2": 1.0},
+        rate_hz=5.0, graph={"edges": [["uav1", "uav2"], ["uav3", "uav2"]]}, leader_access={"uav2": 1.0}
     )
-    limits = SimpleNamespace(max_speed_mps=3.0, max_tilt_rad=0.2, max_yaw_rate_radps=None)
-    planner = make_planner(IDS, cfg, limits=limits)
+    limits = Limits(max_speed_mps=3.0, max_tilt_rad=0.2, max_yaw_rate_radps=None)
+    planner = make_planner(PlannerContext.for_vehicles(IDS, limits=limits), cfg)
     assert planner.rate_hz == 5.0
     np.testing.assert_array_equal(planner.adjacency, path_graph(3))
     np.testing.assert_array_equal(planner.leader_access, [0.0, 1.0, 0.0])
@@ -380,11 +373,12 @@ def test_make_planner_from_config_and_limits():
 
 
 def test_bad_configs_are_rejected():
-    with pytest.raises(ValueError):
-        make_planner(IDS, planner_config(type="nope"))
-    with pytest.raises(ValueError):  # uav3 isolated: Assumption 1 fails
-        make_planner(IDS, planner_config(graph=SimpleNamespace(edges=[["uav1", "uav2"]])))
-    with pytest.raises(ValueError):  # nobody hears the leader
-        make_planner(IDS, planner_config(leader_access={"uav1": 0.0}))
-    with pytest.raises(ValueError):
-        make_planner(IDS, planner_config(k_f=0.1))
+    context = PlannerContext.for_vehicles(IDS)
+    with pytest.raises(ValueError, match="unknown planner type 'nope'"):
+        make_planner(context, SimpleNamespace(type="nope"))
+    with pytest.raises(ValueError, match="Assumption 1"):  # uav3 isolated
+        make_planner(context, planner_config(graph={"edges": [["uav1", "uav2"]]}))
+    with pytest.raises(ValueError, match="positive sum"):  # nobody hears the leader
+        make_planner(context, planner_config(leader_access={"uav1": 0.0}))
+    with pytest.raises(ValueError, match="less than 0"):
+        planner_config(k_f=0.1)

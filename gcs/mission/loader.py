@@ -19,7 +19,8 @@ import yaml
 from pydantic import ValidationError
 from yaml.nodes import MappingNode, Node, SequenceNode
 
-from gcs.mission.schema import CROSS_FIELD_ERROR, GRAPH_TAGS, Loc, Mission, cross_field_problems
+from gcs.mission.fields import UNION_TAGS
+from gcs.mission.schema import CROSS_FIELD_ERROR, Loc, Mission, cross_field_problems
 from vehicles.yaml_files import UniqueKeyLoader
 
 FILE = "(file)"
@@ -148,7 +149,7 @@ def _data_path(loc: tuple, data: Any) -> Loc:
     node: Any = data
     absent = object()  # below a missing field
     for k, part in enumerate(loc):
-        if part == "[key]" or part in GRAPH_TAGS:
+        if part == "[key]" or part in UNION_TAGS:
             continue
         if node is absent:
             path.append(part)

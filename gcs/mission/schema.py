@@ -8,28 +8,37 @@ other fields are broken and still report every problem, each with its own field 
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Union
 
 import numpy as np
 from pydantic import (
-    BaseModel,
-    BeforeValidator,
-    ConfigDict,
-    Discriminator,
     Field,
     StringConstraints,
-    Tag,
     ValidationInfo,
     field_validator,
     model_validator,
 )
 from pydantic_core import PydanticCustomError
 
+from gcs.mission.fields import (
+    VEHICLE_ID_PATTERN,
+    Loc,
+    NonNegative,
+    Positive,
+    Strict,
+    Vec3,
+    VehicleId,
+    fixed_length,
+)
+from gcs.mission.fields import as_map as _map
+from gcs.mission.fields import num as _num
+from gcs.mission.fields import seq as _seq
+from gcs.mission.fields import unknown_vehicle as _unknown
 from gcs.obstacles import Cylinder, Prism, convex_polygon
+from gcs.planners import PLANNERS, planner_config, planner_configs
 from vehicles.control.registry import CONTROLLERS
 from vehicles.frames import GeoPoint
 from vehicles.quad_airframes import AirframeError, available_quad_airframes, load_quad_airframe
@@ -39,35 +48,11 @@ MAX_VEHICLES = 250  # sysids 1..250; 255 is the GCS
 MIN_SPACING_M = 1.0  # closer spawns/slots are certainly a typo (and a collision)
 CROSS_FIELD_ERROR = "mission_cross_field"
 
-Loc = tuple[str | int, ...]
 
-
-def _fixed_length(n: int, what: str):
-    """Turn pydantic's 'Field required' at index k of a short tuple into one clear message."""
-
-    def check(value: Any) -> Any:
-        if isinstance(value, (list, tuple)) and len(value) != n:
-            raise PydanticCustomError(
-                "wrong_length", "expected {what}, got {count} item(s)", {"what": what, "count": len(value)}
-            )
-        return value
-
-    return BeforeValidator(check)
-
-
-Vec3 = Annotated[tuple[float, float, float], _fixed_length(3, "a list of 3 numbers [x, y, z]")]
-Edge = Annotated[tuple[str, str], _fixed_length(2, "a pair of vehicle ids [id, id]")]
-VEHICLE_ID_PATTERN = r"^[a-z][a-z0-9_]*$"
-VehicleId = Annotated[str, StringConstraints(pattern=VEHICLE_ID_PATTERN)]
+_fixed_length = fixed_length
+_Strict = Strict
 # Names appear in dotted field paths, so no dots or spaces.
 FormationName = Annotated[str, StringConstraints(pattern=r"^[A-Za-z][A-Za-z0-9_-]*$")]
-Positive = Annotated[float, Field(gt=0)]
-Negative = Annotated[float, Field(lt=0)]
-NonNegative = Annotated[float, Field(ge=0)]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
 
 class Origin(_Strict):
@@ -195,200 +180,10 @@ class VehicleLeader(_Strict):
 Leader = Annotated[VirtualLeader | VehicleLeader, Field(discriminator="type")]
 
 
-class EdgeList(_Strict):
-    edges: list[Edge]
 
 
-# Union tags show up in error locs; names no mission key can have, so the loader can drop them.
-GRAPH_TAGS = ("graph:complete", "graph:edges")
-
-
-def _graph_tag(value: Any) -> str | None:
-    if isinstance(value, str):
-        return GRAPH_TAGS[0]
-    if isinstance(value, (Mapping, EdgeList)):
-        return GRAPH_TAGS[1]
-    return None
-
-
-Graph = Annotated[
-    Annotated[Literal["complete"], Tag(GRAPH_TAGS[0])] | Annotated[EdgeList, Tag(GRAPH_TAGS[1])],
-    Discriminator(
-        _graph_tag,
-        custom_error_type="graph_type",
-        custom_error_message='graph must be "complete" or {edges: [[id, id], ...]}',
-    ),
-]
-
-
-DEFAULT_PLANNER_LATENCY_S = 0.02
-
-
-class _PlannerBase(_Strict):
-    """What every planner has: when, in lockstep, its setpoints take effect after its step."""
-
-    latency_s: Annotated[float, Field(ge=0, le=1.0)] | Literal["measured"] = Field(
-        DEFAULT_PLANNER_LATENCY_S,
-        description="lockstep: simulated seconds from a planner step to its setpoints taking effect "
-        "(a link and solve delay, the same in every run); 'measured': the step's real solve time, "
-        "which makes the run depend on the machine. Wall clock: the real delay, whatever this says",
-    )
-
-
-class PotentialFieldPlanner(_PlannerBase):
-    """Liao 2014 potential field + consensus; defaults are the paper's gains (25)."""
-
-    type: Literal["potential_field"]
-    rate_hz: Positive = 10.0
-    k_f: Negative = -0.1
-    k_v: Negative = -0.35
-    k_psi: Negative = -0.5
-    eps_a: float = Field(0.1, gt=0, lt=1)
-    rho_a_m: Positive = 4.5
-    r_a_m: Positive = 5.0
-    graph: Graph = "complete"
-    leader_access: dict[str, NonNegative] | None = Field(
-        None, description="c_i per vehicle; omitted: all 1.0; vehicles not listed get 0"
-    )
-
-    def edge_list(self, vehicle_ids: list[str]) -> list[tuple[str, str]]:
-        """Undirected edges, with "complete" expanded over `vehicle_ids`."""
-        if self.graph == "complete":
-            return [(a, b) for k, a in enumerate(vehicle_ids) for b in vehicle_ids[k + 1 :]]
-        return list(self.graph.edges)
-
-    def leader_weights(self, vehicle_ids: list[str]) -> dict[str, float]:
-        if self.leader_access is None:
-            return dict.fromkeys(vehicle_ids, 1.0)
-        return {vid: float(self.leader_access.get(vid, 0.0)) for vid in vehicle_ids}
-
-
-class PairMpcPlanner(_PlannerBase):
-    """Zhao 2012 ch. 3: each wingman's pair MPC on its leader (speed/heading of a fixed-wing)."""
-
-    type: Literal["pair_mpc"]
-    rate_hz: Positive = Field(5.0, description="1 / Ts (thesis Ts = 0.2 s)")
-    tau_v_s: Positive = Field(5.0, description="speed autopilot time constant (3.13)")
-    tau_psi_s: Positive = Field(0.75, description="heading autopilot time constant (3.14)")
-    horizon_steps: int = Field(20, ge=1, le=200, description="N2, prediction horizon in samples")
-    control_horizon_steps: int = Field(3, ge=1, le=50, description="Nu")
-    effort_weight: Positive = Field(0.5, description="lambda of (3.21) (not given in the thesis)")
-    max_delta_speed_mps: Positive = Field(0.2, description="|dV_c| per sample")
-    max_delta_heading_rad: Positive = Field(0.07, description="|dpsi_c| per sample")
-    min_separation_x_m: float = Field(1.0, description="x >= x_min: the leader at least this far ahead")
-    min_separation_y_m: float = Field(
-        1.0, description="y >= y_min: the leader at least this far to the right"
-    )
-    terminal_constraint: bool = Field(False, description="terminal equality constraint (§3.2.4)")
-    max_speed_mps: Positive | None = None
-    min_speed_mps: Positive | None = None
-
-    @model_validator(mode="after")
-    def _horizons(self) -> PairMpcPlanner:
-        if self.control_horizon_steps > self.horizon_steps:
-            raise PydanticCustomError(
-                "horizon", "control_horizon_steps ({nu}) must not exceed horizon_steps ({n})",
-                {"nu": self.control_horizon_steps, "n": self.horizon_steps},
-            )  # fmt: skip
-        return self
-
-
-class MmpcPlanner(_PlannerBase):
-    """Zhao 2012 ch. 4: multiplexed robust decentralized MPC with obstacles and splits."""
-
-    type: Literal["mmpc"]
-    slot_s: Positive = Field(0.1, description="MMPC update slot: one vehicle (or all, synchronous) per slot")
-    sample_time_s: Positive = Field(0.3, description="model sample time Ts")
-    horizon_steps: int = Field(3, ge=1, le=50, description="N")
-    schedule: list[str] | None = Field(
-        None, description="update sequence of vehicle ids, e.g. [uav1, uav2, uav1, uav3]; null = round robin"
-    )
-    synchronous: bool = Field(False, description="Scheme 1 baseline: every vehicle updates together every Ts")
-    robust: bool = Field(True, description="constraint tightening and the stabilising terminal law")
-    disturbance_m: NonNegative = Field(
-        0.1, description="inf-norm bound of the position disturbance per sample"
-    )
-    uncertainty: float = Field(0.1, ge=0, lt=1, description="model uncertainty epsilon (4.4)")
-    target_weight: Positive = Field(1.0, description="Q_f")
-    formation_weight: Positive = Field(1.0, description="Q_l")
-    input_weight: Positive = Field(0.1, description="R")
-    max_speed_mps: Positive = 5.0
-    d_safe_m: Positive = Field(0.5, description="inf-norm separation between neighbours (4.11)")
-    d_com_m: Positive = Field(10.0, description="inf-norm communication range (4.12)")
-    neighbours: int = Field(2, ge=1, le=6, description="closest neighbours each vehicle considers")
-    sensor_range_m: Positive = Field(3.0, description="spatial horizon H_i for sensed obstacles")
-    step_constraint: bool = Field(True, description="the spatial-horizon step constraint (4.20)")
-    dims: Literal[2, 3] = 2
-    model_omega_xy_radps: Positive | None = None
-    model_zeta_xy: Positive | None = None
-    model_omega_z_radps: Positive | None = None
-    model_zeta_z: Positive | None = None
-
-    @property
-    def rate_hz(self) -> float:
-        return 1.0 / self.slot_s
-
-    @model_validator(mode="after")
-    def _timing(self) -> MmpcPlanner:
-        ratio = self.sample_time_s / self.slot_s
-        if self.d_com_m <= self.d_safe_m:
-            raise PydanticCustomError("range", "d_com_m must exceed d_safe_m", {})
-        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-            raise PydanticCustomError(
-                "slot", "sample_time_s ({ts}) must be a whole number of slots ({slot})",
-                {"ts": self.sample_time_s, "slot": self.slot_s},
-            )  # fmt: skip
-        return self
-
-
-class HoldMpcPlanner(_PlannerBase):
-    """Zhao 2012 ch. 5: input-hold, variable-horizon MPC over a fast onboard loop."""
-
-    type: Literal["hold_mpc"]
-    rate_hz: Positive = Field(50.0, description="setpoint stream (position + velocity)")
-    hold_steps: int = Field(5, ge=1, le=20, description="N: the input is held over N model steps")
-    model_step_s: Positive = Field(0.04, description="Td")
-    max_horizon_blocks: int = Field(20, ge=1, le=100, description="largest H (in hold blocks)")
-    fixed_horizon_steps: int | None = Field(
-        None, ge=1, le=200, description="conventional MPC: no hold, this fixed horizon (Table 5.4)"
-    )
-    max_horizontal_speed_mps: Positive = 2.0
-    max_vertical_speed_mps: Positive = 1.2
-    target_position_m: Positive = Field(0.1, description="formation target set Q_f: position box half-width")
-    target_velocity_mps: Positive = Field(0.2, description="Q_f: velocity box half-width")
-    disturbance_mps2: NonNegative = Field(
-        0.5, description="disturbance acceleration bound for the tightening"
-    )
-    time_weight: Positive = Field(1.0, description="cost per hold block (the +H term)")
-    acceleration_feedforward: bool = Field(
-        True,
-        description="stream the plan's acceleration with x_m as the feed-forward of the onboard position "
-        "law (5.37); false: the thesis's literal position + velocity uplink",
-    )
-
-
-class CentralMpcPlanner(_PlannerBase):
-    """A centralized formation MPC over the stacked fleet (the baseline Zhao decentralizes)."""
-
-    type: Literal["central_mpc"]
-    rate_hz: Positive = 5.0
-    sample_time_s: Positive = 0.2
-    horizon_steps: int = Field(
-        8, ge=1, le=50, description="N (1.6 s at 0.2 s: 10 quads solve within 5 ms median / 20 ms p95)"
-    )
-    target_weight: Positive = 1.0
-    formation_weight: Positive = 1.0
-    input_weight: Positive = 0.1
-    max_speed_mps: Positive = 5.0
-    d_safe_m: Positive = 0.5
-    dims: Literal[2, 3] = 3
-
-
-Planner = Annotated[
-    PotentialFieldPlanner | PairMpcPlanner | MmpcPlanner | HoldMpcPlanner | CentralMpcPlanner,
-    Field(discriminator="type"),
-]
-VEHICLE_LEADER_PLANNERS = ("pair_mpc", "mmpc", "central_mpc")
+# The planners declare their own sections (gcs/planners/<name>/config.py); the registry lists them.
+Planner = Annotated[Union[planner_configs()], Field(discriminator="type")]  # noqa: UP007 (built at run time)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -599,24 +394,10 @@ class Mission(_Strict):
 # reports it), so a broken section does not cascade into false problems elsewhere.
 
 
-def _num(value: Any) -> float | None:
-    if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
-        return float(value)
-    return None
-
-
 def _vec3(value: Any) -> np.ndarray | None:
     if isinstance(value, (list, tuple)) and len(value) == 3 and all(_num(x) is not None for x in value):
         return np.array(value, dtype=float)
     return None
-
-
-def _seq(value: Any) -> list:
-    return list(value) if isinstance(value, (list, tuple)) else []
-
-
-def _map(value: Any) -> Mapping:
-    return value if isinstance(value, Mapping) else {}
 
 
 def _vehicle_ids(vehicles: Any) -> list[str] | None:
@@ -625,10 +406,6 @@ def _vehicle_ids(vehicles: Any) -> list[str] | None:
         return None
     ids = [_map(v).get("id") for v in vehicles]
     return ids if all(isinstance(i, str) for i in ids) else None
-
-
-def _unknown(vid: Any, ids: list[str]) -> str:
-    return f"unknown vehicle {vid!r}; vehicles: {', '.join(dict.fromkeys(ids))}"
 
 
 def _too_close(points: dict[Any, np.ndarray]) -> list[tuple[Any, Any, float]]:
@@ -711,33 +488,15 @@ def _check_leader(leader: Any, ids: list[str] | None):
     yield from _check_times(leader.get("heading"), ("leader", "heading"))
 
 
-def _disconnected_part(ids: list[str], edges: list[tuple[str, str]]) -> list[str]:
-    """Vehicles not reachable from the first one (empty when the graph is connected)."""
-    reached, frontier = {ids[0]}, [ids[0]]
-    while frontier:
-        here = frontier.pop()
-        for a, b in edges:
-            for u, w in ((a, b), (b, a)):
-                if u == here and w not in reached:
-                    reached.add(w)
-                    frontier.append(w)
-    return [vid for vid in ids if vid not in reached]
-
-
-# What each planner flies and how it is led.
-PLANNER_VEHICLE_TYPE = {
-    "potential_field": "quad", "pair_mpc": "plane", "mmpc": "quad", "hold_mpc": "quad", "central_mpc": "quad",
-}  # fmt: skip
-SPLIT_PLANNERS = ("mmpc", "central_mpc")
-
-
 def _check_planner_fleet(planner: Any, leader: Any, vehicles: Any, events: Any):
-    """The planner, the leader kind, the vehicle types and the events must go together."""
+    """The planner, the leader kind, the vehicle types and the events must go together (each
+    planner's config declares what it flies and how it is led)."""
     kind = _map(planner).get("type")
-    if kind not in PLANNER_VEHICLE_TYPE:
+    if kind not in PLANNERS:
         return
+    config = planner_config(kind)
     leader = _map(leader)
-    wanted = "vehicle" if kind in VEHICLE_LEADER_PLANNERS else "virtual"
+    wanted = config.leader_type
     if leader.get("type") in ("vehicle", "virtual") and leader.get("type") != wanted:
         yield ("leader", "type"), f"planner {kind} needs a {wanted} leader (leader.type: {wanted})"
     elif wanted == "vehicle":
@@ -748,80 +507,26 @@ def _check_planner_fleet(planner: Any, leader: Any, vehicles: Any, events: Any):
                 yield ("leader", "speed_mps"), "pair_mpc needs the leader's commanded speed"
         elif not _seq(leader.get("waypoints")):
             yield ("leader", "waypoints"), f"{kind} needs at least one target for the leader"
-    vehicle_type = PLANNER_VEHICLE_TYPE[kind]
+    vehicle_type = config.vehicle_type
     for k, v in enumerate(_seq(vehicles)):
         t = _map(v).get("type")
         if t in ("quad", "plane") and t != vehicle_type:
             yield ("vehicles", k, "type"), f"planner {kind} flies {vehicle_type}s, not {t}s"
-    if kind not in SPLIT_PLANNERS:
+    if not config.can_split:
+        splitters = ", ".join(name for name in PLANNERS if planner_config(name).can_split)
         for k, e in enumerate(_seq(events)):
             if _map(e).get("type") in ("split", "rejoin"):
                 yield (
                     ("events", k, "type"),
-                    f"planner {kind} cannot split a formation (mmpc, central_mpc can)",
+                    f"planner {kind} cannot split a formation ({splitters} can)",
                 )
-
-
-def _check_schedule(planner: Any, ids: list[str] | None):
-    schedule = _map(planner).get("schedule")
-    if ids is None or not isinstance(schedule, (list, tuple)):
-        return
-    if not schedule:
-        yield ("planner", "schedule"), "an empty schedule updates nobody (omit it for round robin)"
-        return
-    for k, vid in enumerate(schedule):
-        if isinstance(vid, str) and vid not in ids:
-            yield ("planner", "schedule", k), _unknown(vid, ids)
-    missing = [vid for vid in ids if vid not in schedule]
-    if missing:
-        yield ("planner", "schedule"), f"never updates {', '.join(missing)}: every vehicle needs a slot"
 
 
 def _check_planner(planner: Any, ids: list[str] | None):
     planner = _map(planner)
-    yield from _check_schedule(planner, ids)
-    if planner.get("type") != "potential_field":
-        return
-    defaults = PotentialFieldPlanner.model_fields
-    rho_a_m = _num(planner.get("rho_a_m", defaults["rho_a_m"].default))
-    r_a_m = _num(planner.get("r_a_m", defaults["r_a_m"].default))
-    if rho_a_m is not None and r_a_m is not None and r_a_m <= rho_a_m:
-        yield ("planner", "r_a_m"), f"must be greater than rho_a_m ({r_a_m:g} <= {rho_a_m:g}; Liao (11))"
-    graph = planner.get("graph", "complete")
-    if ids is not None and isinstance(graph, Mapping) and isinstance(graph.get("edges"), (list, tuple)):
-        edges, usable = [], True
-        for k, edge in enumerate(graph["edges"]):
-            if not (
-                isinstance(edge, (list, tuple)) and len(edge) == 2 and all(isinstance(v, str) for v in edge)
-            ):
-                usable = False  # malformed: pydantic reports it
-                continue
-            for end, vid in enumerate(edge):
-                if vid not in ids:
-                    usable = False
-                    yield ("planner", "graph", "edges", k, end), _unknown(vid, ids)
-            if edge[0] == edge[1]:
-                yield ("planner", "graph", "edges", k), "an edge must join two different vehicles"
-            edges.append(tuple(edge))
-        cut = _disconnected_part(ids, edges) if usable else []
-        if cut:
-            yield (
-                ("planner", "graph", "edges"),
-                f"the communication graph is not connected: {', '.join(cut)} cannot reach {ids[0]} "
-                "(Liao Assumption 1)",
-            )
-    access = planner.get("leader_access")
-    if isinstance(access, Mapping):
-        if ids is not None:
-            for vid in access:
-                if vid not in ids:
-                    yield ("planner", "leader_access", vid), _unknown(vid, ids)
-        weights = [_num(c) for c in access.values()]
-        if all(c is not None for c in weights) and sum(weights) <= 0:
-            yield (
-                ("planner", "leader_access"),
-                "nobody hears the leader: the sum of c_i must be > 0 (Liao (13))",
-            )
+    kind = planner.get("type")
+    if kind in PLANNERS:
+        yield from planner_config(kind).mission_problems(planner, ids)
 
 
 def _check_split(event: Mapping, k: int, ids: list[str] | None):

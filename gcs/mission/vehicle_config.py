@@ -6,29 +6,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+
+import numpy as np
 
 from gcs.mission.schema import Mission, Vehicle
+from gcs.planners.base import Limits, PlannerContext, VehicleSpec
 from vehicles.control.setpoint import FlightLimits
 from vehicles.environment import DiscreteGust, GpsSpec
+from vehicles.fixed_wing import FixedWingParams
+from vehicles.quad_airframes import load_quad_airframe
 from vehicles.sensors import BaroSpec, SensorSpec
-
-
-@dataclass(frozen=True)
-class FleetLimits:
-    """The tightest limits of the fleet, for a planner that plans for all vehicles at once."""
-
-    max_speed_mps: float | None
-    max_tilt_rad: float | None
-    max_yaw_rate_radps: float | None
-
-
-def fleet_limits(mission: Mission) -> FleetLimits:
-    def tightest(attr):
-        values = [getattr(v.limits, attr) for v in mission.vehicles if getattr(v.limits, attr) is not None]
-        return min(values) if values else None
-
-    return FleetLimits(tightest("max_speed_mps"), tightest("max_tilt_rad"), tightest("max_yaw_rate_radps"))
 
 
 def flight_limits(vehicle: Vehicle) -> FlightLimits:
@@ -122,3 +109,22 @@ def gusts(mission: Mission) -> tuple[DiscreteGust, ...]:
         DiscreteGust(tuple(g.peak_ned_mps), g.start_s, g.duration_s, g.period_s)
         for g in mission.environment.gusts
     )
+
+
+def planner_context(mission: Mission, timeline=None) -> PlannerContext:
+    """What the planner is told of the mission's fleet (gcs.planners.base.PlannerContext): each
+    vehicle's kind, the model of the airframe it flies, its limits as the mission sets them,
+    its home; the obstacles; the timeline (gcs.mission.timeline.MissionTimeline)."""
+    from gcs.mission.timeline import MissionTimeline
+
+    timeline = timeline if timeline is not None else MissionTimeline(mission)
+    specs = []
+    for v in mission.vehicles:
+        if v.type == "quad":
+            model = load_quad_airframe(v.airframe).params
+        else:
+            model = FixedWingParams()
+        lim = v.limits
+        limits = Limits(lim.max_speed_mps, lim.max_tilt_rad, lim.max_yaw_rate_radps)
+        specs.append(VehicleSpec(v.id, v.type, v.airframe, model, limits, np.array(v.spawn_ned_m, float)))
+    return PlannerContext(tuple(specs), timeline.obstacles, timeline)

@@ -1,30 +1,74 @@
-"""Formation planners, selected by the mission's `planner.type`.
+"""Formation planners, selected by the mission's `planner.type`: the registry.
 
-Each planner lives in its own module (one paper's method each); they are imported when a
-mission asks for them, so a run pays only for the planner it flies.
+Each planner is a package gcs/planners/<name>/ (one paper's method each) with `config.py` (its
+PlannerConfig, light: pydantic only) and the planner class (gcs.planners.base.Planner). The
+mission schema imports every config to build its `planner:` union; a planner's solvers are
+imported only when a mission flies it. A new planner: a package, one line here (the template:
+docs/architecture.md); tests/test_planner_conformance.py then checks it.
 """
 
 from __future__ import annotations
 
 import importlib
 
+# type -> (its config class, its planner class)
 PLANNERS = {
-    "potential_field": "gcs.planners.potential_field:PotentialFieldPlanner",  # Liao 2014
-    "pair_mpc": "gcs.planners.pair_mpc:PairMpcPlanner",  # Zhao 2012 ch. 3
-    "mmpc": "gcs.planners.mmpc:MmpcPlanner",  # Zhao 2012 ch. 4
-    "hold_mpc": "gcs.planners.hold_mpc:HoldMpcPlanner",  # Zhao 2012 ch. 5
-    "central_mpc": "gcs.planners.central_mpc:CentralMpcPlanner",  # the centralized baseline
+    "potential_field": (  # Liao 2014
+        "gcs.planners.potential_field.config:PotentialFieldConfig",
+        "gcs.planners.potential_field.planner:PotentialFieldPlanner",
+    ),
+    "pair_mpc": (  # Zhao 2012 ch. 3
+        "gcs.planners.pair_mpc.config:PairMpcConfig",
+        "gcs.planners.pair_mpc.planner:PairMpcPlanner",
+    ),
+    "mmpc": (  # Zhao 2012 ch. 4
+        "gcs.planners.mmpc.config:MmpcConfig",
+        "gcs.planners.mmpc.planner:MmpcPlanner",
+    ),
+    "hold_mpc": (  # Zhao 2012 ch. 5
+        "gcs.planners.hold_mpc.config:HoldMpcConfig",
+        "gcs.planners.hold_mpc.planner:HoldMpcPlanner",
+    ),
+    "central_mpc": (  # the centralized baseline
+        "gcs.planners.central_mpc.config:CentralMpcConfig",
+        "gcs.planners.central_mpc.planner:CentralMpcPlanner",
+    ),
 }
 
 
-def planner_class(kind: str):
-    try:
-        module, name = PLANNERS[kind].split(":")
-    except KeyError:
-        raise ValueError(f"unknown planner type {kind!r}; known: {sorted(PLANNERS)}") from None
+def _load(path: str):
+    module, name = path.split(":")
     return getattr(importlib.import_module(module), name)
 
 
-def make_planner(vehicle_ids: list[str], planner_config, limits=None):
-    """Build the planner named by planner_config.type from that config (and optional vehicle limits)."""
-    return planner_class(planner_config.type).from_config(vehicle_ids, planner_config, limits=limits)
+def _entry(kind: str) -> tuple[str, str]:
+    try:
+        return PLANNERS[kind]
+    except KeyError:
+        raise ValueError(f"unknown planner type {kind!r}; known: {sorted(PLANNERS)}") from None
+
+
+def planner_configs() -> tuple[type, ...]:
+    """Every planner's config class, in registry order (the schema's `planner:` union)."""
+    return tuple(_load(config) for config, _ in PLANNERS.values())
+
+
+def planner_config(kind: str):
+    return _load(_entry(kind)[0])
+
+
+def planner_class(kind: str):
+    return _load(_entry(kind)[1])
+
+
+def make_planner(context, config):
+    """The planner named by config.type, built for `context` (gcs.planners.base.PlannerContext)."""
+    from gcs.planners.base import Planner
+
+    cls = planner_class(config.type)
+    if not issubclass(cls, Planner):  # TRANSITION (issue 12): until every planner takes the new shape
+        planner = cls.from_config(context.vehicle_ids, config, limits=context.fleet_limits())
+        legacy = getattr(planner, "prepare", None)
+        planner.prepare = (lambda: legacy(len(context.obstacles))) if legacy else (lambda: None)
+        return planner
+    return cls(context, config)

@@ -1,17 +1,31 @@
-"""What every formation planner sees and returns.
+"""The shape every formation planner has: what it is built from, what it sees, what it returns.
+
+A planner is a class with one plain constructor, `Planner(context, config)`:
+- `config`: its own pydantic model (a `PlannerConfig` subclass in gcs/planners/<name>/config.py),
+  the one declaration of its parameters, defaults (the paper's values) and checks; the mission
+  schema builds its `planner:` union from these declarations (gcs/planners/__init__.py);
+- `context`: a `PlannerContext`, what the mission says about the fleet (ids, kinds, airframe
+  models, limits, obstacles, the formation/leader timeline).
+`prepare()` does set-up that takes time (solvers per obstacle), called once on the ground;
+`step(t_s, observations, reference)` returns one `SetpointCommand` per vehicle it flies.
 
 Planners are pure computation: no sockets, no clocks, no MAVLink. The mission runner (over
 MAVLink) and the batch simulator (in-process) both call `step` with the same types.
-All vectors are in the mission's shared NED frame.
+All vectors are in the mission's shared NED frame. The template: docs/architecture.md.
 """
 
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
+from pydantic import Field
+
+from gcs.mission.fields import Loc, Problems, Strict
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,16 +121,155 @@ class PlannerStepInfo:
 FALLBACK_KINDS = ("previous_plan", "terminal_law", "hold")
 
 
-class Planner(Protocol):
-    """rate_hz: how often step() is called; last_info: the last step's PlannerStepInfo.
-    Optional: prepare(max_obstacles) sets up solvers before the flight (the runner calls it on
-    the ground, so no set-up stalls the setpoint stream)."""
+# ---------------------------------------------------------------------------------------------
+# What a planner is built from
 
+DEFAULT_PLANNER_LATENCY_S = 0.02
+
+
+class PlannerConfig(Strict):
+    """What every planner's configuration has, and what it declares about the missions it flies.
+
+    A subclass adds `type: Literal["<name>"]` (the mission's `planner.type`), its parameters with
+    the paper's defaults and checks, and `rate_hz` (a field or a property). The class variables
+    say which missions it can fly; `mission_problems` adds checks that need the rest of the
+    mission (vehicle ids), on plain data as gcs.mission.schema.cross_field_problems runs them.
+    """
+
+    vehicle_type: ClassVar[Literal["quad", "plane"]] = "quad"  # what it flies
+    leader_type: ClassVar[Literal["virtual", "vehicle"]] = "virtual"  # how it is led
+    can_split: ClassVar[bool] = False  # split / rejoin events
+
+    latency_s: Annotated[float, Field(ge=0, le=1.0)] | Literal["measured"] = Field(
+        DEFAULT_PLANNER_LATENCY_S,
+        description="lockstep: simulated seconds from a planner step to its setpoints taking effect "
+        "(a link and solve delay, the same in every run); 'measured': the step's real solve time, "
+        "which makes the run depend on the machine. Wall clock: the real delay, whatever this says",
+    )
+
+    @classmethod
+    def mission_problems(cls, planner: Mapping, vehicle_ids: list[str] | None) -> Problems:
+        """Problems of this planner's section that need the vehicle ids: (path, message) pairs,
+        paths from the mission root. `planner` is the raw mapping (it may be malformed)."""
+        return iter(())
+
+
+@dataclass(frozen=True, slots=True)
+class Limits:
+    """Dynamic limits as the mission sets them; None: the vehicle model's default."""
+
+    max_speed_mps: float | None = None
+    max_tilt_rad: float | None = None
+    max_yaw_rate_radps: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleSpec:
+    """One vehicle as the mission describes it to a planner.
+
+    model: the parameters of the airframe it flies (vehicles.quadcopter.QuadParams of the
+    mission's `airframe:` for a quad; vehicles.fixed_wing.FixedWingParams for a plane): mass,
+    inertia, thrust and speed envelope. home_ned_m: its home (spawn) in the shared frame.
+    """
+
+    id: str
+    kind: Literal["quad", "plane"]
+    airframe: str
+    model: Any
+    limits: Limits = Limits()
+    home_ned_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+@dataclass(frozen=True, slots=True)
+class PlannerContext:
+    """What the mission says about the fleet, handed to every planner's constructor.
+
+    vehicles: in mission order. obstacles: every obstacle of the mission (gcs.mission.timeline.
+    MissionObstacle, pop-ups included, with `appears_s`). timeline: the formation/leader
+    reference as a function of mission time (gcs.mission.timeline.MissionTimeline), or None
+    when a planner is driven by hand (tests).
+    """
+
+    vehicles: tuple[VehicleSpec, ...]
+    obstacles: tuple[Any, ...] = ()
+    timeline: Any = None
+
+    @property
+    def vehicle_ids(self) -> list[str]:
+        return [v.id for v in self.vehicles]
+
+    def vehicle(self, vehicle_id: str) -> VehicleSpec:
+        for v in self.vehicles:
+            if v.id == vehicle_id:
+                return v
+        raise KeyError(f"no vehicle {vehicle_id!r} in the planner's context")
+
+    def fleet_limits(self) -> Limits:
+        """The tightest limits of the fleet, for a planner that plans for all vehicles at once."""
+
+        def tightest(attr: str) -> float | None:
+            values = [getattr(v.limits, attr) for v in self.vehicles if getattr(v.limits, attr) is not None]
+            return min(values) if values else None
+
+        return Limits(tightest("max_speed_mps"), tightest("max_tilt_rad"), tightest("max_yaw_rate_radps"))
+
+    @classmethod
+    def for_vehicles(
+        cls, vehicle_ids, kind: Literal["quad", "plane"] = "quad", limits: Limits = Limits(), **kw
+    ) -> PlannerContext:
+        """A context of default vehicles (Hummingbird quads, or the default plane), for a
+        planner driven without a mission file (tests, benchmarks)."""
+        return cls(tuple(default_vehicle(vid, kind, limits) for vid in vehicle_ids), **kw)
+
+
+def default_vehicle(vehicle_id: str, kind: Literal["quad", "plane"] = "quad", limits: Limits = Limits()):
+    if kind == "quad":
+        from vehicles.quad_airframes import load_quad_airframe
+
+        params = load_quad_airframe("hummingbird").params
+        return VehicleSpec(vehicle_id, "quad", "hummingbird", params, limits)
+    from vehicles.fixed_wing import FixedWingParams
+
+    return VehicleSpec(vehicle_id, "plane", "default", FixedWingParams(), limits)
+
+
+# ---------------------------------------------------------------------------------------------
+# The planner
+
+
+class Planner(ABC):
+    """The interface every planner implements (template: docs/architecture.md).
+
+    Class attributes: `Config` (its PlannerConfig subclass), `FALLBACKS` (the fallback kinds its
+    steps may report, a subset of FALLBACK_KINDS). Instance attributes: `rate_hz` (how often
+    step() is called), `last_info` (the last step's PlannerStepInfo).
+    """
+
+    Config: ClassVar[type[PlannerConfig]]
+    FALLBACKS: ClassVar[tuple[str, ...]] = ()
     rate_hz: float
+    last_info: PlannerStepInfo
 
+    @abstractmethod
+    def __init__(self, context: PlannerContext, config: PlannerConfig) -> None: ...
+
+    def prepare(self) -> None:  # noqa: B027 (optional, with a default)
+        """Set-up that takes time (solvers for every obstacle of the context), called once on the
+        ground before the flight so that no set-up stalls the setpoint stream. Default: none."""
+
+    @abstractmethod
     def step(
         self,
         t_s: float,
         observations: dict[str, VehicleObservation],
         reference: FormationReference,
-    ) -> dict[str, SetpointCommand]: ...
+    ) -> dict[str, SetpointCommand]:
+        """Setpoints (shared frame) for the vehicles it flies at mission time t_s. A vehicle
+        missing from `observations` (link lost) gets none and is left out of the plan."""
+
+
+__all__ = [
+    "ActiveObstacle", "DEFAULT_PLANNER_LATENCY_S", "FALLBACK_KINDS", "FormationReference", "Group",
+    "Limits", "Loc", "Planner", "PlannerConfig", "PlannerContext", "PlannerStepInfo",
+    "SetpointCommand", "VehicleObservation", "VehicleSpec", "default_vehicle",
+]  # fmt: skip

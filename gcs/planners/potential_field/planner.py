@@ -17,11 +17,20 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.planners.base import FormationReference, PlannerStepInfo, SetpointCommand, VehicleObservation
+from gcs.planners.base import (
+    FormationReference,
+    Limits,
+    Planner,
+    PlannerContext,
+    PlannerStepInfo,
+    SetpointCommand,
+    VehicleObservation,
+)
+from gcs.planners.potential_field.config import PotentialFieldConfig
 from vehicles.frames import wrap_angle_rad
 
 GRAVITY_MPS2 = 9.81
@@ -30,20 +39,44 @@ _COINCIDENT_M = 1e-9
 _NORTH = np.array([1.0, 0.0, 0.0])
 
 
+_DEFAULT = PotentialFieldConfig.model_fields  # the one declaration of the gains' defaults (25)
+# Table I limits, where the mission sets none. A 0.3 rad tilt limit caps the horizontal
+# acceleration of a quad at g tan(0.3).
+TABLE_I_MAX_SPEED_MPS = 5.0
+TABLE_I_MAX_TILT_RAD = 0.3
+TABLE_I_MAX_YAW_RATE_RADPS = 1.8
+
+
 @dataclass(frozen=True)
 class PotentialFieldGains:
-    """Gains (25) and Table I limits. K_f, K_v are the scalars k in K = k I_3."""
+    """What the equations use: the config's gains (25) and the saturation limits (Table I, or the
+    mission's). K_f, K_v are the scalars k in K = k I_3."""
 
-    k_f: float = -0.1
-    k_v: float = -0.35
-    k_psi: float = -0.5
-    eps_a: float = 0.1
-    rho_a_m: float = 4.5
-    r_a_m: float = 5.0
-    max_speed_mps: float = 5.0
-    # A 0.3 rad tilt limit caps the horizontal acceleration of a quad at g tan(0.3).
-    max_accel_mps2: float = GRAVITY_MPS2 * math.tan(0.3)
-    max_yaw_rate_radps: float = 1.8
+    k_f: float = _DEFAULT["k_f"].default
+    k_v: float = _DEFAULT["k_v"].default
+    k_psi: float = _DEFAULT["k_psi"].default
+    eps_a: float = _DEFAULT["eps_a"].default
+    rho_a_m: float = _DEFAULT["rho_a_m"].default
+    r_a_m: float = _DEFAULT["r_a_m"].default
+    max_speed_mps: float = TABLE_I_MAX_SPEED_MPS
+    max_accel_mps2: float = GRAVITY_MPS2 * math.tan(TABLE_I_MAX_TILT_RAD)
+    max_yaw_rate_radps: float = TABLE_I_MAX_YAW_RATE_RADPS
+
+    @classmethod
+    def of(cls, config: PotentialFieldConfig, limits: Limits | None = None) -> PotentialFieldGains:
+        """The config's gains, saturated at the mission's limits where it sets them."""
+        table, limits = cls(), limits or Limits()
+        return cls(
+            k_f=config.k_f, k_v=config.k_v, k_psi=config.k_psi, eps_a=config.eps_a,
+            rho_a_m=config.rho_a_m, r_a_m=config.r_a_m,
+            max_speed_mps=table.max_speed_mps if limits.max_speed_mps is None else limits.max_speed_mps,
+            max_accel_mps2=table.max_accel_mps2
+            if limits.max_tilt_rad is None
+            else GRAVITY_MPS2 * math.tan(limits.max_tilt_rad),
+            max_yaw_rate_radps=table.max_yaw_rate_radps
+            if limits.max_yaw_rate_radps is None
+            else limits.max_yaw_rate_radps,
+        )  # fmt: skip
 
     def __post_init__(self) -> None:
         # The paper's stability results need negative definite gains and 0 < eps_a < 1, rho_a < R_a.
@@ -208,80 +241,47 @@ def wrap_angles_rad(angles_rad) -> np.ndarray:
 # Planner
 
 
-class PotentialFieldPlanner:
+class PotentialFieldPlanner(Planner):
     """Runs (15), (17), (24) for the whole team each step and returns velocity+acceleration+yaw-rate.
 
+    The team's limits are the fleet's tightest (the mission's `limits:`), else Table I's.
     A vehicle missing from `observations` (link lost) gets no command for that step and is left out
     of everybody else's sums: its row and column of the graph and its c_i are dropped, exactly as if
     it were not in the team. This may disconnect the graph or leave nobody hearing the leader for
     that step; the law still evaluates, the others just keep the shape among themselves.
     """
 
-    def __init__(
-        self,
-        vehicle_ids: list[str],
-        gains: PotentialFieldGains,
-        adjacency,
-        leader_access,
-        rate_hz: float = 10.0,
-    ) -> None:
+    Config = PotentialFieldConfig
+    FALLBACKS = ()  # a closed-form law: nothing to fall back from
+
+    def __init__(self, context: PlannerContext, config: PotentialFieldConfig) -> None:
+        vehicle_ids = context.vehicle_ids
         n = len(vehicle_ids)
+        index = {vid: k for k, vid in enumerate(vehicle_ids)}
+        adjacency = np.zeros((n, n))
+        for a, b in config.edge_list(vehicle_ids):
+            if a not in index or b not in index or a == b:
+                raise ValueError(f"bad graph edge {[a, b]!r}")
+            adjacency[index[a], index[b]] = adjacency[index[b], index[a]] = 1.0
+        if config.leader_access is not None:
+            unknown = set(config.leader_access) - set(index)
+            if unknown:
+                raise ValueError(f"leader_access names unknown vehicles {sorted(unknown)}")
         self.vehicle_ids = list(vehicle_ids)
-        self.gains = gains
-        self.adjacency = np.asarray(adjacency, float)
-        self.leader_access = np.asarray(leader_access, float)
-        self.rate_hz = float(rate_hz)
+        self.gains = PotentialFieldGains.of(config, context.fleet_limits())
+        self.adjacency = adjacency
+        weights = config.leader_weights(vehicle_ids)
+        self.leader_access = np.array([weights[vid] for vid in vehicle_ids], float)
+        self.rate_hz = float(config.rate_hz)
         self.last_info = PlannerStepInfo()
         lap = laplacian(self.adjacency)
-        if len(set(self.vehicle_ids)) != n or lap.shape != (n, n) or self.leader_access.shape != (n,):
-            raise ValueError("vehicle_ids, adjacency (n,n) and leader_access (n,) must agree")
+        if len(set(self.vehicle_ids)) != n:
+            raise ValueError("vehicle ids must be unique")
         # Assumption 1 and (13): connected graph, c_i >= 0 with sum c_i > 0.
         if n > 0 and np.linalg.matrix_rank(lap) != n - 1:
             raise ValueError("communication graph must be connected (Assumption 1)")
         if np.any(self.leader_access < 0) or (n > 0 and self.leader_access.sum() <= 0):
             raise ValueError("leader_access must be >= 0 with a positive sum (13)")
-
-    @classmethod
-    def from_config(cls, vehicle_ids: list[str], cfg, limits=None) -> PotentialFieldPlanner:
-        """Build from a planner config (rate_hz, k_f, k_v, k_psi, eps_a, rho_a_m, r_a_m, graph,
-        leader_access) and optional vehicle limits (max_speed_mps, max_tilt_rad, max_yaw_rate_radps).
-
-        graph: "complete" or an object with `edges` = [[id, id], ...] (undirected).
-        leader_access: {id: c_i} (ids not listed get 0) or None (all 1.0).
-        """
-        gains = PotentialFieldGains(
-            k_f=cfg.k_f, k_v=cfg.k_v, k_psi=cfg.k_psi, eps_a=cfg.eps_a, rho_a_m=cfg.rho_a_m, r_a_m=cfg.r_a_m
-        )
-        if limits is not None:
-            overrides = {}
-            if getattr(limits, "max_speed_mps", None) is not None:
-                overrides["max_speed_mps"] = limits.max_speed_mps
-            if getattr(limits, "max_tilt_rad", None) is not None:
-                overrides["max_accel_mps2"] = GRAVITY_MPS2 * math.tan(limits.max_tilt_rad)
-            if getattr(limits, "max_yaw_rate_radps", None) is not None:
-                overrides["max_yaw_rate_radps"] = limits.max_yaw_rate_radps
-            gains = replace(gains, **overrides)
-
-        n = len(vehicle_ids)
-        index = {vid: k for k, vid in enumerate(vehicle_ids)}
-        if cfg.graph == "complete":
-            adjacency = complete_graph(n)
-        elif isinstance(cfg.graph, str):
-            raise ValueError(f"graph must be 'complete' or have edges, not {cfg.graph!r}")
-        else:
-            adjacency = np.zeros((n, n))
-            for a, b in cfg.graph.edges:
-                if a not in index or b not in index or a == b:
-                    raise ValueError(f"bad graph edge {[a, b]!r}")
-                adjacency[index[a], index[b]] = adjacency[index[b], index[a]] = 1.0
-        if cfg.leader_access is None:
-            access = np.ones(n)
-        else:
-            unknown = set(cfg.leader_access) - set(index)
-            if unknown:
-                raise ValueError(f"leader_access names unknown vehicles {sorted(unknown)}")
-            access = np.array([float(cfg.leader_access.get(vid, 0.0)) for vid in vehicle_ids])
-        return cls(vehicle_ids, gains, adjacency, access, rate_hz=cfg.rate_hz)
 
     def step(
         self,

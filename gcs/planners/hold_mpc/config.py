@@ -1,0 +1,36 @@
+"""The hold_mpc planner's parameters: the one declaration (defaults = Zhao 2012 Table 5.1)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from gcs.mission.fields import NonNegative, Positive
+from gcs.planners.base import PlannerConfig
+
+
+class HoldMpcConfig(PlannerConfig):
+    """Zhao 2012 ch. 5: input-hold, variable-horizon MPC over a fast onboard loop."""
+
+    type: Literal["hold_mpc"]
+    rate_hz: Positive = Field(50.0, description="setpoint stream (position + velocity)")
+    hold_steps: int = Field(5, ge=1, le=20, description="N: the input is held over N model steps")
+    model_step_s: Positive = Field(0.04, description="Td")
+    max_horizon_blocks: int = Field(20, ge=1, le=100, description="largest H (in hold blocks)")
+    fixed_horizon_steps: int | None = Field(
+        None, ge=1, le=200, description="conventional MPC: no hold, this fixed horizon (Table 5.4)"
+    )
+    max_horizontal_speed_mps: Positive = 2.0
+    max_vertical_speed_mps: Positive = 1.2
+    target_position_m: Positive = Field(0.1, description="formation target set Q_f: position box half-width")
+    target_velocity_mps: Positive = Field(0.2, description="Q_f: velocity box half-width")
+    disturbance_mps2: NonNegative = Field(
+        0.5, description="disturbance acceleration bound for the tightening"
+    )
+    time_weight: Positive = Field(1.0, description="cost per hold block (the +H term)")
+    acceleration_feedforward: bool = Field(
+        True,
+        description="stream the plan's acceleration with x_m as the feed-forward of the onboard position "
+        "law (5.37); false: the thesis's literal position + velocity uplink",
+    )
