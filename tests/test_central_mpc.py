@@ -16,10 +16,10 @@ from scipy.linalg import solve_discrete_are
 
 from gcs.batch_sim import simulate
 from gcs.mission.loader import parse_mission
-from gcs.planners.central_mpc.config import CentralMpcConfig as CentralMpcPlannerConfig
-from gcs.planners.base import Limits as FleetLimits
 from gcs.obstacles import Cylinder, Prism
 from gcs.planners.base import ActiveObstacle, FormationReference, Group, VehicleObservation
+from gcs.planners.base import Limits as FleetLimits
+from gcs.planners.central_mpc.config import CentralMpcConfig as CentralMpcPlannerConfig
 from gcs.planners.central_mpc.planner import CentralMpcPlanner, CentralMpcSettings
 from gcs.planners.quad_model import PX4_HORIZONTAL, continuous_model, position_command_model, zoh
 from vehicles.control.registry import make_controller

@@ -180,8 +180,6 @@ class VehicleLeader(_Strict):
 Leader = Annotated[VirtualLeader | VehicleLeader, Field(discriminator="type")]
 
 
-
-
 # The planners declare their own sections (gcs/planners/<name>/config.py); the registry lists them.
 Planner = Annotated[Union[planner_configs()], Field(discriminator="type")]  # noqa: UP007 (built at run time)
 

@@ -119,5 +119,3 @@ def _disconnected_part(ids: list[str], edges: list[tuple[str, str]]) -> list[str
                     reached.add(w)
                     frontier.append(w)
     return [vid for vid in ids if vid not in reached]
-
-
