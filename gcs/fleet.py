@@ -83,11 +83,12 @@ class VehicleState:
         LOCAL_POSITION_NED is up to its period old (more when the loop was busy), which a planner
         at 10-50 Hz would otherwise take for now. At most ESTIMATE_EXTRAPOLATION_MAX_S."""
         age_s = min(max(t_s - self.position_time_s, 0.0), ESTIMATE_EXTRAPOLATION_MAX_S)
+        assert self.position_ned_m is not None and self.velocity_ned_mps is not None, "no estimate yet"
         return self.position_ned_m + self.velocity_ned_mps * age_s
 
     def truth_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
         """Truth extrapolated to GCS time t_s from the last SIM_STATE (samples are 0.1 s apart)."""
-        if self.truth_position_ned_m is None:
+        if self.truth_position_ned_m is None or self.truth_velocity_ned_mps is None:
             return None
         dt = t_s - self.truth_time_s
         return self.truth_position_ned_m + self.truth_velocity_ned_mps * dt, self.truth_velocity_ned_mps

@@ -87,6 +87,7 @@ def sitl_argv(
         argv += ["--sensor-noise", noise.preset]
         if noise.baro_sigma_m is not None or noise.baro_drift_sigma_m is not None:
             baro = sensor_spec(mission).baro  # the preset's barometer with the mission's overrides
+            assert baro is not None, "a mission's barometer overrides make a barometer"
             argv += [f"--baro-noise={baro.noise_sigma_m:g},{baro.drift_sigma_m:g}"]
     gps = gps_spec(mission)
     if not gps.noiseless:

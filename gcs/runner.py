@@ -40,7 +40,7 @@ from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
 from gcs.mission.vehicle_config import limit_params, planner_context
 from gcs.planners import make_planner
-from gcs.planners.base import PlannerStepInfo, SetpointCommand, VehicleObservation
+from gcs.planners.base import Planner, PlannerStepInfo, SetpointCommand, VehicleObservation
 from gcs.report import Trace, compute_metrics, criteria_held, timing_metrics
 from mavproto.codec import MAV
 from mavproto.lockstep import master_port_for
@@ -125,7 +125,12 @@ class MissionRunner:
         self.mission = mission
         self.options = options
         self.lockstep = options.clock == "lockstep"
-        self.clock = LockstepClock(options.speedup) if self.lockstep else WallClock(options.speedup)
+        self.clock: LockstepClock | WallClock
+        if self.lockstep:
+            self.clock = LockstepClock(options.speedup)
+        else:
+            assert options.speedup is not None, "the wall clock needs a speed-up (the CLI refuses 'max')"
+            self.clock = WallClock(options.speedup)
         if isinstance(self.clock, LockstepClock) and mission.planner.latency_s != "measured":
             # Lockstep: what the GCS sends reaches the vehicles this much later (simulated), the
             # planner's setpoints included: a fixed link and solve delay, the same in every run.
@@ -145,7 +150,7 @@ class MissionRunner:
         self._land_now = asyncio.Event()
         self._armed_by_us = False
         self.planner_tick_late_max_s = 0.0
-        self._planner = None  # built in preflight
+        self._planner: Planner | None = None  # built in preflight
         self.planner_info: PlannerStepInfo | None = None  # the last step's plans and fallbacks (dashboard)
         self._fallbacks_logged: dict[str, int] = {}
         self.on_update: Callable[[], None] | None = None
@@ -194,7 +199,7 @@ class MissionRunner:
         heartbeat_task = None
         try:
             await self._open_links()
-            if self.lockstep:
+            if isinstance(self.clock, LockstepClock):
                 self.master = LockstepMaster(
                     self.clock,
                     self.links,
@@ -309,7 +314,7 @@ class MissionRunner:
         wall clock, or in lockstep on simulated time, where heartbeats come at fixed times)."""
         if v.id in self.lost:
             return self.lost[v.id][1]
-        if self.lockstep:
+        if isinstance(self.clock, LockstepClock):
             silent_s = self.clock.now_s() - v.last_heartbeat_s
             unit = "simulated s"
         else:
@@ -367,7 +372,7 @@ class MissionRunner:
         for vid, link in self.links.items():
             if link.conflict is not None:
                 port = self.options.base_port + self.ids.index(vid)
-                a, b = link.peer, link.conflict
+                a, b = link.peer or ("?", 0), link.conflict
                 raise MissionAborted(
                     f"{vid}: two vehicles with sysid {link.sysid} talk to port {port} "
                     f"({a[0]}:{a[1]} and {b[0]}:{b[1]}); stop the stale one"
@@ -409,7 +414,9 @@ class MissionRunner:
     # ------------------------------------------------------------------ phases
     def _check_processes(self) -> None:
         """While connecting: a vehicle process that has exited fails the run with its log's tail."""
-        dead = self.processes.poll_dead() if self.processes else []
+        if self.processes is None:
+            return
+        dead = self.processes.poll_dead()
         if dead:
             k, code = dead[0]
             tail = self.processes.log_tail(k)
@@ -507,6 +514,7 @@ class MissionRunner:
                 done = FlightMode.OFFBOARD
             else:
                 # PX4: param7 is AMSL; the vehicle holds (TAKEOFF -> HOLD) when done.
+                assert v.home is not None, "takeoff follows the home wait"
                 await link.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, v.home.alt_m + alt)
                 done = FlightMode.HOLD
             # EXTENDED_SYS_STATE says TAKEOFF until the vehicle itself decides the climb is over,
@@ -526,12 +534,11 @@ class MissionRunner:
         # test run, a notebook) takes long enough to starve an offboard stream.
         gc.collect()
         gc.freeze()
-        holds = {
-            vid: SetpointCommand(
-                position_ned_m=self.fleet[vid].position_ned_m.copy(), yaw_rad=self.fleet[vid].yaw_rad
-            )
-            for vid in self.flying_ids
-        }
+        holds = {}
+        for vid in self.flying_ids:
+            here = self.fleet[vid].position_ned_m
+            assert here is not None, "offboard follows takeoff: every flying vehicle has a position"
+            holds[vid] = SetpointCommand(position_ned_m=here.copy(), yaw_rad=self.fleet[vid].yaw_rad)
         end = self.clock.now_s() + PRE_OFFBOARD_STREAM_S
         while self.clock.now_s() < end:
             self._send_setpoints(holds)
@@ -602,6 +609,7 @@ class MissionRunner:
     async def _fly_formation(self) -> None:
         self._set_phase("formation")
         planner = self._planner
+        assert planner is not None, "the planner is built in preflight"
         period_s = 1.0 / planner.rate_hz
         duration = self.mission.duration_s
         t0 = self.clock.now_s()
@@ -624,10 +632,10 @@ class MissionRunner:
             self.trace.add_planner_step(planner.last_info)
             for vid, kind in planner.last_info.fallbacks.items():
                 self._log_fallback(vid, kind)
-            if self.lockstep and self._latency == "measured":
+            if isinstance(self.clock, LockstepClock) and self._latency == "measured":
                 self.clock.set_uplink_latency(max(planner.last_info.solve_ms, 0.0) * 1e-3)
             self._send_setpoints(commands)
-            if not self.lockstep:
+            if isinstance(self.clock, WallClock):
                 self._watch_wall_clock(now - (t0 + t_mission), period_s)
             if k % max(1, int(planner.rate_hz)) == 0:
                 self._notify()
@@ -640,7 +648,7 @@ class MissionRunner:
         every 0.1 simulated s, as the vehicles' offboard rules demand, until the new ones are
         ready; in lockstep simulated time waits for the step instead."""
         reference = self.timeline.reference(t_mission)
-        if self.lockstep:
+        if isinstance(self.clock, LockstepClock):
             async with self.clock.busy():
                 return await asyncio.to_thread(planner.step, t_mission, obs, reference)
         step = asyncio.ensure_future(asyncio.to_thread(planner.step, t_mission, obs, reference))
@@ -653,6 +661,7 @@ class MissionRunner:
 
     def _watch_wall_clock(self, tick_late_s: float, period_s: float) -> None:
         """Wall clock: say so, while running, when the vehicles or the planner fall behind."""
+        assert isinstance(self.clock, WallClock)
         lag_s = max((v.clock_lag_s for v in self.fleet if v.id not in self.lost), default=0.0)
         self.wall_lag_max_s = max(self.wall_lag_max_s, lag_s)
         problems = []
@@ -768,14 +777,14 @@ class MissionRunner:
         }
 
     def _clock_description(self) -> str:
-        if not self.lockstep:
+        if isinstance(self.clock, WallClock):
             return f"wall clock at {self.clock.speedup:g}x"
         cap = self.clock.speedup_cap
         return "lockstep, uncapped" if cap is None else f"lockstep, at most {cap:g}x"
 
     def _clock_report(self) -> dict:
         """Which clock ran the run, and whether its outcome is a function of mission and seed."""
-        if not self.lockstep:
+        if isinstance(self.clock, WallClock):
             return {
                 "mode": "wall",
                 "speedup": self.clock.speedup,

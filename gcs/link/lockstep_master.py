@@ -22,6 +22,7 @@ busy for a long time (so they know it is alive).
 from __future__ import annotations
 
 import asyncio
+import functools
 import secrets
 import time
 from collections.abc import Callable
@@ -113,7 +114,7 @@ class LockstepMaster:
         for v in self.vehicles.values():
             try:
                 await loop.create_datagram_endpoint(
-                    lambda v=v: _ClockEndpoint(self, v), local_addr=(self.host, v.port)
+                    functools.partial(_ClockEndpoint, self, v), local_addr=(self.host, v.port)
                 )
             except OSError as err:
                 raise OSError(
@@ -165,6 +166,7 @@ class LockstepMaster:
         start_us = max(v.at_us for v in self.vehicles.values())
         start_us = -(-start_us // wire.TICK_US) * wire.TICK_US
         for v in self.vehicles.values():
+            assert v.mav_addr is not None, "started once every vehicle has reported"
             self.links[v.vehicle_id].start_counting(v.mav_addr)
             v.expected = 0
             v.mav_port = link_port(self.links[v.vehicle_id])
@@ -306,6 +308,7 @@ class LockstepMaster:
                 v.sysid, self.run_id, until_us, apply_at_us, sent, v.mav_port, pace
             )
             v.last_send_wall_s = now
+            assert v.transport is not None, "the endpoint is open"
             v.transport.sendto(v.last_grant, v.addr)
 
     def _send(self, v: _VehicleClock) -> None:
@@ -357,4 +360,5 @@ class LockstepMaster:
 
 def link_port(link: VehicleLink) -> int:
     """The local port of the GCS's MAVLink socket for a vehicle (what the vehicle hears us from)."""
+    assert link.transport is not None, "the link is open"
     return link.transport.get_extra_info("sockname")[1]

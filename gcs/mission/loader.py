@@ -17,6 +17,7 @@ from typing import Any
 
 import yaml
 from pydantic import ValidationError
+from pydantic_core import ErrorDetails
 from yaml.nodes import MappingNode, Node, SequenceNode
 
 from gcs.mission.fields import UNION_TAGS
@@ -97,7 +98,7 @@ def _yaml_problem(exc: yaml.MarkedYAMLError) -> str:
     return f"{FILE}: {kind}{where}: {exc.problem}{context}"
 
 
-def _problems(exc: ValidationError, data: Mapping, root: Node) -> list[str]:
+def _problems(exc: ValidationError, data: Mapping, root: Node | None) -> list[str]:
     found: list[tuple[Loc, str]] = []
     cross: list[tuple[Loc, str]] | None = None
     for err in exc.errors():
@@ -119,7 +120,7 @@ def _problems(exc: ValidationError, data: Mapping, root: Node) -> list[str]:
     return problems
 
 
-def _field_problem(err: dict, data: Mapping) -> tuple[Loc, str]:
+def _field_problem(err: ErrorDetails, data: Mapping) -> tuple[Loc, str]:
     loc = _data_path(err["loc"], data)
     kind, ctx = err["type"], err.get("ctx") or {}
     if kind == "extra_forbidden":

@@ -11,7 +11,7 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
 import numpy as np
 from pydantic import (
@@ -28,17 +28,18 @@ from gcs.mission.fields import (
     Loc,
     NonNegative,
     Positive,
-    Strict,
     Vec3,
     VehicleId,
     fixed_length,
 )
+from gcs.mission.fields import Strict as _Strict
 from gcs.mission.fields import as_map as _map
 from gcs.mission.fields import num as _num
 from gcs.mission.fields import seq as _seq
 from gcs.mission.fields import unknown_vehicle as _unknown
 from gcs.obstacles import Cylinder, Prism, convex_polygon
 from gcs.planners import PLANNERS, planner_config, planner_configs
+from gcs.planners.base import PlannerConfig
 from vehicles.control.registry import CONTROLLERS
 from vehicles.frames import GeoPoint
 from vehicles.quad_airframes import AirframeError, available_quad_airframes, load_quad_airframe
@@ -50,7 +51,6 @@ CROSS_FIELD_ERROR = "mission_cross_field"
 
 
 _fixed_length = fixed_length
-_Strict = Strict
 # Names appear in dotted field paths, so no dots or spaces.
 FormationName = Annotated[str, StringConstraints(pattern=r"^[A-Za-z][A-Za-z0-9_-]*$")]
 
@@ -181,7 +181,10 @@ Leader = Annotated[VirtualLeader | VehicleLeader, Field(discriminator="type")]
 
 
 # The planners declare their own sections (gcs/planners/<name>/config.py); the registry lists them.
-Planner = Annotated[Union[planner_configs()], Field(discriminator="type")]  # noqa: UP007 (built at run time)
+if TYPE_CHECKING:
+    Planner = PlannerConfig
+else:
+    Planner = Annotated[Union[planner_configs()], Field(discriminator="type")]  # noqa: UP007 (built at run time)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -403,7 +406,7 @@ def _vehicle_ids(vehicles: Any) -> list[str] | None:
     if not isinstance(vehicles, (list, tuple)) or not vehicles:
         return None
     ids = [_map(v).get("id") for v in vehicles]
-    return ids if all(isinstance(i, str) for i in ids) else None
+    return [i for i in ids if isinstance(i, str)] if all(isinstance(i, str) for i in ids) else None
 
 
 def _too_close(points: dict[Any, np.ndarray]) -> list[tuple[Any, Any, float]]:
@@ -597,13 +600,13 @@ def _obstacle_shapes(obstacles: Any) -> list[tuple[int, str, Any]]:
         margin = _num(o.get("margin_m", 0.3))
         if not (isinstance(alt, (list, tuple)) and len(alt) == 2) or margin is None or margin < 0:
             continue
+        shape: Prism | Cylinder
         try:
             if o.get("type") == "prism":
                 shape = Prism(np.array(o.get("vertices_ne_m"), dtype=float), float(alt[0]), float(alt[1]))
             elif o.get("type") == "cylinder":
-                shape = Cylinder(
-                    np.array(o.get("center_ne_m"), dtype=float), float(o.get("radius_m")), *map(float, alt)
-                )
+                radius_m = float(o.get("radius_m"))  # type: ignore[arg-type]  # None: TypeError, skipped
+                shape = Cylinder(np.array(o.get("center_ne_m"), dtype=float), radius_m, *map(float, alt))
             else:
                 continue
         except (TypeError, ValueError):

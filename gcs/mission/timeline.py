@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.mission.schema import FormationEvent, Mission, RejoinEvent, SplitEvent
+from gcs.obstacles import Cylinder, Prism
 from gcs.planners.base import ActiveObstacle, FormationReference, Group
 from vehicles.frames import wrap_angle_rad, yaw_rotation
 
@@ -48,7 +49,7 @@ class MissionObstacle:
     """An obstacle of the mission file as geometry (gcs.obstacles), with its pop-up time."""
 
     id: str
-    shape: object  # gcs.obstacles.Prism | gcs.obstacles.Cylinder (not inflated)
+    shape: Prism | Cylinder  # not inflated
     sensed: bool
     margin_m: float
     appears_s: float
@@ -81,7 +82,8 @@ class MissionTimeline:
             self._wp_times_s = [w.t_s for w in leader.waypoints]
             self._wp_ned_m = [np.array(w.ned_m, dtype=float) for w in leader.waypoints]
         else:  # a vehicle leader flown on heading/speed only: it "targets" its own takeoff point
-            spawn = mission.vehicles[self.vehicle_ids.index(leader.vehicle)].spawn_ned_m
+            assert self.leader_vehicle is not None, "a leader without waypoints is a vehicle (schema)"
+            spawn = mission.vehicles[self.vehicle_ids.index(self.leader_vehicle)].spawn_ned_m
             self._wp_times_s = [0.0]
             self._wp_ned_m = [np.array([spawn[0], spawn[1], -mission.takeoff_alt_m])]
         if leader.type == "virtual":
@@ -108,7 +110,9 @@ class MissionTimeline:
         )
 
     def _build_groupings(self, mission: Mission) -> list[_Grouping]:
-        whole = (self.leader_vehicle, tuple(self.vehicle_ids), None, {})
+        whole: tuple[str | None, tuple[str, ...], np.ndarray | None, dict[str, np.ndarray]] = (
+            self.leader_vehicle, tuple(self.vehicle_ids), None, {}
+        )  # fmt: skip
         out = [_Grouping(0.0, None, (whole,))]
         for e in mission.events:
             if isinstance(e, SplitEvent):
@@ -170,12 +174,14 @@ class MissionTimeline:
         rotation = yaw_rotation(yaw_rad)
         leader_position = self.leader_position_ned_m(t_s)
         grouping = self._grouping(t_s)
+        groups: tuple[Group, ...]
         if len(grouping.groups) == 1:
             slots = {vid: rotation @ slot for vid, slot in self._slots_m[name].items()}
             groups = (Group(self.leader_vehicle, tuple(self.vehicle_ids), leader_position),)
         else:
             slots, groups_list = {}, []
             for leader_id, members, target, group_slots in grouping.groups:
+                assert target is not None, "every group of a split has its target"
                 slots.update({vid: rotation @ group_slots[vid] for vid in members})
                 groups_list.append(Group(leader_id, members, target.copy()))
             groups = tuple(groups_list)
@@ -208,7 +214,7 @@ class MissionTimeline:
         """(vehicle, target, from, until) for every vehicle that should reach a point: the vehicle
         on a step-moving virtual leader's slot at each waypoint, or each vehicle leader (the
         mission's, or a group's after a split) at its target."""
-        out = []
+        out: list[tuple[str, np.ndarray, float, float]] = []
         wp_ends = [*self._wp_times_s[1:], math.inf]
         if not self.mission.leader.waypoints:  # a heading/speed-led vehicle: no point to reach
             return out
@@ -226,6 +232,7 @@ class MissionTimeline:
                         out.append((self.leader_vehicle, wp, start, stop))
             else:
                 for leader_id, _members, target, _slots in grouping.groups:
+                    assert leader_id is not None and target is not None, "a split group has a leader vehicle"
                     out.append((leader_id, target, grouping.t_s, end))
         return out
 

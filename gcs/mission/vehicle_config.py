@@ -15,6 +15,7 @@ from vehicles.control.setpoint import FlightLimits
 from vehicles.environment import DiscreteGust, GpsSpec
 from vehicles.fixed_wing import FixedWingParams
 from vehicles.quad_airframes import load_quad_airframe
+from vehicles.quadcopter import QuadParams
 from vehicles.sensors import BaroSpec, SensorSpec
 
 
@@ -106,8 +107,7 @@ def sensor_spec(mission: Mission) -> SensorSpec:
 
 def gusts(mission: Mission) -> tuple[DiscreteGust, ...]:
     return tuple(
-        DiscreteGust(tuple(g.peak_ned_mps), g.start_s, g.duration_s, g.period_s)
-        for g in mission.environment.gusts
+        DiscreteGust(g.peak_ned_mps, g.start_s, g.duration_s, g.period_s) for g in mission.environment.gusts
     )
 
 
@@ -120,6 +120,7 @@ def planner_context(mission: Mission, timeline=None) -> PlannerContext:
     timeline = timeline if timeline is not None else MissionTimeline(mission)
     specs = []
     for v in mission.vehicles:
+        model: QuadParams | FixedWingParams
         if v.type == "quad":
             model = load_quad_airframe(v.airframe).params
         else:

@@ -10,6 +10,10 @@ docs/architecture.md); tests/test_planner_conformance.py then checks it.
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from gcs.planners.base import Planner, PlannerConfig, PlannerContext
 
 # type -> (its config class, its planner class)
 PLANNERS = {
@@ -61,7 +65,7 @@ def planner_class(kind: str):
     return _load(_entry(kind)[1])
 
 
-def make_planner(context, config):
+def make_planner(context: PlannerContext, config: PlannerConfig) -> Planner:
     """The planner named by config.type, built for `context` (gcs.planners.base.PlannerContext)."""
     from gcs.planners.base import Planner
 

@@ -140,6 +140,7 @@ class PlannerConfig(Strict):
     leader_type: ClassVar[Literal["virtual", "vehicle"]] = "virtual"  # how it is led
     can_split: ClassVar[bool] = False  # split / rejoin events
 
+    type: str  # each subclass: Literal["<name>"], the mission's planner.type
     latency_s: Annotated[float, Field(ge=0, le=1.0)] | Literal["measured"] = Field(
         DEFAULT_PLANNER_LATENCY_S,
         description="lockstep: simulated seconds from a planner step to its setpoints taking effect "

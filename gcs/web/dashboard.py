@@ -42,6 +42,7 @@ browser); fewer than two finite rows, or an array not shaped (T, 3), hide the pl
 from __future__ import annotations
 
 import asyncio
+import functools
 import math
 import threading
 import traceback
@@ -312,7 +313,7 @@ class Dashboard:
             self.buttons = {}
             for label, action in FLEET_ACTIONS:
                 button = gui.add_button(label, color="red" if action == "land" else None)
-                button.on_click(lambda _event, action=action: self._request(action))
+                button.on_click(functools.partial(self._on_button, action))
                 self.buttons[action] = button
         with gui.add_folder("Vehicles"):
             self._table_md = gui.add_markdown("")
@@ -322,6 +323,9 @@ class Dashboard:
             self._events_md = gui.add_markdown("")
 
     # ------------------------------------------------------------------ operator
+    def _on_button(self, action: str, _event: object) -> None:
+        self._request(action)
+
     def _request(self, action: str) -> None:
         """Runs on viser's callback threads; runner.request must run on the runner's loop."""
         if self._loop is None:

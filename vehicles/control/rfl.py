@@ -230,7 +230,8 @@ class RobustFeedbackLinearization:
 def attitude_body_torque_reference(phi, theta, eta_dot, u, ixx, iyy, izz):
     """tau_body = W^-T (M(eta) u + C(eta, eta_dot) eta_dot), spelled out with euler_dynamics (tests)."""
     m = inertia_matrix(phi, theta, ixx, iyy, izz)
-    c = coriolis_matrix(phi, theta, *eta_dot, ixx, iyy, izz)
+    dphi, dtheta, dpsi = eta_dot
+    c = coriolis_matrix(phi, theta, dphi, dtheta, dpsi, ixx, iyy, izz)
     mu = mat_vec(m, u)
     ce = mat_vec(c, eta_dot)
     return body_torque(phi, theta, (mu[0] + ce[0], mu[1] + ce[1], mu[2] + ce[2]))

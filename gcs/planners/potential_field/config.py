@@ -101,7 +101,8 @@ class PotentialFieldConfig(PlannerConfig):
                     if vid not in ids:
                         yield ("planner", "leader_access", vid), _unknown(vid, ids)
             weights = [num(c) for c in access.values()]
-            if all(c is not None for c in weights) and sum(weights) <= 0:
+            known = [c for c in weights if c is not None]
+            if len(known) == len(weights) and sum(known) <= 0:
                 yield (
                     ("planner", "leader_access"),
                     "nobody hears the leader: the sum of c_i must be > 0 (Liao (13))",
