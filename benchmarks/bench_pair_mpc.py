@@ -1,4 +1,4 @@
-"""Solve time of the Zhao 2012 ch. 3 pair MPC (gcs/planners/pair_mpc.py) over closed-loop runs.
+"""Solve time of the Zhao 2012 ch. 3 pair MPC (gcs/planners/pair_mpc/) over closed-loop runs.
 
 Run: .venv/bin/python benchmarks/bench_pair_mpc.py [--quick]
 Issue-5 target: <= 1 ms median, <= 3 ms p95 per solve on the project's 2-core machine.
@@ -36,15 +36,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from gcs.batch_plane import SimPlaneVehicle  # noqa: E402
 from gcs.batch_sim import to_setpoint  # noqa: E402
 from gcs.mission.loader import load_mission  # noqa: E402
+from gcs.mission.vehicle_config import planner_context  # noqa: E402
 from gcs.planners.base import FormationReference, Group  # noqa: E402
-from gcs.planners.pair_mpc.planner import (  # noqa: E402
-    PairMeasurement,
-    PairMpc,
-    PairMpcParams,
-    PairMpcPlanner,
-    PairState,
-    pair_step,
-)
+from gcs.planners.pair_mpc.config import PairMpcConfig  # noqa: E402
+from gcs.planners.pair_mpc.model import PairState, pair_step  # noqa: E402
+from gcs.planners.pair_mpc.mpc import PairMeasurement, PairMpc  # noqa: E402
+from gcs.planners.pair_mpc.planner import PairMpcPlanner  # noqa: E402
 
 MISSION = Path(__file__).resolve().parents[1] / "mission_files" / "zhao_ch3_heading_step.yaml"
 
@@ -64,7 +61,7 @@ def quiet_stdout():
 
 
 def thesis_loop(
-    params: PairMpcParams,
+    params: PairMpcConfig,
     duration_s: float,
     start: tuple = (2.0, 2.0),
     leader_heading_rad: float = math.radians(60.0),
@@ -99,7 +96,7 @@ def thesis_loop(
 def mission_loop(duration_s: float | None) -> tuple[list[float], list[float], int]:
     mission = load_mission(MISSION)
     planes = {v.id: SimPlaneVehicle(v, mission, k) for k, v in enumerate(mission.vehicles)}
-    planner = PairMpcPlanner.from_config(mission.vehicle_ids, mission.planner)
+    planner = PairMpcPlanner(planner_context(mission), mission.planner)
     slots = {i: np.array(s) for i, s in mission.formations["pair"].slots_m.items()}
     heading = [(h.t_s, h.yaw_rad) for h in mission.leader.heading]
     target = np.array([0.0, 0.0, -mission.takeoff_alt_m])
@@ -145,12 +142,12 @@ def main() -> None:
     with quiet_stdout():
         t_qp, t_call, t_fail = [], [], 0
         for _ in range(repeats):
-            q, c, f = thesis_loop(PairMpcParams(), thesis_s)
+            q, c, f = thesis_loop(PairMpcConfig(type="pair_mpc"), thesis_s)
             t_qp += q
             t_call += c
             t_fail += f
         results["thesis"] = (t_qp, t_call, t_fail)
-        terminal = PairMpcParams(terminal_constraint=True)
+        terminal = PairMpcConfig(type="pair_mpc", terminal_constraint=True)
         results["terminal"] = thesis_loop(terminal, thesis_s)
         results["terminal_ok"] = thesis_loop(terminal, thesis_s, start=(2.05, 1.97), leader_heading_rad=0.0)
         results["mission"] = mission_loop(10.0 if args.quick else None)

@@ -1,5 +1,5 @@
 # Zhao 2012 (NTU thesis), chapter 3, section 3.2.5: a leader-wingman pair in formation, the leader
-# turns 60 degrees at once, the wingman's pair MPC (gcs/planners/pair_mpc.py) keeps it out of the
+# turns 60 degrees at once, the wingman's pair MPC (gcs/planners/pair_mpc/) keeps it out of the
 # x_min / y_min box and brings it back to its nominal separation.
 # Spec: docs/methods/zhao2012_mpc_ch1-4.md sections 2.x and 7 (claims 1-5).
 #
@@ -58,7 +58,7 @@ leader:
   # turn is to the right, AWAY from the wingman: the case the thesis's constraints allow. A turn
   # toward the wingman at these rate limits makes y >= y_min infeasible within the first second
   # (the wingman cannot turn 60 deg as fast as the leader); the planner then falls back and
-  # releases the violated bound to recover (gcs/planners/pair_mpc.py, tests).
+  # releases the violated bound to recover (gcs/planners/pair_mpc/, tests).
   heading: [{t_s: 0, yaw_rad: 0.0}, {t_s: 10, yaw_rad: 1.0472}]
   speed_mps: 15.0            # formation speed: cruise airspeed (PX4 FW_AIRSPD_TRIM); thesis 2 m/s x 7.5
 

@@ -1,4 +1,4 @@
-"""Zhao 2012 ch. 3 pair MPC (gcs/planners/pair_mpc.py) and the batch simulator's plane (gcs/batch_plane.py).
+"""Zhao 2012 ch. 3 pair MPC (gcs/planners/pair_mpc/) and the batch simulator's plane (gcs/batch_plane.py).
 
 Spec: docs/methods/zhao2012_mpc_ch1-4.md section 2 and section 7 claims 1-5. The thesis numbers
 (tau_v 5 s, tau_psi 0.75 s, Ts 0.2 s, Nu 3, N2 20, V 2 m/s, x_bar = y_bar = 2 m, 60 deg leader
@@ -20,30 +20,35 @@ from gcs.batch_plane import SimPlaneVehicle
 from gcs.batch_sim import to_setpoint
 from gcs.mission.loader import load_mission
 from gcs.mission.schema import Environment
-from gcs.planners.base import FormationReference, Group, VehicleObservation
-from gcs.planners.pair_mpc.planner import (
-    PairMeasurement,
-    PairMpc,
-    PairMpcParams,
-    PairMpcPlanner,
+from gcs.mission.vehicle_config import planner_context
+from gcs.planners.base import FormationReference, Group, PlannerContext, VehicleObservation
+from gcs.planners.pair_mpc.config import PairMpcConfig
+from gcs.planners.pair_mpc.geometry import pair_measurement
+from gcs.planners.pair_mpc.model import (
     PairState,
     autopilot_rates,
     linear_pair_model,
-    pair_measurement,
     pair_step,
     settled_pair_rows,
     settled_state_from_lags,
     velocity_form_model,
-    wrap_rad,
 )
+from gcs.planners.pair_mpc.mpc import PairMeasurement, PairMpc
+from gcs.planners.pair_mpc.planner import PairMpcPlanner
 from gcs.planners.quad_model import zoh
 from gcs.report import timing_metrics
 from vehicles.control.setpoint import Setpoint
+from vehicles.frames import wrap_angle_rad as wrap_rad
 
 MISSION = Path(__file__).resolve().parents[1] / "mission_files" / "zhao_ch3_heading_step.yaml"
 TS = 0.2
 SUBSTEPS = 20
 STEP_60 = math.radians(60.0)
+
+
+def pair_config(**overrides) -> PairMpcConfig:
+    """The pair MPC's config: the thesis's section 3.2.5 numbers unless overridden."""
+    return PairMpcConfig(type="pair_mpc", **overrides)
 
 
 def measure(s: PairState) -> PairMeasurement:
@@ -53,7 +58,7 @@ def measure(s: PairState) -> PairMeasurement:
 
 
 def fly_pair(
-    params: PairMpcParams, state: PairState, leader_cmd, steps: int, speed=2.0, x_bar=2.0, y_bar=2.0
+    params: PairMpcConfig, state: PairState, leader_cmd, steps: int, speed=2.0, x_bar=2.0, y_bar=2.0
 ):
     """Closed loop: pair MPC on the nonlinear pair. Returns per-sample arrays (samples BEFORE each
     solve) plus the substep separations (to check the bounds between samples too)."""
@@ -89,7 +94,7 @@ def thesis_run():
     """Section 3.2.5: in formation at 2 m/s, the leader's heading command steps 60 deg at t = 0
     (to the right, away from the wingman, which the leader has on its left: y_bar > 0)."""
     start = PairState(2.0, 2.0, 2.0, 2.0, 0.0, 0.0)
-    return fly_pair(PairMpcParams(), start, (2.0, STEP_60), steps=150)
+    return fly_pair(pair_config(), start, (2.0, STEP_60), steps=150)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -175,11 +180,9 @@ def test_output_bounds_are_what_holds_the_separations():
     plant, between samples too) where the same MPC without them dips to 1.98 m (measured)."""
     start = PairState(2.0, 2.0, 2.0, 2.0, 0.0, 0.0)
     tight = fly_pair(
-        PairMpcParams(min_separation_x_m=1.99, min_separation_y_m=1.99), start, (2.0, STEP_60), 100
+        pair_config(min_separation_x_m=1.99, min_separation_y_m=1.99), start, (2.0, STEP_60), 100
     )
-    free = fly_pair(
-        PairMpcParams(min_separation_x_m=-1e9, min_separation_y_m=-1e9), start, (2.0, STEP_60), 100
-    )
+    free = fly_pair(pair_config(min_separation_x_m=-1e9, min_separation_y_m=-1e9), start, (2.0, STEP_60), 100)
     assert tight["ok"].all()
     assert tight["sub_x"].min() >= 1.99 - 1e-3 and tight["sub_y"].min() >= 1.99 - 1e-3  # measured 1.9949
     assert free["x"].min() < 1.985
@@ -233,7 +236,7 @@ def _nominal_linear_loop(mpc: PairMpc, start: PairState, leader_cmd, steps: int)
         cmd = (float(sol.commands[0, 0]), float(sol.commands[0, 1]))
         y1 = mpc.c1 @ xi1[:6]
         costs.append(sol.cost)
-        stage.append(float(y1 @ y1 + mpc.params.effort_weight * sol.delta_u[0] @ sol.delta_u[0]))
+        stage.append(float(y1 @ y1 + mpc.config.effort_weight * sol.delta_u[0] @ sol.delta_u[0]))
     return np.array(costs), np.array(stage), state
 
 
@@ -246,7 +249,7 @@ def _nominal_linear_loop(mpc: PairMpc, start: PairState, leader_cmd, steps: int)
     ],
 )
 def test_claim5_terminal_constraint_makes_the_cost_a_lyapunov_function(start, leader_cmd):
-    mpc = PairMpc(PairMpcParams(terminal_constraint=True), 2.0, 2.0, 2.0)
+    mpc = PairMpc(pair_config(terminal_constraint=True), 2.0, 2.0, 2.0)
     costs, stage, end = _nominal_linear_loop(mpc, start, leader_cmd, steps=80)
     # J(t+1) <= J(t) - q(t) (section 3.2.4), to the solver's accuracy (eps 1e-5)
     tol = 1e-6 + 1e-4 * costs[0]
@@ -257,7 +260,7 @@ def test_claim5_terminal_constraint_makes_the_cost_a_lyapunov_function(start, le
 
 def test_terminal_constraint_makes_the_60_deg_step_infeasible_and_the_planner_falls_back():
     """3 moves of 0.07 rad cannot reach a 60 deg turn: a clear not-ok, never an exception."""
-    mpc = PairMpc(PairMpcParams(terminal_constraint=True), 2.0, 2.0, 2.0)
+    mpc = PairMpc(pair_config(terminal_constraint=True), 2.0, 2.0, 2.0)
     sol = mpc.solve(PairMeasurement(2.0, 2.0, 2.0, 2.0, 0.0, 0.0), (2.0, 0.0), (2.0, STEP_60))
     assert not sol.ok and "infeasible" in sol.status
 
@@ -323,7 +326,11 @@ def thesis_config(**overrides):
         min_speed_mps=None,
     )
     cfg.update(overrides)
-    return SimpleNamespace(**cfg)
+    return pair_config(**cfg)
+
+
+def pair_planner(config: PairMpcConfig) -> PairMpcPlanner:
+    return PairMpcPlanner(PlannerContext.for_vehicles(["lead", "wing"], kind="plane"), config)
 
 
 SLOTS = {"lead": np.zeros(3), "wing": np.array([-2.0, -2.0, 0.0])}
@@ -354,7 +361,7 @@ def fly_points(planner, yaw_of_t, steps, speed=2.0, drop=None):
 
 
 def test_planner_flies_the_thesis_step_from_observations():
-    planner = PairMpcPlanner.from_config(["lead", "wing"], thesis_config())
+    planner = pair_planner(thesis_config())
     assert planner.rate_hz == 5.0
     log = fly_points(planner, lambda t: 0.0 if t < 2.0 else STEP_60, steps=125)
     xs, ys = np.array([r[1] for r in log]), np.array([r[2] for r in log])
@@ -368,7 +375,7 @@ def test_planner_flies_the_thesis_step_from_observations():
 
 
 def test_planner_setpoints_predictions_and_single_build():
-    planner = PairMpcPlanner.from_config(["lead", "wing"], thesis_config())
+    planner = pair_planner(thesis_config())
     lead = PointPlane([0.0, 0.0, -38.0], 2.0, 0.0)  # 2 m below its 40 m altitude
     wing = PointPlane([-2.0, -2.0, -40.0], 2.0, 0.0)
     ref = reference(0.5, 2.0, SLOTS)
@@ -400,17 +407,17 @@ def test_planner_setpoints_predictions_and_single_build():
 
 def test_params_refuse_bad_numbers():
     with pytest.raises(ValueError):
-        PairMpcParams(tau_v_s=math.nan)
+        pair_config(tau_v_s=math.nan)
     with pytest.raises(ValueError):
-        PairMpcParams(control_horizon_steps=5, horizon_steps=3)
+        pair_config(control_horizon_steps=5, horizon_steps=3)
     with pytest.raises(ValueError):
-        PairMpcParams(min_speed_mps=20.0, max_speed_mps=10.0)
+        pair_config(min_speed_mps=20.0, max_speed_mps=10.0)
     with pytest.raises(ValueError):
-        PairMpc(PairMpcParams(), 2.0, math.nan, 2.0)
+        PairMpc(pair_config(), 2.0, math.nan, 2.0)
 
 
 def test_nan_measurement_gives_not_ok_without_raising():
-    mpc = PairMpc(PairMpcParams(), 2.0, 2.0, 2.0)
+    mpc = PairMpc(pair_config(), 2.0, 2.0, 2.0)
     sol = mpc.solve(PairMeasurement(math.nan, 2.0, 2.0, 2.0, 0.0, 0.0), (2.0, 0.0), (2.0, 0.0))
     assert not sol.ok and sol.commands is None
 
@@ -422,7 +429,7 @@ def test_nan_observation_falls_back_to_the_previous_plan_then_the_terminal_law()
             obs["wing"] = VehicleObservation(np.full(3, math.nan), o.velocity_ned_mps, o.yaw_rad)
         return obs
 
-    planner = PairMpcPlanner.from_config(["lead", "wing"], thesis_config())
+    planner = pair_planner(thesis_config())
     log = fly_points(planner, lambda t: 0.0 if t < 1.0 else 0.3, steps=40, drop=drop)
     kinds = [r[3].get("wing") for r in log[10:16]]
     # Nu = 3: the last plan has 2 unused moves, then the terminal law (match the leader)
@@ -434,7 +441,7 @@ def test_nan_observation_falls_back_to_the_previous_plan_then_the_terminal_law()
 
 def test_infeasible_start_is_a_counted_fallback_not_an_exception():
     """x = 1.1 m and closing at 1 m/s: x >= 1 cannot be kept (the wingman cannot slow in time)."""
-    planner = PairMpcPlanner.from_config(["lead", "wing"], thesis_config())
+    planner = pair_planner(thesis_config())
     lead = PointPlane([0.0, 0.0, -40.0], 2.0, 0.0)
     wing = PointPlane([-1.1, -2.0, -40.0], 3.0, 0.0)
     cmds = planner.step(0.0, {"lead": lead.obs(), "wing": wing.obs()}, reference(0.0, 2.0, SLOTS))
@@ -445,7 +452,7 @@ def test_infeasible_start_is_a_counted_fallback_not_an_exception():
 
 
 def test_lost_leader_and_bad_leader_command():
-    planner = PairMpcPlanner.from_config(["lead", "wing"], thesis_config())
+    planner = pair_planner(thesis_config())
     lead = PointPlane([0.0, 0.0, -40.0], 2.0, 0.0)
     wing = PointPlane([-2.0, -2.0, -40.0], 2.0, 0.0)
     planner.step(0.0, {"lead": lead.obs(), "wing": wing.obs()}, reference(0.0, 2.0, SLOTS))
@@ -462,7 +469,7 @@ def test_lost_leader_and_bad_leader_command():
 def test_turn_toward_the_wingman_is_infeasible_but_the_pair_recovers():
     """-60 deg: y >= 1 cannot be kept (measured); the planner falls back, then releases the violated
     bound and brings the wingman back to its slot instead of staying out of formation."""
-    planner = PairMpcPlanner.from_config(["lead", "wing"], thesis_config())
+    planner = pair_planner(thesis_config())
     log = fly_points(planner, lambda t: 0.0 if t < 1.0 else -STEP_60, steps=200)
     assert sum(1 for r in log if r[3]) > 0
     assert min(r[2] for r in log) < 1.0  # the bound was lost...
@@ -528,9 +535,8 @@ def test_plane_time_constants_are_the_missions():
 
 def _fly_mission_planes(heading_sign=1.0):
     mission = load_mission(MISSION)
-    ids = mission.vehicle_ids
     planes = {v.id: SimPlaneVehicle(v, mission, k) for k, v in enumerate(mission.vehicles)}
-    planner = PairMpcPlanner.from_config(ids, mission.planner)
+    planner = PairMpcPlanner(planner_context(mission), mission.planner)
     slots = {i: np.array(s) for i, s in mission.formations["pair"].slots_m.items()}
     steps = [(h.t_s, heading_sign * h.yaw_rad) for h in mission.leader.heading]
     speed = mission.leader.speed_mps

@@ -1,4 +1,8 @@
-"""The pair_mpc planner's parameters: the one declaration (defaults = Zhao 2012 section 3.2.5)."""
+"""The pair_mpc planner's parameters: the one declaration (defaults = Zhao 2012 section 3.2.5).
+
+Method note: docs/methods/zhao2012_mpc_ch1-4.md section 2.9 (the numbers) and its implementation
+notes (why lambda = 0.5, why the terminal constraint is off by default).
+"""
 
 from __future__ import annotations
 
@@ -12,7 +16,19 @@ from gcs.planners.base import PlannerConfig
 
 
 class PairMpcConfig(PlannerConfig):
-    """Zhao 2012 ch. 3: each wingman's pair MPC on its leader (speed/heading of a fixed-wing)."""
+    """Zhao 2012 ch. 3: each wingman's pair MPC on its leader (speed/heading of a fixed-wing).
+
+    The defaults are the thesis's section 3.2.5 case: tau_v 5 s, tau_psi 0.75 s, Ts 0.2 s, Nu 3,
+    N2 20, |dV_c| <= 0.2 m/s and |dpsi_c| <= 0.07 rad per sample, x_min = y_min = 1 m. lambda is
+    not given by the thesis (spec 2.7 GAP): 0.5, inside the proposed 0.1-1 range.
+
+    pair_mpc flies planes: the mission's multicopter `limits:` (speed, tilt, yaw rate) do not
+    apply to it. The plane's speed envelope is min_speed_mps / max_speed_mps here (None: no
+    bound, as in the thesis); the airframe model in the planner's context
+    (vehicles.fixed_wing.FixedWingParams, with its own airspeed envelope and time constants) is
+    not read, since the thesis's cases fly at 2 m/s, below any real plane's envelope, and a
+    mission sets the time constants it measured on its plane (mission_files/zhao_ch3_heading_step.yaml).
+    """
 
     vehicle_type: ClassVar[Literal["plane"]] = "plane"
     leader_type: ClassVar[Literal["vehicle"]] = "vehicle"
@@ -31,8 +47,13 @@ class PairMpcConfig(PlannerConfig):
         1.0, description="y >= y_min: the leader at least this far to the right"
     )
     terminal_constraint: bool = Field(False, description="terminal equality constraint (§3.2.4)")
-    max_speed_mps: Positive | None = None
-    min_speed_mps: Positive | None = None
+    max_speed_mps: Positive | None = Field(None, description="the plane's speed envelope: V_Wc <= this")
+    min_speed_mps: Positive | None = Field(None, description="the plane's speed envelope: V_Wc >= this")
+
+    @property
+    def sample_time_s(self) -> float:
+        """Ts = 1 / rate_hz: the MPC's sample time is the planner's step period."""
+        return 1.0 / self.rate_hz
 
     @model_validator(mode="after")
     def _horizons(self) -> PairMpcConfig:
@@ -40,5 +61,15 @@ class PairMpcConfig(PlannerConfig):
             raise PydanticCustomError(
                 "horizon", "control_horizon_steps ({nu}) must not exceed horizon_steps ({n})",
                 {"nu": self.control_horizon_steps, "n": self.horizon_steps},
+            )  # fmt: skip
+        return self
+
+    @model_validator(mode="after")
+    def _speed_envelope(self) -> PairMpcConfig:
+        lo, hi = self.min_speed_mps, self.max_speed_mps
+        if lo is not None and hi is not None and lo > hi:
+            raise PydanticCustomError(
+                "speed_envelope", "min_speed_mps ({lo}) must not exceed max_speed_mps ({hi})",
+                {"lo": lo, "hi": hi},
             )  # fmt: skip
         return self
