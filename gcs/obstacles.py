@@ -19,12 +19,13 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 # Segment tests treat overlaps shorter than this fraction of the segment as touching, not crossing.
 _TOUCH_TOL = 1e-9
 
 
-def _as_points(vertices) -> np.ndarray:
+def _as_points(vertices: ArrayLike) -> np.ndarray:
     pts = np.array(vertices, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3:
         raise ValueError(f"a polygon needs at least 3 [north, east] vertices, got shape {pts.shape}")
@@ -38,7 +39,7 @@ def _signed_area(pts: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
-def convex_polygon(vertices) -> np.ndarray:
+def convex_polygon(vertices: ArrayLike) -> np.ndarray:
     """The vertices counter-clockwise in (north, east); ValueError if not a convex polygon."""
     pts = _as_points(vertices)
     area = _signed_area(pts)
@@ -86,7 +87,7 @@ def _segment_clip(a: np.ndarray, b: np.ndarray, p0: np.ndarray, p1: np.ndarray) 
     return t0, t1
 
 
-def polytope_segment_enters(a, b, p0, p1) -> bool:
+def polytope_segment_enters(a: ArrayLike, b: ArrayLike, p0: ArrayLike, p1: ArrayLike) -> bool:
     """Does the segment p0 -> p1 pass through the open polytope {x : a x < b} (any dimension, e.g.
     a footprint's halfspaces_2d() with (north, east) points)? Touching a face does not count."""
     t0, t1 = _segment_clip(*(np.asarray(m, dtype=float) for m in (a, b, p0, p1)))
@@ -143,11 +144,11 @@ class Prism:
             verts[i] = np.linalg.solve(np.array([n_prev[i], n[i]]), np.array([c_prev[i], c[i]]))
         return Prism(verts, self.alt_min_m - margin_m, self.alt_max_m + margin_m)
 
-    def contains(self, p_ned) -> bool:
+    def contains(self, p_ned: ArrayLike) -> bool:
         a, b = self.halfspaces()
         return bool(np.all(a @ np.asarray(p_ned, dtype=float) < b))
 
-    def segment_intersects(self, p0_ned, p1_ned) -> bool:
+    def segment_intersects(self, p0_ned: ArrayLike, p1_ned: ArrayLike) -> bool:
         """Does the straight segment pass through the interior (touching a face does not count)?"""
         a, b = self.halfspaces()
         t0, t1 = _segment_clip(a, b, np.asarray(p0_ned, dtype=float), np.asarray(p1_ned, dtype=float))
@@ -155,7 +156,7 @@ class Prism:
             return True
         return self.contains(p0_ned)  # a zero-length segment inside
 
-    def horizontal_distance_m(self, p_ned) -> float:
+    def horizontal_distance_m(self, p_ned: ArrayLike) -> float:
         """Distance from the point's (north, east) to the footprint; 0 inside it."""
         p = np.asarray(p_ned, dtype=float)[:2]
         if np.all(self._normals @ p < self._offsets):
@@ -212,14 +213,14 @@ class Cylinder:
             self.center_ne_m, self.radius_m + margin_m, self.alt_min_m - margin_m, self.alt_max_m + margin_m
         )
 
-    def contains(self, p_ned) -> bool:
+    def contains(self, p_ned: ArrayLike) -> bool:
         p = np.asarray(p_ned, dtype=float)
         alt = -p[2]
         return bool(
             np.hypot(*(p[:2] - self.center_ne_m)) < self.radius_m and self.alt_min_m < alt < self.alt_max_m
         )
 
-    def segment_intersects(self, p0_ned, p1_ned) -> bool:
+    def segment_intersects(self, p0_ned: ArrayLike, p1_ned: ArrayLike) -> bool:
         p0, p1 = np.asarray(p0_ned, dtype=float), np.asarray(p1_ned, dtype=float)
         d = p1 - p0
         # Altitude interval of t (alt = -(p0_d + t d_d)).
@@ -242,7 +243,7 @@ class Cylinder:
         t0, t1 = max(t0, (-qe - root) / ee), min(t1, (-qe + root) / ee)
         return t1 - t0 > _TOUCH_TOL
 
-    def horizontal_distance_m(self, p_ned) -> float:
+    def horizontal_distance_m(self, p_ned: ArrayLike) -> float:
         p = np.asarray(p_ned, dtype=float)
         return max(0.0, float(np.hypot(*(p[:2] - self.center_ne_m))) - self.radius_m)
 

@@ -29,9 +29,11 @@ max over A(1 - eps), A(1 + eps) of rho(A' + B K) (the +-eps vertices of the rela
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg import solve_discrete_are
 
 
@@ -47,14 +49,22 @@ class PeriodicLq:
     iterations: int
 
 
-def _check_finite(name: str, m: np.ndarray) -> np.ndarray:
-    m = np.asarray(m, dtype=float)
-    if not np.all(np.isfinite(m)):
+def _check_finite(name: str, m: ArrayLike) -> np.ndarray:
+    arr = np.asarray(m, dtype=float)
+    if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite")
-    return m
+    return arr
 
 
-def periodic_riccati(a, b_list, q, r, schedule, tol: float = 1e-10, max_iter: int = 20000) -> PeriodicLq:
+def periodic_riccati(
+    a: ArrayLike,
+    b_list: Sequence[ArrayLike],
+    q: ArrayLike,
+    r: ArrayLike | list[ArrayLike] | tuple[ArrayLike, ...],
+    schedule: Sequence[int],
+    tol: float = 1e-10,
+    max_iter: int = 20000,
+) -> PeriodicLq:
     """Backward (B-2)/(B-4) recursion to the periodic fixed point.
 
     a (n,n); b_list: one (n, m_j) input matrix per channel j; q (n,n) >= 0; r: one (m_j, m_j) > 0 per
@@ -104,7 +114,7 @@ def periodic_riccati(a, b_list, q, r, schedule, tol: float = 1e-10, max_iter: in
     return PeriodicLq(sched, tuple(ps), tuple(ks), mono, rho, it)
 
 
-def monodromy(a, b_list, lq: PeriodicLq) -> np.ndarray:
+def monodromy(a: ArrayLike, b_list: Sequence[ArrayLike], lq: PeriodicLq) -> np.ndarray:
     """Psi for a (possibly perturbed) plant a, b_list under the gains of lq (B-5)."""
     mono = np.eye(np.asarray(a).shape[0])
     for j, s in enumerate(lq.schedule):
@@ -116,7 +126,7 @@ def spectral_radius(m: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(np.asarray(m, dtype=float)))))
 
 
-def robust_spectral_radius(a, b, k, eps: float) -> float:
+def robust_spectral_radius(a: ArrayLike, b: ArrayLike, k: ArrayLike, eps: float) -> float:
     """Remark 4: max over the +-eps vertices of rho((1 +- eps) A + B K)."""
     if not (0.0 <= eps < 1.0):
         raise ValueError("eps must be in [0, 1)")
@@ -133,7 +143,7 @@ def dlqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> tuple[np
     return k, p
 
 
-def vehicle_lq(a, b, q, r) -> tuple[np.ndarray, np.ndarray]:
+def vehicle_lq(a: ArrayLike, b: ArrayLike, q: ArrayLike, r: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """(P, K) of one vehicle updating every step (the 1-periodic case of periodic_riccati)."""
     lq = periodic_riccati(a, [b], q, r, (0,))
     return lq.p[0], lq.k[0]
@@ -157,7 +167,7 @@ class FleetModel:
         return slice(off + i * self.nu, off + (i + 1) * self.nu)
 
 
-def fleet_model(a, b, n_vehicles: int) -> FleetModel:
+def fleet_model(a: ArrayLike, b: ArrayLike, n_vehicles: int) -> FleetModel:
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     nx, nu = b.shape
     m = int(n_vehicles)
@@ -221,7 +231,7 @@ def fleet_periodic_lq(
     return periodic_riccati(model.a, list(model.b), q, r_delta * np.eye(model.nu), schedule)
 
 
-def perturbed_fleet_a(model: FleetModel, a_vehicle_perturbed) -> np.ndarray:
+def perturbed_fleet_a(model: FleetModel, a_vehicle_perturbed: ArrayLike) -> np.ndarray:
     """The fleet matrix with every vehicle's own A replaced (Remark 4's A + A_hat)."""
     big = model.a.copy()
     for i in range(model.n_vehicles):

@@ -15,11 +15,14 @@ import contextlib
 import os
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 
 _SOLVED = {osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE}
 
@@ -50,7 +53,16 @@ class QpResult:
 class SparseQp:
     """min 1/2 x'Px + q'x  s.t.  l <= Ax <= u, with P and A patterns fixed at construction."""
 
-    def __init__(self, P, q, A, l, u, time_limit_s: float | None = None, **settings) -> None:
+    def __init__(
+        self,
+        P: ArrayLike | sp.spmatrix,
+        q: ArrayLike,
+        A: ArrayLike | sp.spmatrix,
+        l: ArrayLike,
+        u: ArrayLike,
+        time_limit_s: float | None = None,
+        **settings: Any,
+    ) -> None:
         self.P = sp.triu(sp.csc_matrix(P), format="csc")  # OSQP reads the upper triangle
         self.A = sp.csc_matrix(A)
         self.n, self.m = self.P.shape[0], self.A.shape[0]
@@ -65,7 +77,14 @@ class SparseQp:
         self._solver = osqp.OSQP()
         self._solver.setup(self.P, self.q, self.A, self.l, self.u, **opts)
 
-    def update(self, q=None, l=None, u=None, Px=None, Ax=None) -> None:
+    def update(
+        self,
+        q: ArrayLike | None = None,
+        l: ArrayLike | None = None,
+        u: ArrayLike | None = None,
+        Px: ArrayLike | None = None,
+        Ax: ArrayLike | None = None,
+    ) -> None:
         """New vectors, or new values of P (upper triangle) / A in their CSC data order."""
         kwargs = {}
         if q is not None:
@@ -113,7 +132,7 @@ class SparseQp:
 
 
 @contextlib.contextmanager
-def _c_stdout_silenced():
+def _c_stdout_silenced() -> Iterator[None]:
     """OSQP 1.1 prints "Polishing not needed ..." from C even with verbose=False; a live GCS
     would print it at every solve. Point file descriptor 1 at /dev/null for the call (about
     10 us; Python's own sys.stdout is flushed first so nothing of ours is lost)."""

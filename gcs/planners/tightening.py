@@ -14,9 +14,12 @@ predicted point is the measured state. Zhao writes the same thing as X_t = X (-)
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def tightening_margins(rows, a_cl, d, w_bound, steps: int) -> np.ndarray:
+def tightening_margins(
+    rows: ArrayLike, a_cl: ArrayLike, d: ArrayLike, w_bound: ArrayLike, steps: int
+) -> np.ndarray:
     """margin[t, i] = sum_{j<t} |rows[i] @ L_j @ d| @ w_bound, t = 0..steps; shape (steps+1, r).
 
     rows (r, n): constraint normals h'; a_cl (n, n): closed loop A + B K; d (n, q): disturbance
