@@ -175,4 +175,8 @@ def test_a_silent_vehicle_gets_no_setpoint_and_the_others_fly_on(kind):
     del positions[silent]
     t_s = 1.0 / planner.rate_hz
     commands = planner.step(t_s, observations_at(positions), timeline.reference(t_s))
-    check_commands(planner, commands, [vid for vid in IDS if vid != silent])
+    heard = [vid for vid in IDS if vid != silent]
+    if silent in commands:  # kept flying on its last plan (a plane cannot stop): a declared fallback
+        assert silent in planner.last_info.fallbacks, f"{silent} is commanded blind without saying so"
+        heard.append(silent)
+    check_commands(planner, commands, heard)

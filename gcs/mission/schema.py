@@ -500,14 +500,8 @@ def _check_planner_fleet(planner: Any, leader: Any, vehicles: Any, events: Any):
     wanted = config.leader_type
     if leader.get("type") in ("vehicle", "virtual") and leader.get("type") != wanted:
         yield ("leader", "type"), f"planner {kind} needs a {wanted} leader (leader.type: {wanted})"
-    elif wanted == "vehicle":
-        if kind == "pair_mpc":
-            if not _seq(leader.get("heading")):
-                yield ("leader", "heading"), "pair_mpc needs the leader's heading commands"
-            if leader.get("speed_mps") is None:
-                yield ("leader", "speed_mps"), "pair_mpc needs the leader's commanded speed"
-        elif not _seq(leader.get("waypoints")):
-            yield ("leader", "waypoints"), f"{kind} needs at least one target for the leader"
+    elif leader.get("type") == wanted:
+        yield from config.leader_problems(leader)
     vehicle_type = config.vehicle_type
     for k, v in enumerate(_seq(vehicles)):
         t = _map(v).get("type")

@@ -17,6 +17,7 @@ All vectors are in the mission's shared NED frame. The template: docs/architectu
 from __future__ import annotations
 
 import math
+import typing
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -25,7 +26,7 @@ from typing import Annotated, Any, ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from gcs.mission.fields import Loc, Problems, Strict
+from gcs.mission.fields import Loc, Problems, Strict, seq
 
 
 @dataclass(frozen=True, slots=True)
@@ -149,6 +150,17 @@ class PlannerConfig(Strict):
     )
 
     @classmethod
+    def leader_problems(cls, leader: Mapping) -> Problems:
+        """Problems of the mission's `leader:` section (raw mapping, of this planner's
+        leader_type) for this planner: by default a vehicle leader needs a target."""
+        if cls.leader_type == "vehicle" and not seq(leader.get("waypoints")):
+            kind = typing.get_args(cls.model_fields["type"].annotation)
+            yield (
+                ("leader", "waypoints"),
+                f"{kind[0] if kind else cls.__name__} needs at least one target for the leader",
+            )
+
+    @classmethod
     def mission_problems(cls, planner: Mapping, vehicle_ids: list[str] | None) -> Problems:
         """Problems of this planner's section that need the vehicle ids: (path, message) pairs,
         paths from the mission root. `planner` is the raw mapping (it may be malformed)."""
@@ -265,8 +277,9 @@ class Planner(ABC):
         observations: dict[str, VehicleObservation],
         reference: FormationReference,
     ) -> dict[str, SetpointCommand]:
-        """Setpoints (shared frame) for the vehicles it flies at mission time t_s. A vehicle
-        missing from `observations` (link lost) gets none and is left out of the plan."""
+        """Setpoints (shared frame) for the vehicles it flies at mission time t_s, one for every
+        vehicle in `observations`. A vehicle missing from them (link lost) is left out of the
+        plan; it gets no setpoint, or one of its last plan reported as a fallback."""
 
 
 __all__ = [

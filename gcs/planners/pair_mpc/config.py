@@ -6,12 +6,13 @@ notes (why lambda = 0.5, why the terminal constraint is off by default).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import ClassVar, Literal
 
 from pydantic import Field, model_validator
 from pydantic_core import PydanticCustomError
 
-from gcs.mission.fields import Positive
+from gcs.mission.fields import Positive, Problems, seq
 from gcs.planners.base import PlannerConfig
 
 
@@ -32,6 +33,14 @@ class PairMpcConfig(PlannerConfig):
 
     vehicle_type: ClassVar[Literal["plane"]] = "plane"
     leader_type: ClassVar[Literal["vehicle"]] = "vehicle"
+
+    @classmethod
+    def leader_problems(cls, leader: Mapping) -> Problems:
+        """The leader flies on heading and speed commands (its waypoints are not used)."""
+        if not seq(leader.get("heading")):
+            yield ("leader", "heading"), "pair_mpc needs the leader's heading commands"
+        if leader.get("speed_mps") is None:
+            yield ("leader", "speed_mps"), "pair_mpc needs the leader's commanded speed"
 
     type: Literal["pair_mpc"]
     rate_hz: Positive = Field(5.0, description="1 / Ts (thesis Ts = 0.2 s)")
