@@ -20,8 +20,9 @@ import time
 import numpy as np
 
 from gcs.obstacles import Prism
-from gcs.planners.base import ActiveObstacle, FormationReference, Group, VehicleObservation
-from gcs.planners.central_mpc.planner import CentralMpcPlanner, CentralMpcSettings
+from gcs.planners.base import ActiveObstacle, FormationReference, Group, PlannerContext, VehicleObservation
+from gcs.planners.central_mpc.config import CentralMpcConfig
+from gcs.planners.central_mpc.planner import CentralMpcPlanner
 from gcs.planners.quad_model import position_command_model
 
 SUBSTEPS = 20  # 10 ms
@@ -50,21 +51,23 @@ def scenario(n: int, obstacle: bool, seed: int):
     return ids, np.array(starts), ref
 
 
-def closed_loop(n: int, obstacle: bool, seed: int, steps: int = 120, **settings):
+def closed_loop(n: int, obstacle: bool, seed: int, steps: int = 120, **values):
     ids, starts, ref = scenario(n, obstacle, seed)
-    planner = CentralMpcPlanner(ids, CentralMpcSettings(**settings))
-    a, b = position_command_model(planner.settings.sample_time_s / SUBSTEPS, 3)
+    values.setdefault("horizon_steps", 10)  # the figures of benchmarks/README.md: N = 10 unless given
+    config = CentralMpcConfig(type="central_mpc", **values)
+    planner = CentralMpcPlanner(PlannerContext.for_vehicles(ids), config)
+    a, b = position_command_model(config.sample_time_s / SUBSTEPS, 3)
     x = np.zeros((n, 6))
     x[:, :3] = starts
-    sub_s = planner.settings.sample_time_s / SUBSTEPS
-    h_delay, v_delay = (round(t / sub_s) for t in planner.settings.model_delay_s)
+    sub_s = config.sample_time_s / SUBSTEPS
+    h_delay, v_delay = (round(t / sub_s) for t in config.model_delay_s)
     delay = np.array([h_delay, h_delay, v_delay])
     u_prev = starts.copy()
     solve_ms, step_ms, iters, fallbacks = [], [], [], 0
     for k in range(steps):
         obs = {vid: VehicleObservation(x[i, :3].copy(), x[i, 3:].copy(), 0.0) for i, vid in enumerate(ids)}
         t0 = time.perf_counter()
-        cmd = planner.step(k * planner.settings.sample_time_s, obs, ref)
+        cmd = planner.step(k * config.sample_time_s, obs, ref)
         step_ms.append((time.perf_counter() - t0) * 1e3)
         solve_ms.append(planner.last_info.solve_ms)
         iters.append(planner.last_info.extra.get("iterations", 0))
@@ -91,10 +94,10 @@ def main() -> None:
         ("10 quads, box, dims=2", 10, True, {"dims": 2}),
         ("3 quads, box, N=10", 3, True, {}),
     ]
-    for name, n, obstacle, settings in rows:
+    for name, n, obstacle, values in rows:
         solve, step, it, fb = [], [], [], 0
         for seed in range(args.repeats):
-            s_ms, st_ms, iters, fbs = closed_loop(n, obstacle, seed + 1, **settings)
+            s_ms, st_ms, iters, fbs = closed_loop(n, obstacle, seed + 1, **values)
             solve.append(s_ms)
             step.append(st_ms)
             it.append(iters)

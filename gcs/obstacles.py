@@ -248,3 +248,95 @@ class Cylinder:
 
 
 Shape = Prism | Cylinder
+
+
+# ---------------------------------------------------------------------------------------------
+# Moved from gcs/planners/central_mpc (issue 12): detour_direction (the way round a face a plan
+# is pressed against), relative_steps_enter_box (inf-norm separation along straight steps),
+# in_inflation_only, step_crosses (2-D footprints at any altitude).
+
+
+def detour_direction(
+    a: np.ndarray,
+    b: np.ndarray,
+    faces: np.ndarray,
+    footprint_ne_m: np.ndarray,
+    path: np.ndarray,
+    goal: np.ndarray,
+    row_margin_m: float,
+    error_reach_m: np.ndarray,
+    pressed_within_m: float,
+) -> np.ndarray | None:
+    """The unit horizontal direction along the face of a convex obstacle that a path is pressed
+    against while its goal lies behind that face, towards the face's end vertex with the shorter
+    way round |p - v| + |v - goal|; None when no step is so pressed.
+
+    A convexification that follows its reference keeps a plan pressed against a side face with
+    its goal behind it for ever (the goal's pull is normal to the face); a push along the face
+    breaks that deadlock. a, b: the obstacle's H-form (unit rows, side faces first, in footprint
+    order, then top and bottom, as Prism.halfspaces gives them; 2-D: halfspaces_2d); faces
+    (T, d): the face each step t of `path` (T+1 points) is kept out by, NaN rows for steps without
+    one (gcs.planners.obstacle_constraints.segment_halfspaces); footprint_ne_m: the footprint's
+    vertices, in the same frame as path. Step t's face is "pressed" when the path's end point of
+    step t lies within pressed_within_m of it beyond how much the rows are tightened there:
+    row_margin_m plus |a|_1-weighted error_reach_m[t] (T, d). The earliest pressed step with the
+    goal behind its plane is used; top and bottom faces are left alone.
+    """
+    k = len(footprint_ne_m)
+    finite = np.all(np.isfinite(faces), axis=1)
+    face = np.argmax(np.where(finite[:, None], np.nan_to_num(faces) @ a.T, -np.inf), axis=1)
+    tight = row_margin_m + np.einsum("td,td->t", np.abs(a[face]), error_reach_m)
+    pressed = np.einsum("td,td->t", a[face], path[1:]) - b[face] <= pressed_within_m + tight
+    behind = a[face] @ goal - b[face] < 0.0
+    hits = np.nonzero(finite & (face < k) & pressed & behind)[0]
+    if len(hits) == 0:
+        return None
+    j, end = int(face[hits[0]]), path[hits[0] + 1]
+    lengths = [
+        np.hypot(*(v - end[:2])) + np.hypot(*(goal[:2] - v))
+        for v in (footprint_ne_m[j], footprint_ne_m[(j + 1) % k])
+    ]
+    best = footprint_ne_m[j] if lengths[0] <= lengths[1] else footprint_ne_m[(j + 1) % k]
+    tangent = np.array([-a[j, 1], a[j, 0]])  # along the face
+    if tangent @ (best - end[:2]) < 0.0:
+        tangent = -tangent
+    out = np.zeros(len(end))
+    out[:2] = tangent
+    return out
+
+
+def relative_steps_enter_box(rel_paths: np.ndarray, half_width_m: float, from_step: int = 0) -> np.ndarray:
+    """Per relative path (rel_paths (T+1, P, d): p_i - p_j of P pairs at T+1 points): does a
+    straight step (from from_step on) enter the open box |r|_inf < half_width_m? (Slab clipping:
+    two vehicles moving linearly along a step keep Zhao's inf-norm separation (4.11) on the whole
+    step iff their relative segment misses the box.)"""
+    rel = rel_paths
+    r0, dr = rel[:-1], rel[1:] - rel[:-1]
+    dist = half_width_m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s1 = (-dist - r0) / dr
+        s2 = (dist - r0) / dr
+    lo_a = np.where(dr != 0, np.minimum(s1, s2), np.where(np.abs(r0) < dist, -np.inf, np.inf))
+    hi_a = np.where(dr != 0, np.maximum(s1, s2), np.where(np.abs(r0) < dist, np.inf, -np.inf))
+    lo = np.maximum(lo_a.max(axis=2), 0.0)
+    hi = np.minimum(hi_a.min(axis=2), 1.0)
+    return np.any((hi - lo > 1e-9)[from_step:], axis=0)
+
+
+def in_inflation_only(inflated: Shape, raw: Shape, point: np.ndarray) -> bool:
+    """Is the point inside the inflated obstacle but outside the obstacle itself? A 2-D point
+    (north, east) is tested against the footprints (at any altitude)."""
+    if len(point) == 3:
+        return bool(inflated.contains(point) and not raw.contains(point))
+    q = np.r_[point, 0.0]
+    return inflated.horizontal_distance_m(q) == 0.0 and raw.horizontal_distance_m(q) > 0.0
+
+
+def step_crosses(shape: Shape, p0: np.ndarray, p1: np.ndarray) -> bool:
+    """Does the straight step p0 -> p1 pass through the shape? 2-D points (north, east) are
+    tested against its footprint at any altitude."""
+    if len(p0) == 3:
+        return shape.segment_intersects(p0, p1)
+    a3, b3 = np.r_[p0, 0.0], np.r_[p1, 0.0]
+    a3[2] = b3[2] = -0.5 * (shape.alt_min_m + shape.alt_max_m)
+    return shape.segment_intersects(a3, b3)

@@ -1,4 +1,4 @@
-# A centralized formation MPC (gcs/planners/central_mpc.py) flying ten quadrotors: the baseline
+# A centralized formation MPC (gcs/planners/central_mpc/) flying ten quadrotors: the baseline
 # Zhao 2012 decentralizes (ch. 1 §1.2: "centralized: optimal, but heavy, fragile and poorly
 # scalable"; ch. 4 §4.3: the stacked fleet model (4.6) that MMPC splits per vehicle). One QP over
 # the whole fleet: the leader to its target, every pair of a group to its slot offset, inf-norm

@@ -1,4 +1,4 @@
-"""Centralized formation MPC (gcs/planners/central_mpc.py) flying a linear fleet.
+"""Centralized formation MPC (gcs/planners/central_mpc/) flying a linear fleet.
 
 The fleet is the planner's own plant model run finer than the planner: every quad is the
 closed-loop position-command model of gcs.planners.quad_model (the PX4 cascade of our pid
@@ -17,10 +17,11 @@ from scipy.linalg import solve_discrete_are
 from gcs.batch_sim import simulate
 from gcs.mission.loader import parse_mission
 from gcs.obstacles import Cylinder, Prism
-from gcs.planners.base import ActiveObstacle, FormationReference, Group, VehicleObservation
+from gcs.planners import make_planner
+from gcs.planners.base import ActiveObstacle, FormationReference, Group, PlannerContext, VehicleObservation
 from gcs.planners.base import Limits as FleetLimits
-from gcs.planners.central_mpc.config import CentralMpcConfig as CentralMpcPlannerConfig
-from gcs.planners.central_mpc.planner import CentralMpcPlanner, CentralMpcSettings
+from gcs.planners.central_mpc.config import CentralMpcConfig
+from gcs.planners.central_mpc.planner import CentralMpcPlanner
 from gcs.planners.quad_model import PX4_HORIZONTAL, continuous_model, position_command_model, zoh
 from vehicles.control.registry import make_controller
 from vehicles.control.setpoint import FlightLimits, Setpoint
@@ -34,7 +35,20 @@ VEHICLE_RADIUS_M = 0.27  # what the report grows obstacles by (contract); planne
 # tests lift it so OSQP's iteration cap decides (deterministic). benchmarks/ measures the time.
 NO_TIME_LIMIT_S = 10.0
 # the planner's model of the real loop's lag: a new command acts this many 10 ms sub-steps late
-DELAY_SUBSTEPS = tuple(round(x / 0.01) for x in CentralMpcSettings().model_delay_s)
+DELAY_SUBSTEPS = tuple(round(x / 0.01) for x in CentralMpcConfig.model_fields["model_delay_s"].default)
+
+
+def config(**values) -> CentralMpcConfig:
+    """The planner's config; horizon_steps 10 unless given (these tests were written at N = 10;
+    the mission default is 8)."""
+    values.setdefault("horizon_steps", 10)
+    return CentralMpcConfig(type="central_mpc", **values)
+
+
+def planner_for(ids, **values) -> CentralMpcPlanner:
+    """The planner for default quads with OSQP's time limit lifted (NO_TIME_LIMIT_S)."""
+    values.setdefault("time_limit_s", NO_TIME_LIMIT_S)
+    return CentralMpcPlanner(PlannerContext.for_vehicles(ids), config(**values))
 
 
 class LinearFleet:
@@ -146,8 +160,8 @@ def ten_quads_around_a_box():
     target = np.array([40.0, 0.0, -5.0])
     box = Prism(np.array([[18.0, -3.0], [22.0, -3.0], [22.0, 3.0], [18.0, 3.0]]), 0.0, 30.0)
     reference = led_by_uav1(ids, v_slots(ids), target, ActiveObstacle("box", box, False, 0.3))
-    planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
-    fleet = LinearFleet(starts, planner.settings.sample_time_s)
+    planner = planner_for(ids)
+    fleet = LinearFleet(starts, planner.config.sample_time_s)
     traj, infos, _ = run(planner, ids, fleet, reference, steps=120)
     return ids, starts, target, box, reference, traj, infos
 
@@ -210,8 +224,10 @@ def test_fleet_speed_limit_from_the_mission_caps_the_plan():
     slots = {"uav1": np.zeros(3), "uav2": np.array([0.0, -2.0, 0.0])}
     target = np.array([15.0, 0.0, -5.0])
     ref = led_by_uav1(ids, slots, target)
-    config = CentralMpcPlannerConfig(type="central_mpc")
-    planner = CentralMpcPlanner.from_config(ids, config, limits=FleetLimits(2.0, None, None))
+    mission_config = CentralMpcConfig(type="central_mpc")
+    planner = make_planner(
+        PlannerContext.for_vehicles(ids, limits=FleetLimits(2.0, None, None)), mission_config
+    )
     fleet = LinearFleet(np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]]), 0.2)
     traj, infos, _ = run(planner, ids, fleet, ref, steps=60)
     speed = np.abs(traj[:, :, 3:]).max()
@@ -240,8 +256,8 @@ def test_solver_failure_falls_back_without_raising_and_is_counted():
     slots = {"uav1": np.zeros(3), "uav2": np.array([0.0, -1.5, 0.0]), "uav3": np.array([0.0, -3.0, 0.0])}
     target = np.array([15.0, 0.0, -5.0])
     starts = np.array([[0.0, 0.0, -5.0], [0.0, -1.5, -5.0], [0.0, -3.0, -5.0]])
-    planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
-    fleet = LinearFleet(starts, planner.settings.sample_time_s)
+    planner = planner_for(ids)
+    fleet = LinearFleet(starts, planner.config.sample_time_s)
     clear = led_by_uav1(ids, slots, target)
     _, infos, _ = run(planner, ids, fleet, clear, steps=50)
     assert all(not i.fallbacks for i in infos)
@@ -262,7 +278,7 @@ def test_solver_failure_falls_back_without_raising_and_is_counted():
         assert set(info.fallbacks) == set(ids) and set(info.predicted_ned_m) == set(ids)
         kinds.append(info.fallbacks)
         fleet.fly(np.array([cmd[v].position_ned_m for v in ids]))
-    n_h = planner.settings.horizon_steps
+    n_h = planner.config.horizon_steps
     assert kinds[: n_h - 1] == [dict.fromkeys(ids, "previous_plan")] * (n_h - 1)
     # uav2's own step would stay inside the pole -> hold; the others are clear -> terminal law
     assert kinds[n_h - 1 :] == [{"uav1": "terminal_law", "uav2": "hold", "uav3": "terminal_law"}] * (16 - n_h)
@@ -276,7 +292,7 @@ def test_first_step_failure_holds_a_vehicle_started_inside_an_obstacle():
     inside = np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]])
     box = Prism(np.array([[-1.0, -3.0], [1.0, -3.0], [1.0, -1.0], [-1.0, -1.0]]), 0.0, 30.0)
     ref = led_by_uav1(ids, slots, target, ActiveObstacle("box", box, False, 0.3))
-    planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
+    planner = planner_for(ids)
     fleet = LinearFleet(inside, 0.2)
     cmd = planner.step(0.0, observe(ids, fleet), ref)
     info = planner.last_info
@@ -293,7 +309,7 @@ def test_a_vehicle_inside_the_inflation_margin_only_is_brought_out_instead_of_fa
     # a wall east of the start; uav1 starts 0.1 m off its face: inside the 0.3 m margin
     wall = Prism(np.array([[-5.0, 0.1], [5.0, 0.1], [5.0, 2.0], [-5.0, 2.0]]), 0.0, 30.0)
     ref = led_by_uav1(ids, slots, target, ActiveObstacle("wall", wall, False, 0.3))
-    planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
+    planner = planner_for(ids)
     fleet = LinearFleet(np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]]), 0.2)
     traj, infos, _ = run(planner, ids, fleet, ref, steps=10)
     assert infos[0].extra["recovering"] == ["uav1:wall"]
@@ -322,7 +338,7 @@ def test_split_groups_reach_their_own_targets_in_their_own_formations():
         np.zeros(3),
         groups=(Group("uav1", ("uav1", "uav2", "uav3"), t1), Group("uav4", ("uav4", "uav5"), t2)),
     )
-    planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
+    planner = planner_for(ids)
     fleet = LinearFleet(starts, 0.2)
     traj, infos, _ = run(planner, ids, fleet, ref, steps=70)
     p = traj[:, :, :3]
@@ -340,7 +356,7 @@ def test_a_lost_vehicle_is_left_out_and_keeps_its_held_command():
     slots = {"uav1": np.zeros(3), "uav2": np.array([0.0, -1.5, 0.0]), "uav3": np.array([0.0, -3.0, 0.0])}
     target = np.array([10.0, 0.0, -5.0])
     ref = led_by_uav1(ids, slots, target)
-    planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
+    planner = planner_for(ids)
     fleet = LinearFleet(np.array([[0.0, 0.0, -5.0], [0.0, -1.5, -5.0], [0.0, -3.0, -5.0]]), 0.2)
     first = planner.step(0.0, observe(ids, fleet), ref)
     fleet.fly(np.array([first[v].position_ned_m for v in ids]))
@@ -361,7 +377,7 @@ def test_a_non_finite_target_falls_back_instead_of_reaching_the_solver():
     slots = {"uav1": np.zeros(3), "uav2": np.array([0.0, -2.0, 0.0])}
     bad = np.array([np.nan, 0.0, -5.0])
     ref = led_by_uav1(ids, slots, bad)
-    planner = CentralMpcPlanner(ids, CentralMpcSettings(time_limit_s=NO_TIME_LIMIT_S))
+    planner = planner_for(ids)
     fleet = LinearFleet(np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]]), 0.2)
     cmd = planner.step(0.0, observe(ids, fleet), ref)
     assert planner.last_info.extra["status"] == "bad reference"
@@ -374,9 +390,7 @@ def test_two_dimensional_planning_keeps_each_vehicle_at_its_formation_altitude()
     slots = {"uav1": np.zeros(3), "uav2": np.array([0.0, -1.0, -1.0]), "uav3": np.array([0.0, -2.0, 0.0])}
     target = np.array([15.0, 0.0, -5.0])
     ref = led_by_uav1(ids, slots, target)
-    planner = CentralMpcPlanner(
-        ids, CentralMpcSettings(dims=2, horizon_steps=5, time_limit_s=NO_TIME_LIMIT_S)
-    )
+    planner = planner_for(ids, dims=2, horizon_steps=5)
     fleet = LinearFleet(np.array([[0.0, 3.0, -5.0], [0.0, 0.0, -5.0], [0.0, -3.0, -5.0]]), 0.2, dims=2)
     traj, infos, commands = run(planner, ids, fleet, ref, steps=40)
     assert all(not i.fallbacks for i in infos)
@@ -388,9 +402,9 @@ def test_two_dimensional_planning_keeps_each_vehicle_at_its_formation_altitude()
 
 def test_terminal_weight_is_the_lqr_of_the_stacked_error_system():
     ids = ["uav1", "uav2", "uav3", "uav4"]
-    planner = CentralMpcPlanner(ids, CentralMpcSettings(dims=3, time_limit_s=NO_TIME_LIMIT_S))
+    planner = planner_for(ids, dims=3)
     groups = (("uav1", ("uav1", "uav2")), ("uav3", ("uav3", "uav4")))
-    st = planner._structure_for(groups, [0, 1, 2, 3])
+    st = planner.costs.structure_for(groups, [0, 1, 2, 3])
     a1, b1 = position_command_model(0.2, 3)
     a = np.kron(np.eye(4), a1)
     b = np.kron(np.eye(4), b1)
@@ -411,19 +425,19 @@ def test_terminal_weight_is_the_lqr_of_the_stacked_error_system():
 
 def test_bad_settings_are_refused():
     with pytest.raises(ValueError, match="dims"):
-        CentralMpcSettings(dims=4)
+        config(dims=4)
     with pytest.raises(ValueError, match="d_safe_m"):
-        CentralMpcSettings(d_safe_m=float("nan"))
+        config(d_safe_m=float("nan"))
     with pytest.raises(ValueError, match="horizon_steps"):
-        CentralMpcSettings(horizon_steps=0)
+        config(horizon_steps=0)
     with pytest.raises(ValueError, match="distinct"):
-        CentralMpcPlanner(["uav1", "uav1"])
+        planner_for(["uav1", "uav1"])
     with pytest.raises(ValueError, match="model_delay_s"):
-        CentralMpcSettings(model_delay_s=(0.25, 0.0))  # longer than a sample
+        config(model_delay_s=(0.25, 0.0))  # longer than a sample
     with pytest.raises(ValueError, match="disturbance"):
-        CentralMpcSettings(disturbance=(float("nan"), 0.1))
+        config(disturbance=(float("nan"), 0.1))
     with pytest.raises(ValueError, match="accel_fraction"):
-        CentralMpcSettings(accel_fraction=0.0)
+        config(accel_fraction=0.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -521,7 +535,7 @@ def test_the_model_delay_fits_the_real_pid_quad():
         sp = Setpoint(position_ned_m=tuple(u), yaw_rad=0.0)
         for _ in range(int(round(period / dt))):
             quad.fly(ctrl, sp, dt)
-    delay = CentralMpcSettings().model_delay_s[0]
+    delay = config().model_delay_s[0]
     loop = continuous_model([PX4_HORIZONTAL])
     a_d, b_d = zoh(*loop, delay)
     a_r, b_r = zoh(*loop, period - delay)

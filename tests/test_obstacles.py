@@ -5,7 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from gcs.obstacles import Cylinder, Prism, polytope_segment_enters
+from gcs.obstacles import (
+    Cylinder,
+    Prism,
+    detour_direction,
+    in_inflation_only,
+    polytope_segment_enters,
+    relative_steps_enter_box,
+    step_crosses,
+)
 from gcs.planners.obstacle_constraints import pair_separation_rows, segment_halfspaces
 
 TRIANGLE = [[10.0, -3.0], [14.0, -3.0], [12.0, 1.5]]
@@ -119,3 +127,66 @@ def test_polytope_segment_enters_matches_the_prism_in_3d_and_ignores_touching():
     a2, b2 = box.halfspaces_2d()
     assert polytope_segment_enters(a2, b2, [-1.0, 1.0], [1.0, 1.0])  # 2-D footprint, ends inside
     assert not polytope_segment_enters(a2, b2, [-1.0, 3.0], [5.0, 3.0])  # passes north of it
+
+
+# ---------------------------------------------------------------------------------------------
+# Moved from gcs/planners/central_mpc (issue 12)
+
+SQUARE = Prism([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]], 0.0, 10.0)
+
+
+def test_detour_direction_slides_along_the_pressed_face_towards_the_shorter_way_round():
+    a, b = SQUARE.halfspaces_2d()
+    # held 0.3 m south of the box's south face (north = 0) near its west end, the goal behind it
+    path = np.array([[-0.3, 0.5]] * 4)
+    faces, _ = segment_halfspaces(a, b, path)
+    no_reach = np.zeros((3, 2))
+    goal = np.array([5.0, 0.5])
+    push = detour_direction(a, b, faces, SQUARE.footprint_ne_m(), path, goal, 0.0, no_reach, 0.5)
+    np.testing.assert_allclose(push, [0.0, -1.0], atol=1e-12)  # round the west corner (0, 0)
+    east_end = np.array([[-0.3, 1.6]] * 4)
+    faces, _ = segment_halfspaces(a, b, east_end)
+    push = detour_direction(
+        a, b, faces, SQUARE.footprint_ne_m(), east_end, np.array([5.0, 1.6]), 0.0, no_reach, 0.5
+    )
+    np.testing.assert_allclose(push, [0.0, 1.0], atol=1e-12)  # round the east corner (0, 2)
+    # not pressed (1 m off the face), or the goal not behind the face: no push
+    far = np.array([[-1.0, 0.5]] * 4)
+    faces_far, _ = segment_halfspaces(a, b, far)
+    assert detour_direction(a, b, faces_far, SQUARE.footprint_ne_m(), far, goal, 0.0, no_reach, 0.5) is None
+    faces, _ = segment_halfspaces(a, b, path)
+    away = np.array([-5.0, 0.5])
+    assert detour_direction(a, b, faces, SQUARE.footprint_ne_m(), path, away, 0.0, no_reach, 0.5) is None
+    # the rows' tightening counts as pressing: 1 m off with 0.6 m of reach is pressed
+    reach = np.full((3, 2), 0.6)
+    assert detour_direction(a, b, faces_far, SQUARE.footprint_ne_m(), far, goal, 0.0, reach, 0.5) is not None
+
+
+def test_relative_steps_enter_the_inf_norm_box_between_samples_not_on_its_face():
+    clear = [[1.0, 1.0], [-1.0, 1.0]]  # 1 m east all along
+    corner = [[1.0, -0.2], [-0.2, 1.0]]  # both ends 1 m out, the middle (0.4, 0.4) inside
+    face = [[0.5, -1.0], [0.5, 1.0]]  # along the face north = 0.5: touching is not entering
+    rel = np.stack([clear, corner, face], axis=1)  # (T+1, P, d)
+    assert relative_steps_enter_box(rel, 0.5).tolist() == [False, True, False]
+    two_steps = np.array([corner + [[-1.0, 2.0]]]).transpose(1, 0, 2)  # enters on step 0 only
+    assert relative_steps_enter_box(two_steps, 0.5).tolist() == [True]
+    assert relative_steps_enter_box(two_steps, 0.5, from_step=1).tolist() == [False]
+
+
+def test_in_inflation_only_in_3d_and_on_the_footprint_in_2d():
+    grown = SQUARE.inflated(0.3)
+    assert in_inflation_only(grown, SQUARE, np.array([-0.1, 1.0, -5.0]))
+    assert not in_inflation_only(grown, SQUARE, np.array([1.0, 1.0, -5.0]))  # inside the box itself
+    assert not in_inflation_only(grown, SQUARE, np.array([-1.0, 1.0, -5.0]))  # outside both
+    assert not in_inflation_only(grown, SQUARE, np.array([-0.1, 1.0, -20.0]))  # above both
+    assert in_inflation_only(grown, SQUARE, np.array([-0.1, 1.0]))  # 2-D: any altitude
+    assert not in_inflation_only(grown, SQUARE, np.array([1.0, 1.0]))
+
+
+def test_step_crosses_a_footprint_at_any_altitude_in_2d():
+    over = (np.array([-1.0, 1.0, -15.0]), np.array([3.0, 1.0, -15.0]))  # 5 m above the top
+    assert not step_crosses(SQUARE, *over)
+    assert step_crosses(SQUARE, over[0][:2], over[1][:2])
+    assert not step_crosses(SQUARE, np.array([-1.0, 3.0]), np.array([3.0, 3.0]))  # north of it
+    pole = Cylinder(np.array([1.0, 1.0]), 0.5, 0.0, 10.0)
+    assert step_crosses(pole, np.array([-1.0, 1.0]), np.array([3.0, 1.0]))
