@@ -468,7 +468,10 @@ class MissionRunner:
         # numerics), which in the middle of the offboard stream would be a stall of the GCS loop
         # (at 10x, 0.3 wall s is 3 simulated s: longer than the vehicles' offboard timeout).
         async with self.clock.busy():  # in lockstep the fleet waits on the ground meanwhile
-            context = planner_context(self.mission, self.timeline)
+            # Lockstep with a fixed latency: no solver may stop on wall time (then it would
+            # depend on the machine); on the wall clock, or charging the measured solve time, it may.
+            real_time = not isinstance(self.clock, LockstepClock) or self._latency == "measured"
+            context = planner_context(self.mission, self.timeline, real_time)
             self._planner = await asyncio.to_thread(make_planner, context, self.mission.planner)
             await asyncio.to_thread(self._planner.prepare)  # e.g. solvers for every obstacle
 

@@ -111,7 +111,7 @@ def gusts(mission: Mission) -> tuple[DiscreteGust, ...]:
     )
 
 
-def planner_context(mission: Mission, timeline=None) -> PlannerContext:
+def planner_context(mission: Mission, timeline=None, real_time: bool = False) -> PlannerContext:
     """What the planner is told of the mission's fleet (gcs.planners.base.PlannerContext): each
     vehicle's kind, the model of the airframe it flies, its limits as the mission sets them,
     its home; the obstacles; the timeline (gcs.mission.timeline.MissionTimeline)."""
@@ -128,4 +128,4 @@ def planner_context(mission: Mission, timeline=None) -> PlannerContext:
         lim = v.limits
         limits = Limits(lim.max_speed_mps, lim.max_tilt_rad, lim.max_yaw_rate_radps)
         specs.append(VehicleSpec(v.id, v.type, v.airframe, model, limits, np.array(v.spawn_ned_m, float)))
-    return PlannerContext(tuple(specs), timeline.obstacles, timeline)
+    return PlannerContext(tuple(specs), timeline.obstacles, timeline, real_time)

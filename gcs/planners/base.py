@@ -200,12 +200,16 @@ class PlannerContext:
     vehicles: in mission order. obstacles: every obstacle of the mission (gcs.mission.timeline.
     MissionObstacle, pop-ups included, with `appears_s`). timeline: the formation/leader
     reference as a function of mission time (gcs.mission.timeline.MissionTimeline), or None
-    when a planner is driven by hand (tests).
+    when a planner is driven by hand (tests). real_time: the planner races the wall clock (a
+    wall-clock run): a solver may stop on a wall-time limit. Otherwise (lockstep, the batch
+    simulator) the outcome must be a function of the mission and its seed, so solvers stop
+    only on deterministic limits (iterations), however busy the machine.
     """
 
     vehicles: tuple[VehicleSpec, ...]
     obstacles: tuple[Any, ...] = ()
     timeline: Any = None
+    real_time: bool = False
 
     @property
     def vehicle_ids(self) -> list[str]:

@@ -45,7 +45,11 @@ class CentralMpcConfig(PlannerConfig):
         description="pairs farther apart than d_safe + this along the whole reference get no rows "
         "(checked after the solve); null: 2 max_speed_mps sample_time_s",
     )
-    time_limit_s: Positive = Field(0.15, description="OSQP's time limit per solve (a step is 0.2 s)")
+    time_limit_s: Positive = Field(
+        0.15,
+        description="OSQP's time limit per solve (a step is 0.2 s); applied on the wall clock only: in "
+        "lockstep and the batch simulator a solve stops on its iteration cap, so the run repeats",
+    )
     terminal_rest: bool = Field(
         True, description="terminal constraint v_N = the reference velocity (rest for a fixed target)"
     )

@@ -38,7 +38,11 @@ class FleetQp:
     """The OSQP problem of one planner, with the bounds (l, u) and A's values it writes in place."""
 
     def __init__(
-        self, layout: QpLayout, cost: sp.csc_matrix, constraints: ConstraintPattern, time_limit_s: float
+        self,
+        layout: QpLayout,
+        cost: sp.csc_matrix,
+        constraints: ConstraintPattern,
+        time_limit_s: float | None,
     ) -> None:
         a_mat = constraints.matrix
         self.layout = layout

@@ -128,7 +128,7 @@ class CentralMpcPlanner(Planner):
             self.layout,
             cost_matrix(self.layout, self._cost_pattern, values),
             constraint_pattern(self.layout, self.model, config.accel_rows, config.sample_time_s),
-            config.time_limit_s,
+            config.time_limit_s if context.real_time else None,  # else: only max_iter stops it
         )
         self._structure: CostStructure | None = None
         self._plan: Plan | None = None  # the last good plan
