@@ -16,8 +16,8 @@ Scenario (the thesis states none of it, spec §6.2; all project choices):
 What is timed, the same for both MPCs: the WHOLE MPC update, i.e. the wall time (perf_counter, ms,
 this 2-core machine, shared) of the HoldMpcPlanner.step call that re-plans: the horizon choice with
 all its QPs (OSQP, warm-started), the reference and obstacle rows, the plan, the command. The QP
-set-up (one per horizon) is done when the planner is built (HoldMpc.prebuild) and is not timed:
-a flight builds it once, and the benchmark builds a new planner per run. Also printed: the CPU
+set-up (one per horizon) is done before the flight (HoldMpcPlanner.prepare) and is not timed:
+a flight builds it once, and the benchmark builds (and prepares) a new planner per run. Also printed: the CPU
 time of the same call (time.thread_time: what the update costs without the other processes on
 the shared machine preempting it, which inflates the wall-time tail), the sum of the QP solve
 calls alone (PlannerStepInfo.solve_ms), the QP size of each MPC, and for N = 5 a
@@ -46,8 +46,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gcs.planners.base import FormationReference, VehicleObservation  # noqa: E402
-from gcs.planners.hold_mpc.planner import HoldMpc, HoldMpcPlanner, HoldMpcSettings  # noqa: E402
+from gcs.planners.base import FormationReference, PlannerContext, VehicleObservation  # noqa: E402
+from gcs.planners.hold_mpc.config import HoldMpcConfig  # noqa: E402
+from gcs.planners.hold_mpc.core import HoldMpc  # noqa: E402
+from gcs.planners.hold_mpc.planner import HoldMpcPlanner  # noqa: E402
 from vehicles.control.closed_loop import hover_state  # noqa: E402
 from vehicles.control.registry import make_controller  # noqa: E402
 from vehicles.control.setpoint import Setpoint  # noqa: E402
@@ -76,14 +78,14 @@ def initial_conditions(runs: int, seed: int):
     return out
 
 
-def fly(settings: HoldMpcSettings, offset, leader_vel, acceleration_feedforward: bool = True) -> dict:
+def fly(config: HoldMpcConfig, offset, leader_vel) -> dict:
     params = QuadParams()
     start = LEADER_START + SLOT + offset
     sim = SimulatedQuad(params, hover_state(tuple(start), params), gps=GpsSpec(fix_delay_s=0.0))
     ctrl = make_controller("rfl", params)
     ctrl.reset(0.0)
-    planner = HoldMpcPlanner(["f"], settings, rate_hz=50.0)
-    planner.acceleration_feedforward = acceleration_feedforward
+    planner = HoldMpcPlanner(PlannerContext.for_vehicles(["f"]), config)  # the Hummingbird
+    planner.prepare()
     per = int(round(PHYSICS_RATE_HZ / planner.rate_hz))
     dt = 1.0 / PHYSICS_RATE_HZ
     update_ms, cpu_ms, qp_ms, phases, horizons, err_sq = [], [], [], [], [], []
@@ -151,13 +153,16 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     runs = args.runs or (5 if args.quick else 50)
     ics = initial_conditions(runs, args.seed)
-    configs = [(f"proposed N={n}", HoldMpcSettings(hold_steps=n)) for n in (5, 6, 7)]
-    configs.append(("conventional", HoldMpcSettings(hold_steps=5, fixed_horizon_steps=50)))
+    uplink = {"acceleration_feedforward": args.uplink == "pos_vel_acc"}
+    configs = [(f"proposed N={n}", HoldMpcConfig(type="hold_mpc", hold_steps=n, **uplink)) for n in (5, 6, 7)]
+    configs.append(
+        ("conventional", HoldMpcConfig(type="hold_mpc", hold_steps=5, fixed_horizon_steps=50, **uplink))
+    )
     results = {}
     print(f"# {runs} initial conditions (seed {args.seed}), uplink {args.uplink}", flush=True)
-    for name, settings in configs:
+    for name, config in configs:
         t0 = time.perf_counter()
-        rs = [fly(settings, off, lv, args.uplink == "pos_vel_acc") for off, lv in ics]
+        rs = [fly(config, off, lv) for off, lv in ics]
         results[name] = rs
         print(f"# {name}: {runs} runs in {time.perf_counter() - t0:.1f} s wall", flush=True)
 
@@ -189,10 +194,10 @@ def main(argv=None) -> int:
             cols.append(f"{np.median(v):8.2f} {np.percentile(v, 95):8.2f} {max(v):8.2f}")
         print(f"{key:>16} " + " | ".join(cols))
     print()
-    for key, settings in configs:
+    for key, config in configs:
         if key in ("proposed N=5", "conventional"):
-            core = HoldMpc(settings)
-            h = int(settings.fixed_horizon_steps) if settings.conventional else 10
+            core = HoldMpc(config, QuadParams())
+            h = config.max_steps if config.conventional else 10
             qp = core.problem(h, 0)
             print(
                 f"QP size, {key} at {qp.t_steps} fine steps ({h} blocks): {qp.nvar} variables, "

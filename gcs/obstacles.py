@@ -248,3 +248,86 @@ class Cylinder:
 
 
 Shape = Prism | Cylinder
+
+
+# ---------------------------------------------------------------------------------------------
+# Routing round an obstacle (from hold_mpc): as_prism, detour, route_around, resample_polyline
+
+
+def as_prism(shape: Shape) -> Prism:
+    """A Prism as is; a Cylinder as its circumscribed 8-gon prism (what its halfspaces() are)."""
+    if isinstance(shape, Prism):
+        return shape
+    if isinstance(shape, Cylinder):
+        return shape.as_prism()
+    raise TypeError(f"an obstacle must be a gcs.obstacles Prism or Cylinder, got {type(shape).__name__}")
+
+
+def detour(path: np.ndarray, a: np.ndarray, b: np.ndarray, clearance_m: float) -> np.ndarray:
+    """The path with its points inside the obstacle {a x < b} grown by clearance_m put on ONE face
+    of the grown obstacle.
+
+    A per-segment choice of face (gcs.planners.obstacle_constraints.segment_halfspaces) flips
+    from one side to the other mid-way along a path straight through the obstacle, and no plan
+    can satisfy both (a jump across the obstacle in one step). The face kept is the one the inside
+    points are least deep behind (for a crossing through the middle of a square: a side face, the
+    same for all of them), so the detour passes on one side. Points already outside are left alone.
+    """
+    margins = path @ a.T - (b + clearance_m)  # > 0 outside that face of the grown obstacle
+    inside = np.all(margins < 0.0, axis=1)
+    if not inside.any():
+        return path
+    face = int(np.argmax(np.min(margins[inside], axis=0)))
+    out = path.copy()
+    out[inside] -= margins[inside, face][:, None] * a[face]  # onto that face of the grown obstacle
+    return out
+
+
+def route_around(start, end, prism: Prism, clearance_m: float) -> np.ndarray:
+    """Shortest horizontal polyline start -> end that keeps out of `prism` grown by clearance_m
+    (a visibility graph over the corners of the prism grown a little more, Dijkstra): the way
+    round a convex obstacle, on the side that is shorter. (k, 3) points, the down coordinate
+    interpolated along it; the straight line when start or end is inside."""
+    inner = prism.inflated(clearance_m)
+    outer = prism.inflated(2.0 * clearance_m)
+    mid_d = -0.5 * (prism.alt_min_m + prism.alt_max_m)
+    nodes = [np.asarray(start, float)[:2], np.asarray(end, float)[:2], *outer.vertices_ne_m]
+    n = len(nodes)
+
+    def visible(i: int, j: int) -> bool:
+        a = np.array([nodes[i][0], nodes[i][1], mid_d])
+        b = np.array([nodes[j][0], nodes[j][1], mid_d])
+        return not inner.segment_intersects(a, b)
+
+    dist = [math.inf] * n
+    prev = [-1] * n
+    dist[0] = 0.0
+    done = [False] * n
+    for _ in range(n):
+        i = min((k for k in range(n) if not done[k]), key=lambda k: dist[k])
+        if dist[i] == math.inf or i == 1:
+            break
+        done[i] = True
+        for j in range(n):
+            if not done[j] and j != i and visible(i, j):
+                d = dist[i] + float(np.linalg.norm(nodes[j] - nodes[i]))
+                if d < dist[j]:
+                    dist[j], prev[j] = d, i
+    if dist[1] == math.inf:  # start or end inside: no route, keep the straight line
+        return np.array([start, end], dtype=float)
+    chain = [1]
+    while chain[-1] != 0:
+        chain.append(prev[chain[-1]])
+    pts2 = np.array([nodes[k] for k in reversed(chain)])
+    seg = np.linalg.norm(np.diff(pts2, axis=0), axis=1)
+    f = np.concatenate([[0.0], np.cumsum(seg)]) / max(float(seg.sum()), 1e-12)
+    down = start[2] + f * (end[2] - start[2])
+    return np.column_stack([pts2, down])
+
+
+def resample_polyline(polyline: np.ndarray, fractions: np.ndarray) -> np.ndarray:
+    """Points at the given fractions (0..1) of the polyline's length."""
+    seg = np.linalg.norm(np.diff(polyline, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    total = max(float(cum[-1]), 1e-12)
+    return np.column_stack([np.interp(fractions * total, cum, polyline[:, k]) for k in range(3)])

@@ -2,7 +2,7 @@
 # §6.1): one AscTec Hummingbird follows a hand-held, Vicon-tracked wand (the virtual leader) at the
 # offset L = [0, 0.7, -0.9] m while the wand is moved around a 100 x 100 mm square obstacle, in
 # the ~1 m/s draught of the lab's wall fans, for about 10 minutes.
-# Planner: gcs/planners/hold_mpc.py (input hold N = 5, Td = 0.04 s, variable horizon, tightened
+# Planner: gcs/planners/hold_mpc/ (input hold N = 5, Td = 0.04 s, variable horizon, tightened
 # constraints, Table 5.1); onboard: robust feedback linearization (controller rfl).
 # Frame: the shared NED frame; the lab floor is d = 0, the wand flies at 1.0 m (d = -1.0).
 name: zhao2012_ch5_wand_obstacle
@@ -97,7 +97,7 @@ leader:
     - {t_s: 600, ned_m: [-1.5, 1.5, -1.0]}
   yaw: [{t_s: 0, yaw_rad: 0.0}]
 planner:
-  type: hold_mpc             # Table 5.1 values; Q_f and W are project choices (hold_mpc.py docstring)
+  type: hold_mpc             # Table 5.1 values; Q_f and W are project choices (zhao2012_mpc_ch5-7.md §10)
   rate_hz: 50                # the ~50 Hz Xbee uplink of position + velocity references
   hold_steps: 5              # N
   model_step_s: 0.04         # Td (Ts = N Td = 0.2 s)

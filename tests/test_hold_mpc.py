@@ -1,4 +1,4 @@
-"""Zhao 2012 ch. 5 input-hold, variable-horizon MPC (gcs/planners/hold_mpc.py): spec
+"""Zhao 2012 ch. 5 input-hold, variable-horizon MPC (gcs/planners/hold_mpc/): spec
 zhao2012_mpc_ch5-7.md §9 claims 1-8, on the linear hover model and on the full quad physics."""
 
 from __future__ import annotations
@@ -13,8 +13,11 @@ import yaml
 from gcs.mission.loader import parse_mission
 from gcs.mission.timeline import MissionTimeline
 from gcs.obstacles import Prism
-from gcs.planners.base import ActiveObstacle, FormationReference, VehicleObservation
-from gcs.planners.hold_mpc.planner import NX, HoldMpc, HoldMpcPlanner, HoldMpcSettings, hover_model
+from gcs.planners.base import ActiveObstacle, FormationReference, PlannerContext, VehicleObservation
+from gcs.planners.hold_mpc.config import HoldMpcConfig
+from gcs.planners.hold_mpc.core import HoldMpc
+from gcs.planners.hold_mpc.model import NX, hover_model
+from gcs.planners.hold_mpc.planner import HoldMpcPlanner
 from vehicles.control.closed_loop import hover_state
 from vehicles.control.registry import make_controller
 from vehicles.control.setpoint import Setpoint
@@ -28,6 +31,15 @@ MISSION = Path(__file__).resolve().parents[1] / "mission_files" / "zhao_ch5_wand
 VEHICLE_RADIUS_M = 0.27
 
 
+def config(**overrides) -> HoldMpcConfig:
+    return HoldMpcConfig(type="hold_mpc", **overrides)
+
+
+def make_core(**overrides) -> HoldMpc:
+    """The core on the default airframe (the Hummingbird), no mission limits."""
+    return HoldMpc(config(**overrides), QuadParams())
+
+
 def start_state(offset_ned_m) -> np.ndarray:
     x = np.zeros(NX)
     x[:3] = LEADER + SLOT + np.asarray(offset_ned_m)
@@ -35,7 +47,7 @@ def start_state(offset_ned_m) -> np.ndarray:
 
 
 def in_target_set(core: HoldMpc, x, target_pos) -> bool:
-    s = core.settings
+    s = core.config
     return bool(
         np.all(np.abs(x[:3] - target_pos) <= s.target_position_m + 1e-6)
         and np.all(np.abs(x[3:6]) <= s.target_velocity_mps + 1e-6)
@@ -47,7 +59,7 @@ def linear_loop(core: HoldMpc, x0, updates: int, rng=None, obstacles=()):
     steps by the tracking law u = u_plan + K (x - x_plan) (the bottom layer following x_m), with a
     disturbance acceleration drawn uniformly from W when rng is given. Returns the reports and
     the true fine-step states."""
-    s = core.settings
+    s = core.config
     x = np.asarray(x0, float).copy()
     reports, traj = [], [x.copy()]
     for k in range(updates):
@@ -70,7 +82,7 @@ def linear_loop(core: HoldMpc, x0, updates: int, rng=None, obstacles=()):
 
 
 def test_input_hold_has_h_inputs_and_fine_prediction():
-    core = HoldMpc(HoldMpcSettings(hold_steps=5))
+    core = make_core(hold_steps=5)
     rep = core.solve(start_state([-2.0, 1.5, 0.5]), LEADER, np.zeros(3), SLOT)
     assert rep.ok
     plan = rep.plan
@@ -93,9 +105,9 @@ def test_hold_shrinks_the_qp_but_keeps_every_fine_step_row():
     """The decision variables live at block boundaries (U_b, X_b): N = 5 has 4H + 12(H+1)
     variables for N H fine steps, the conventional MPC (N = 1) a state at every Td; both have the
     speed/tilt rows at every fine step."""
-    core = HoldMpc(HoldMpcSettings(hold_steps=5))
+    core = make_core(hold_steps=5)
     qp = core.problem(10, 0)
-    conv = HoldMpc(HoldMpcSettings(fixed_horizon_steps=50)).problem(50, 0)
+    conv = make_core(fixed_horizon_steps=50).problem(50, 0)
     assert qp.t_steps == conv.t_steps == 50
     assert qp.nvar == 4 * 10 + 12 * 11 and conv.nvar == 4 * 50 + 12 * 51
     rows = len(core.state_rows)
@@ -107,7 +119,7 @@ def test_hold_shrinks_the_qp_but_keeps_every_fine_step_row():
 def test_fine_step_rows_bind_inside_the_blocks():
     """A plan limited by the speed octagon: the limit is met (not exceeded) at the fine steps
     between block boundaries too, which are no variables of the QP any more."""
-    core = HoldMpc()
+    core = make_core()
     rep = core.solve(start_state([-4.0, 0.0, 0.0]), LEADER, np.zeros(3), SLOT)
     assert rep.ok
     v = rep.plan.states[:, 3:6]
@@ -122,7 +134,7 @@ def test_fine_step_rows_bind_inside_the_blocks():
 def test_search_solves_one_qp_per_update_away_from_the_slot():
     """Theorem 2's candidate H_prev - 1 only: one QP per update while H > 2 (nominal model), a
     few more near the slot; the first update's scan is the only long search."""
-    core = HoldMpc()
+    core = make_core()
     reports, _ = linear_loop(core, start_state([-3.0, 2.0, 1.0]), 25)
     assert all(r.ok for r in reports)
     assert reports[0].log[0][0] == "start"
@@ -139,7 +151,7 @@ def test_search_solves_one_qp_per_update_away_from_the_slot():
 
 def test_n1_is_the_conventional_mpc():
     """Remark 5: N = 1 gives a new input at every fine step (N H = H decisions)."""
-    core = HoldMpc(HoldMpcSettings(hold_steps=1, max_horizon_blocks=40))
+    core = make_core(hold_steps=1, max_horizon_blocks=40)
     rep = core.solve(start_state([-1.0, 0.5, 0.0]), LEADER, np.zeros(3), SLOT)
     assert rep.ok
     h = rep.plan.horizon_blocks
@@ -147,13 +159,13 @@ def test_n1_is_the_conventional_mpc():
     # The inputs really change step to step (no hold).
     assert np.max(np.abs(np.diff(rep.plan.inputs[:, 1:3], axis=0))) > 1e-3
     # The benchmark's conventional MPC: fixed 50 steps of Td, no hold.
-    conv = HoldMpc(HoldMpcSettings(fixed_horizon_steps=50))
+    conv = make_core(fixed_horizon_steps=50)
     rep = conv.solve(start_state([-1.0, 0.5, 0.0]), LEADER, np.zeros(3), SLOT)
     assert rep.ok and rep.plan.inputs.shape == (50, 4) and rep.plan.states.shape == (51, NX)
 
 
 def test_hover_model_signs():
-    a, b = hover_model(0.04)
+    a, b = hover_model(0.04, QuadParams())
     # Nose up (theta > 0) accelerates south, right roll east, thrust up.
     x = np.zeros(NX)
     x[7] = 0.1
@@ -163,11 +175,11 @@ def test_hover_model_signs():
     assert (a @ x)[4] > 0
     assert (b @ np.array([1.0, 0, 0, 0]))[5] < 0
     with pytest.raises(ValueError):
-        HoldMpcSettings(hold_steps=0)
+        config(hold_steps=0)
     with pytest.raises(ValueError):
-        HoldMpcSettings(target_position_m=float("nan"))
+        config(target_position_m=float("nan"))
     with pytest.raises(ValueError, match="empty"):
-        HoldMpc(HoldMpcSettings(target_position_m=0.02))
+        make_core(target_position_m=0.02)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -176,14 +188,14 @@ def test_hover_model_signs():
 
 @pytest.mark.parametrize("offset", [[-3.0, 2.0, 1.0], [2.5, -1.0, -0.5]])
 def test_cost_drops_by_one_per_update_and_enters_target_in_time(offset):
-    core = HoldMpc()
+    core = make_core()
     reports, traj = linear_loop(core, start_state(offset), 40)
     assert all(r.ok for r in reports)
     costs = [r.plan.cost for r in reports]
     horizons = [r.plan.horizon_blocks for r in reports]
     n_max = math.floor(costs[0])
     entered = next(k for k in range(1, len(traj)) if in_target_set(core, traj[k], LEADER + SLOT))
-    entry_update = math.ceil(entered / core.settings.hold_steps)
+    entry_update = math.ceil(entered / core.config.hold_steps)
     assert entry_update <= n_max
     # Until the entry, J* falls by at least 1 per update (the time term) and H shrinks.
     for k in range(entry_update - 1):
@@ -204,7 +216,7 @@ def test_cost_drops_by_one_per_update_and_enters_target_in_time(offset):
 def test_robust_feasibility_under_disturbances_in_w():
     rng = np.random.default_rng(3)
     for offset in ([-3.0, 2.0, 1.0], [1.5, 2.5, -0.8], [-0.5, -3.0, 0.4]):
-        core = HoldMpc()
+        core = make_core()
         reports, traj = linear_loop(core, start_state(offset), 40, rng=rng)
         assert len(reports) == 40 and all(r.ok for r in reports)
         # The limits hold on the TRUE disturbed trajectory at every fine step.
@@ -215,7 +227,7 @@ def test_robust_feasibility_under_disturbances_in_w():
 
 
 def test_planned_speed_limits_hold_at_every_fine_step():
-    core = HoldMpc()
+    core = make_core()
     rep = core.solve(start_state([-4.0, 2.5, 1.0]), LEADER, np.zeros(3), SLOT)
     assert rep.ok and rep.plan.horizon_blocks >= 10
     v = rep.plan.states[:, 3:6]
@@ -227,7 +239,7 @@ def test_planned_speed_limits_hold_at_every_fine_step():
 def test_no_segment_crosses_the_obstacle():
     box = Prism(np.array([[-0.05, -0.05], [0.05, -0.05], [0.05, 0.05], [-0.05, 0.05]]), 0.0, 5.0)
     grown = box.inflated(0.35)
-    core = HoldMpc()
+    core = make_core()
     # Start 3 m south of the slot, the obstacle right on the straight line to it.
     target = LEADER + SLOT
     x0 = np.zeros(NX)
@@ -267,9 +279,7 @@ def fly_mission(duration_s: float, start_ned_m):
     sim = SimulatedQuad(params, hover_state(start_ned_m, params), wind=wind, gps=GpsSpec(fix_delay_s=0.0))
     ctrl = make_controller("rfl", params)
     ctrl.reset(0.0)
-    cfg = mission["planner"]
-    settings = HoldMpcSettings(**{k: v for k, v in cfg.items() if k not in ("type", "rate_hz")})
-    planner = HoldMpcPlanner(["uav1"], settings, rate_hz=cfg["rate_hz"])
+    planner = HoldMpcPlanner(PlannerContext.for_vehicles(["uav1"]), HoldMpcConfig(**mission["planner"]))
     path = wand_path()
     obstacles = (ActiveObstacle("box", shape, False, ob["margin_m"]),)
     per = int(round(PHYSICS_RATE_HZ / planner.rate_hz))
@@ -333,7 +343,7 @@ def test_wand_mission_holds_formation_and_avoids_the_obstacle():
 
 
 def test_planner_streams_plan_between_updates_and_survives_bad_input():
-    planner = HoldMpcPlanner(["a"])
+    planner = HoldMpcPlanner(PlannerContext.for_vehicles(["a"]), config())
     ref = FormationReference(LEADER, 0.0, {"a": SLOT}, np.zeros(3))
     p0 = LEADER + SLOT + np.array([-2.0, 0.0, 0.0])
     obs = {"a": VehicleObservation(p0, np.zeros(3), 0.0)}
@@ -363,12 +373,82 @@ def test_planner_streams_plan_between_updates_and_survives_bad_input():
     c2 = planner.step(0.22, {}, ref)["a"]
     assert np.allclose(c2.position_ned_m, c.position_ned_m)
     # The schema's config builds it.
-    from gcs.planners.hold_mpc.config import HoldMpcConfig
-
-    built = HoldMpcPlanner.from_config(["a"], HoldMpcConfig(type="hold_mpc", hold_steps=6))
-    assert built.settings.hold_steps == 6 and built.rate_hz == 50.0 and built.acceleration_feedforward
-    literal = HoldMpcPlanner.from_config(
-        ["a"], HoldMpcConfig(type="hold_mpc", acceleration_feedforward=False)
-    )
+    built = HoldMpcPlanner(PlannerContext.for_vehicles(["a"]), config(hold_steps=6))
+    assert built.config.hold_steps == 6 and built.rate_hz == 50.0 and built.config.acceleration_feedforward
+    literal = HoldMpcPlanner(PlannerContext.for_vehicles(["a"]), config(acceleration_feedforward=False))
     c = literal.step(0.0, obs, ref)["a"]
     assert c.acceleration_ned_mps2 is None and c.velocity_ned_mps is not None  # the thesis's uplink
+
+
+# ---------------------------------------------------------------------------------------------
+# The mission's airframe and limits
+
+
+def wand_mission_planner(airframe: str = "hummingbird", limits: dict | None = None) -> HoldMpcPlanner:
+    """The wand mission's planner as the runner builds it, the vehicle on `airframe` with `limits`."""
+    from gcs.mission.vehicle_config import planner_context
+    from gcs.planners import make_planner
+
+    data = yaml.safe_load(MISSION.read_text())
+    data["vehicles"][0]["airframe"] = airframe
+    if limits:
+        data["vehicles"][0]["limits"] = limits
+    mission = parse_mission(yaml.safe_dump(data, sort_keys=False), MISSION.name)
+    planner = make_planner(planner_context(mission, MissionTimeline(mission)), mission.planner)
+    assert isinstance(planner, HoldMpcPlanner)
+    return planner
+
+
+def test_planner_plans_with_the_missions_airframe():
+    from vehicles.quad_airframes import load_quad_airframe
+
+    default = make_core(
+        **{k: v for k, v in yaml.safe_load(MISSION.read_text())["planner"].items() if k != "type"}
+    )
+    hummingbird = wand_mission_planner().cores["uav1"]
+    # The Hummingbird (the QuadParams defaults): exactly the model and bounds of a default core.
+    for name in ("a", "b", "k_tight", "input_limits"):
+        assert np.array_equal(getattr(hummingbird, name), getattr(default, name)), name
+    assert hummingbird.input_limits.tolist() == [0.5 * 0.68 * 9.81, 0.35, 0.35, 0.05]
+    heavy = wand_mission_planner("generic_1500g").cores["uav1"]
+    params = load_quad_airframe("generic_1500g").params
+    assert heavy.params == params and params.mass_kg == 1.5
+    # Its own hover model: thrust moves 1.5 kg, torques turn its inertias.
+    a, b = hover_model(0.04, params)
+    assert np.array_equal(heavy.b, b) and np.array_equal(heavy.a, a)
+    assert math.isclose(heavy.b[5, 0] / hummingbird.b[5, 0], 0.68 / 1.5)
+    assert not np.allclose(heavy.b[9:, 1:], hummingbird.b[9:, 1:])
+    # Its own input bounds: half its weight; more torque (longer arms, stronger rotors).
+    assert math.isclose(heavy.input_limits[0], 0.5 * 1.5 * 9.81)
+    assert np.all(heavy.input_limits[1:] > hummingbird.input_limits[1:])
+    # The plans differ: the same start, another airframe.
+    x0 = start_state([-2.0, 1.5, 0.5])
+    plan_light = hummingbird.solve(x0, LEADER, np.zeros(3), SLOT).plan
+    plan_heavy = heavy.solve(x0, LEADER, np.zeros(3), SLOT).plan
+    assert plan_light is not None and plan_heavy is not None
+    assert not np.allclose(plan_light.inputs[:, 0], plan_heavy.inputs[:, 0])
+
+
+def test_mission_limits_cap_the_planned_speed_and_tilt():
+    x0 = start_state([-2.0, 1.0, 0.3])
+
+    def plan_with(limits=None):
+        core = wand_mission_planner(limits=limits).cores["uav1"]
+        rep = core.solve(x0, LEADER, np.zeros(3), SLOT)
+        assert rep.ok
+        v, tilt = rep.plan.states[:, 3:5], rep.plan.states[:, 6:8]
+        return core, rep.plan.horizon_blocks, np.max(np.hypot(v[:, 0], v[:, 1])), np.max(np.abs(tilt))
+
+    _, h_free, speed_free, tilt_free = plan_with()
+    assert speed_free > 1.1  # measured 1.22 m/s within the planner's own 2 m/s
+    # The mission's max_speed_mps, tighter than max_horizontal_speed_mps, caps the plan.
+    core, h, speed, _ = plan_with({"max_speed_mps": 1.0})
+    assert core.envelope.max_horizontal_speed_mps == 1.0
+    assert speed <= 1.0 + 2e-3 and h > h_free
+    # Its max_tilt_rad, tighter than the planner's 0.35 rad, caps the tilt rows.
+    core, h, _, tilt = plan_with({"max_tilt_rad": 0.15})
+    assert core.envelope.max_tilt_rad == 0.15 and core.limits.state_limits[-2:].tolist() == [0.15, 0.15]
+    assert tilt <= 0.15 and tilt < tilt_free and h > h_free
+    # Limits looser than the planner's own bounds leave them.
+    loose = wand_mission_planner(limits={"max_speed_mps": 5.0, "max_tilt_rad": 0.6}).cores["uav1"]
+    assert loose.envelope.max_horizontal_speed_mps == 2.0 and loose.envelope.max_tilt_rad == 0.35

@@ -5,7 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from gcs.obstacles import Cylinder, Prism, polytope_segment_enters
+from gcs.obstacles import (
+    Cylinder,
+    Prism,
+    as_prism,
+    detour,
+    polytope_segment_enters,
+    resample_polyline,
+    route_around,
+)
 from gcs.planners.obstacle_constraints import pair_separation_rows, segment_halfspaces
 
 TRIANGLE = [[10.0, -3.0], [14.0, -3.0], [12.0, 1.5]]
@@ -119,3 +127,55 @@ def test_polytope_segment_enters_matches_the_prism_in_3d_and_ignores_touching():
     a2, b2 = box.halfspaces_2d()
     assert polytope_segment_enters(a2, b2, [-1.0, 1.0], [1.0, 1.0])  # 2-D footprint, ends inside
     assert not polytope_segment_enters(a2, b2, [-1.0, 3.0], [5.0, 3.0])  # passes north of it
+
+
+# Routing round an obstacle (as_prism, detour, route_around, resample_polyline)
+
+SQUARE = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]
+
+
+def test_as_prism_keeps_a_prism_and_circumscribes_a_cylinder():
+    p = Prism(SQUARE, 0.0, 5.0)
+    assert as_prism(p) is p
+    c = Cylinder(np.array([3.0, 4.0]), 0.5, 0.0, 2.0)
+    octagon = as_prism(c)
+    assert isinstance(octagon, Prism) and len(octagon.vertices_ne_m) == 8
+    assert np.allclose(octagon.halfspaces()[0], c.halfspaces()[0])
+    with pytest.raises(TypeError, match="Prism or Cylinder"):
+        as_prism("box")
+
+
+def test_detour_puts_the_inside_points_on_one_face():
+    a, b = Prism(SQUARE, 0.0, 5.0).halfspaces()
+    # Straight through the middle, slightly off-centre: every inside point onto one side face.
+    path = np.column_stack([np.linspace(-3.0, 3.0, 13), np.full(13, 0.2), np.full(13, -2.0)])
+    out = detour(path, a, b, 0.1)
+    inside = np.all(path @ a.T < b + 0.1, axis=1)
+    assert inside.sum() == 5
+    assert np.allclose(out[inside, 1], 1.1)  # the east face of the square grown by 0.1 m
+    assert np.array_equal(out[~inside], path[~inside])  # points outside are left alone
+    assert np.all(np.max(out @ a.T - (b + 0.1), axis=1) >= -1e-12)
+    clear = path + np.array([0.0, 5.0, 0.0])
+    assert detour(clear, a, b, 0.1) is clear
+
+
+def test_route_around_takes_the_shorter_side_and_stays_outside():
+    box = Prism(SQUARE, 0.0, 5.0)
+    start, end = np.array([-3.0, 0.3, -2.0]), np.array([3.0, 0.3, -1.0])
+    route = route_around(start, end, box, 0.05)
+    assert np.array_equal(route[0], start) and np.array_equal(route[-1], end)
+    assert np.all(route[1:-1, 1] > 1.0)  # round the east side (the start is east of the centre)
+    grown = box.inflated(0.05)
+    for p, q in zip(route[:-1], route[1:], strict=True):
+        assert not grown.segment_intersects(p, q)
+    assert np.all(np.diff(route[:, 2]) >= 0.0)  # the down coordinate interpolated along it
+    # Nothing in the way: the straight line; start inside: the straight line too.
+    assert len(route_around(start, start + np.array([0.0, 5.0, 0.0]), box, 0.05)) == 2
+    inside = route_around(np.array([0.0, 0.0, -2.0]), end, box, 0.05)
+    assert np.array_equal(inside, [[0.0, 0.0, -2.0], end])
+
+
+def test_resample_polyline_by_arc_length():
+    line = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 3.0, 0.0]])
+    pts = resample_polyline(line, np.array([0.0, 0.25, 0.5, 1.0]))
+    assert np.allclose(pts, [[0, 0, 0], [1, 0, 0], [1, 1, 0], [1, 3, 0]])

@@ -1,4 +1,8 @@
-"""The hold_mpc planner's parameters: the one declaration (defaults = Zhao 2012 Table 5.1)."""
+"""The hold_mpc planner's parameters: the one declaration (defaults = Zhao 2012 Table 5.1).
+
+Method note: docs/methods/zhao2012_mpc_ch5-7.md §2.7 (Table 5.1) and §10 (the project's choices:
+Q_f, W, the uplink).
+"""
 
 from __future__ import annotations
 
@@ -34,3 +38,25 @@ class HoldMpcConfig(PlannerConfig):
         description="stream the plan's acceleration with x_m as the feed-forward of the onboard position "
         "law (5.37); false: the thesis's literal position + velocity uplink",
     )
+
+    @property
+    def conventional(self) -> bool:
+        """The conventional MPC of Table 5.4: no hold, a fixed horizon, a terminal cost."""
+        return self.fixed_horizon_steps is not None
+
+    @property
+    def block_steps(self) -> int:
+        """Fine steps per decision block: N, or 1 for the conventional MPC."""
+        return 1 if self.conventional else int(self.hold_steps)
+
+    @property
+    def update_period_s(self) -> float:
+        """Time between MPC updates: N Td (the conventional MPC re-plans every N Td too)."""
+        return self.hold_steps * self.model_step_s
+
+    @property
+    def max_steps(self) -> int:
+        """The longest horizon the search can ask for, in fine steps."""
+        if self.fixed_horizon_steps is not None:
+            return int(self.fixed_horizon_steps)
+        return self.block_steps * self.max_horizon_blocks
