@@ -116,6 +116,15 @@ def check_commands(planner, commands, expected_ids) -> None:
     assert set(info.fallbacks) <= set(expected_ids)
 
 
+def same_setpoint(a: SetpointCommand, b: SetpointCommand) -> bool:
+    fields = ("position_ned_m", "velocity_ned_mps", "acceleration_ned_mps2", "yaw_rad", "yaw_rate_radps")
+    for name in fields:
+        x, y = getattr(a, name), getattr(b, name)
+        if (x is None) != (y is None) or (x is not None and not np.array_equal(x, y)):
+            return False
+    return True
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_the_registry_entry_is_a_planner_with_its_own_config(kind):
     cls = planner_class(kind)
@@ -170,13 +179,14 @@ def test_a_vehicle_inside_an_obstacle_raises_nothing(kind):
 def test_a_silent_vehicle_gets_no_setpoint_and_the_others_fly_on(kind):
     mission, timeline, planner = built(kind)
     positions = hover_positions(mission)
-    planner.step(0.0, observations_at(positions), timeline.reference(0.0))
+    before = planner.step(0.0, observations_at(positions), timeline.reference(0.0))
     silent = IDS[-1]  # a follower: a vehicle leader's loss is the runner's business
     del positions[silent]
     t_s = 1.0 / planner.rate_hz
     commands = planner.step(t_s, observations_at(positions), timeline.reference(t_s))
     heard = [vid for vid in IDS if vid != silent]
-    if silent in commands:  # kept flying on its last plan (a plane cannot stop): a declared fallback
-        assert silent in planner.last_info.fallbacks, f"{silent} is commanded blind without saying so"
+    if silent in commands:  # its last setpoint held, or its last plan flown on as a declared fallback
+        held = same_setpoint(commands[silent], before[silent])
+        assert held or silent in planner.last_info.fallbacks, f"{silent} is re-planned blind, unsaid"
         heard.append(silent)
     check_commands(planner, commands, heard)

@@ -283,7 +283,8 @@ class Planner(ABC):
     ) -> dict[str, SetpointCommand]:
         """Setpoints (shared frame) for the vehicles it flies at mission time t_s, one for every
         vehicle in `observations`. A vehicle missing from them (link lost) is left out of the
-        plan; it gets no setpoint, or one of its last plan reported as a fallback."""
+        plan; it gets no setpoint, its last one again (held), or one from its last plan
+        reported as a fallback."""
 
 
 __all__ = [
