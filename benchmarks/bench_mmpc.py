@@ -22,6 +22,7 @@ import numpy as np
 
 from gcs.mission.loader import load_mission
 from gcs.mission.timeline import MissionTimeline
+from gcs.mission.vehicle_config import planner_context
 from gcs.planners.linear_fleet import simulate_fleet
 from gcs.planners.mmpc.planner import MmpcPlanner
 
@@ -48,7 +49,9 @@ class Timed:
 def run(path: Path, duration_s: float | None):
     mission = load_mission(path)
     timeline = MissionTimeline(mission)
-    timed = Timed(MmpcPlanner.from_config(mission.vehicle_ids, mission.planner))
+    planner = MmpcPlanner(planner_context(mission, timeline), mission.planner)
+    planner.prepare()
+    timed = Timed(planner)
     start = {
         v.id: np.array([v.spawn_ned_m[0], v.spawn_ned_m[1], -mission.takeoff_alt_m]) for v in mission.vehicles
     }

@@ -248,3 +248,31 @@ class Cylinder:
 
 
 Shape = Prism | Cylinder
+
+
+# ---------------------------------------------------------------------------------------------
+# mmpc (Zhao 2012 ch. 4): oriented_polygon, a cylinder's circumscribed polygon turned to face a
+# vehicle with a vertex
+
+
+def oriented_polygon(
+    cyl: Cylinder, toward_ne: np.ndarray, sides: int = 8
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A2, b2, A3, b3) of the regular polygon circumscribed about a cylinder (inflated, as the
+    planner sees it), turned so that a VERTEX points at `toward_ne` (the vehicle): inside iff
+    all(A2 @ p_ne < b2), resp. all(A3 @ p_ned < b3) with the top and bottom as in
+    Prism.halfspaces. A fixed polygon (Cylinder.halfspaces) has faces square to the N and E axes,
+    and a vehicle meeting one head-on has no side to slide to; with a vertex ahead the two
+    nearest faces are slanted (22.5 deg for 8 sides) and a plan slides round."""
+    c = np.asarray(cyl.center_ne_m, dtype=float)
+    rel = np.asarray(toward_ne, dtype=float) - c
+    theta0 = math.atan2(rel[1], rel[0]) if float(np.hypot(*rel)) > 1e-9 else 0.0
+    ang = theta0 + (np.arange(sides) + 0.5) * 2.0 * math.pi / sides
+    a2 = np.column_stack([np.cos(ang), np.sin(ang)])
+    b2 = a2 @ c + cyl.radius_m  # each face tangent to the circle: inside iff a.p < b
+    a3 = np.zeros((sides + 2, 3))
+    a3[:sides, :2] = a2
+    a3[sides, 2] = -1.0  # -d < alt_max (as Prism.halfspaces)
+    a3[sides + 1, 2] = 1.0  # d < -alt_min
+    b3 = np.concatenate([b2, [cyl.alt_max_m, -cyl.alt_min_m]])
+    return a2, b2, a3, b3

@@ -2,7 +2,7 @@
 # three quadrotors lined up along the y (east) axis; the leader is sent to (25, 0) and the wingmen
 # keep 1 m commanded separation to their neighbours in y while the formation gets round a triangle.
 # Spec: docs/methods/zhao2012_mpc_ch1-4.md §3.11 (Case 1) and §7 claim 12.
-# Planner: gcs/planners/mmpc.py (multiplexed robust decentralized MPC, one vehicle per 0.1 s slot).
+# Planner: gcs/planners/mmpc/ (multiplexed robust decentralized MPC, one vehicle per 0.1 s slot).
 # Frame: the shared NED frame (x north, y east, z down); the formation flies at 5 m (d = -5).
 name: zhao2012_ch4_case1_triangle
 description: >

@@ -3,7 +3,7 @@
 # leads W4 to (50, -15). Re-joining is not in the thesis (spec §3.9 proposal: reverse the split);
 # here the fleet re-forms the V at (50, 0) at the end.
 # Spec: docs/methods/zhao2012_mpc_ch1-4.md §3.9, §3.11 (Case 2) and §7 claim 13.
-# Planner: gcs/planners/mmpc.py. Frame: shared NED; the formation flies at 5 m (d = -5).
+# Planner: gcs/planners/mmpc/. Frame: shared NED; the formation flies at 5 m (d = -5).
 name: zhao2012_ch4_case2_split
 description: >
   Zhao 2012 ch. 4 Case 2: 5 quads in a V to (15, 0); split into {leader, W1, W2} -> (50, 0) and

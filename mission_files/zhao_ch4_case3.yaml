@@ -7,7 +7,7 @@
 # injects them into the linear fleet (robust vs non-robust). In this flight the disturbances are
 # real ones, gusts on the real quad physics, and `disturbance_m` bounds the position error they
 # cause per 0.3 s sample; set robust: false to fly the non-robust variant.
-# Planner: gcs/planners/mmpc.py. Frame: shared NED; 5 m altitude (d = -5).
+# Planner: gcs/planners/mmpc/. Frame: shared NED; 5 m altitude (d = -5).
 name: zhao2012_ch4_case3_robust
 description: >
   Zhao 2012 ch. 4 Case 3: leader + wingman (3 m to the side) visit two targets past two obstacles
@@ -59,7 +59,8 @@ obstacles:                   # thesis: obstacles present ("the first obstacle"),
   # flanks the leg to target 2, 1.5 m off the path (inflated): the wingman trails the leader along
   # that leg and its slot ends 3 m short of target 2, so an obstacle ON the leg would leave the slot
   # right behind a corner, where the 0.9 s plan of the slow position loop stalls (turning the
-  # corner costs more input than 3 steps repay: a local minimum, see gcs/planners/mmpc.py).
+  # corner costs more input than 3 steps repay: a local minimum, see
+  # docs/methods/zhao2012_mpc_ch1-4.md section 10).
   - {id: first, type: prism, vertices_ne_m: [[8.0, 2.5], [12.0, 2.5], [10.0, -1.0]],
      alt_range_m: [0.0, 30.0], margin_m: 0.5}
   - {id: second, type: prism, vertices_ne_m: [[22.0, 5.0], [25.0, 5.0], [23.5, 8.0]],
@@ -74,6 +75,6 @@ criteria:
   steady_state_settle_s: 15
   waypoint_tolerance_m: 0.5  # both targets visited
   # Thesis: the robust controller stays feasible throughout. Ours has no terminal SET (4.9) (see
-  # gcs/planners/mmpc.py), so a fast approach to the first obstacle can still be infeasible once
-  # (the linear fleet: 1 brake-and-hold at 1.8 s); a few are allowed.
+  # docs/methods/zhao2012_mpc_ch1-4.md section 10), so a fast approach to the first obstacle can
+  # still be infeasible once (the linear fleet: 1 brake-and-hold at 1.8 s); a few are allowed.
   planner_fallbacks_max: 3

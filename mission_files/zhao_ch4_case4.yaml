@@ -5,7 +5,7 @@
 # the obstacle is within the sensor range (5 m here), keeps every segment clear (Fig. 4.10 b); the sensed
 # obstacle also joins the vehicle's polytope set so the plan routes round it.
 # Spec: docs/methods/zhao2012_mpc_ch1-4.md §3.8.3, §3.11 (Case 4) and §7 claim 15.
-# Planner: gcs/planners/mmpc.py. Frame: shared NED; 5 m altitude (d = -5).
+# Planner: gcs/planners/mmpc/. Frame: shared NED; 5 m altitude (d = -5).
 name: zhao2012_ch4_case4_popup
 description: >
   Zhao 2012 ch. 4 Case 4: the Case 1 line formation flies to (25, 0); a 0.5 m pole pops up on the

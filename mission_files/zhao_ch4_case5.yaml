@@ -5,7 +5,7 @@
 # scheme (everyone every 0.3 s) answers at 1.5 s. Fly it again with `synchronous: true` to compare.
 # Spec: docs/methods/zhao2012_mpc_ch1-4.md §3.11 (Case 5) and §7 claim 16 (tests/test_mmpc.py
 # measures the 3 s comparison on the linear fleet).
-# Planner: gcs/planners/mmpc.py. Frame: shared NED; 5 m altitude (d = -5).
+# Planner: gcs/planners/mmpc/. Frame: shared NED; 5 m altitude (d = -5).
 name: zhao2012_ch4_case5_multiplexed
 description: >
   Zhao 2012 ch. 4 Case 5: 3 quads, the leader re-commanded from (12, 0) to (6, 8) at 1.3 s; MMPC

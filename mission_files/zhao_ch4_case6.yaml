@@ -4,7 +4,7 @@
 # the inf-norm d_safe in 3-D. Here the line formation descends from 5 m to 2 m towards (25, 0)
 # past a 4 m tall, 14 m wide block: it goes OVER the block (X-Z plane) and then down.
 # Spec: docs/methods/zhao2012_mpc_ch1-4.md §3.11 (Case 6) and §7 claim 17.
-# Planner: gcs/planners/mmpc.py. Frame: shared NED (d = -altitude).
+# Planner: gcs/planners/mmpc/. Frame: shared NED (d = -altitude).
 name: zhao2012_ch4_case6_3d
 description: >
   Zhao 2012 ch. 4 Case 6: 3-D MMPC; the line formation climbs over a block on its descent to

@@ -12,9 +12,19 @@ import numpy as np
 import pytest
 
 from gcs.obstacles import Cylinder, Prism
-from gcs.planners.base import ActiveObstacle, FormationReference, Group, VehicleObservation
+from gcs.planners import make_planner
+from gcs.planners.base import (
+    ActiveObstacle,
+    FormationReference,
+    Group,
+    Limits,
+    PlannerContext,
+    VehicleObservation,
+    default_vehicle,
+)
 from gcs.planners.linear_fleet import simulate_fleet
-from gcs.planners.mmpc.planner import MmpcPlanner, MmpcSettings
+from gcs.planners.mmpc.config import MmpcConfig
+from gcs.planners.mmpc.planner import MmpcPlanner
 from gcs.planners.qp import QpResult
 from gcs.planners.quad_model import PX4_HORIZONTAL, AxisLoop
 
@@ -26,6 +36,15 @@ LEADER_TWICE = ("uav1", "uav2", "uav1", "uav3")  # Zhao Case 5 sequence (1, 2, 1
 # (With the apex on the leader's +E side, the line formation has to squeeze round it and the two
 # wingmen can swap places under a leader updated twice as often: a convexification local minimum.)
 TRIANGLE = Prism(np.array([[10.0, 2.5], [14.0, 2.5], [12.0, -1.0]]), 0.0, 30.0)
+
+
+def config(**kw) -> MmpcConfig:
+    return MmpcConfig(type="mmpc", **kw)
+
+
+def mmpc(ids, **kw) -> MmpcPlanner:
+    """The planner for default quads (no mission limits) with the config's defaults but `kw`."""
+    return MmpcPlanner(PlannerContext.for_vehicles(ids), config(**kw))
 
 
 def reference(groups, slots, obstacles=()) -> FormationReference:
@@ -94,7 +113,7 @@ def test_formation_converges_under_any_schedule(schedule):
     ids = list(LINE3)
     target = (20.0, 5.0, ALT_DOWN_M)
     ref = reference([("uav1", ids, target)], LINE3)
-    planner = MmpcPlanner(ids, MmpcSettings(schedule=schedule, robust=False))
+    planner = mmpc(ids, schedule=schedule, robust=False)
     run = simulate_fleet(planner, lambda t: ref, start_on_slots(LINE3), 12.0)
     assert np.linalg.norm(run.positions_ned_m["uav1"][-1] - target) < 0.1
     assert formation_error(run, LINE3) < 0.05
@@ -113,7 +132,7 @@ def test_formation_converges_under_any_schedule(schedule):
 def test_exactly_the_scheduled_vehicle_updates_each_slot(schedule):
     ids = list(LINE3)
     ref = reference([("uav1", ids, (15.0, 0.0, ALT_DOWN_M))], LINE3)
-    planner = MmpcPlanner(ids, MmpcSettings(schedule=schedule))
+    planner = mmpc(ids, schedule=schedule)
     run = simulate_fleet(planner, lambda t: ref, start_on_slots(LINE3), 3.0)
     sequence = schedule or tuple(ids)
     assert planner.rate_hz == pytest.approx(10.0)
@@ -137,7 +156,7 @@ def test_exactly_the_scheduled_vehicle_updates_each_slot(schedule):
 def test_synchronous_scheme_updates_everyone_every_sample():
     ids = list(LINE3)
     ref = reference([("uav1", ids, (15.0, 0.0, ALT_DOWN_M))], LINE3)
-    planner = MmpcPlanner(ids, MmpcSettings(synchronous=True))
+    planner = mmpc(ids, synchronous=True)
     run = simulate_fleet(planner, lambda t: ref, start_on_slots(LINE3), 1.5)
     solved = [info.extra["solved"] for info in run.infos]
     assert solved == [ids if k % 3 == 0 else [] for k in range(len(solved))]
@@ -152,7 +171,7 @@ def test_case1_triangle_is_avoided_and_formation_kept(schedule):
     ids = list(LINE3)
     target = (25.0, 0.0, ALT_DOWN_M)
     ref = reference([("uav1", ids, target)], LINE3, [ActiveObstacle("tri", TRIANGLE, False, 0.3)])
-    planner = MmpcPlanner(ids, MmpcSettings(schedule=schedule, disturbance_m=0.05))
+    planner = mmpc(ids, schedule=schedule, disturbance_m=0.05)
     run = simulate_fleet(planner, lambda t: ref, start_on_slots(LINE3), 15.0)
     # No truth segment enters the triangle, nor the triangle grown by 0.2 m (of its 0.3 m margin).
     assert crossings(run, TRIANGLE.inflated(0.2)) == 0
@@ -208,7 +227,7 @@ def test_case2_split_groups_reach_their_targets_and_rejoin():
             return reference(groups, {**GROUP1, **GROUP2}, obstacles)
         return reference([("uav1", ids, (50.0, 0.0, ALT_DOWN_M))], VEE, obstacles)
 
-    planner = MmpcPlanner(ids, MmpcSettings(disturbance_m=0.05))
+    planner = mmpc(ids, disturbance_m=0.05)
     run = simulate_fleet(planner, ref_at, {i: np.array(p) for i, p in FIVE_START.items()}, 34.0)
     k_split, k_rejoin = round(split_s / 0.02) - 1, round(rejoin_s / 0.02) - 1
     pos = run.positions_ned_m
@@ -262,11 +281,11 @@ def test_case3_robust_stays_feasible_where_nominal_does_not(seed):
     runs = {}
     for robust in (True, False):
         # initial_speed_tolerance_mps=0: the thesis's X exactly (the planner's default forgives the
-        # real quad's speed overshoot over the linear model, see MmpcSettings)
-        settings = MmpcSettings(
+        # real quad's speed overshoot over the linear model, see MmpcConfig)
+        settings = config(
             robust=robust, disturbance_m=1.0, disturbance_channel="command", initial_speed_tolerance_mps=0.0
         )
-        mission = VisitTargets(MmpcPlanner(list(CASE3_SLOTS), settings))
+        mission = VisitTargets(MmpcPlanner(PlannerContext.for_vehicles(list(CASE3_SLOTS)), settings))
         run = simulate_fleet(
             mission,
             lambda t: None,  # the mission layer builds the reference itself
@@ -278,15 +297,15 @@ def test_case3_robust_stays_feasible_where_nominal_does_not(seed):
         )
         runs[robust] = (mission, run)
     mission, run = runs[True]
-    assert mission.planner.stats["failed"] == 0 and fallback_count(run) == 0  # feasible at every step
+    assert mission.planner.stats.failed == 0 and fallback_count(run) == 0  # feasible at every step
     assert len(mission.visited_s) == 2  # both targets visited
     assert max_speed_axis(run) <= 5.0  # the tightened plan keeps the TRUE speed within the limit
     assert crossings(run, CASE3_OBSTACLE.inflated(0.2)) == 0
     assert min_separation_inf(run, list(CASE3_SLOTS)) >= 0.5
     mission, run = runs[False]
     # Without tightening the disturbed state leaves X (speed over the limit): infeasible problems.
-    assert mission.planner.stats["failed"] >= 3
-    assert fallback_count(run) == mission.planner.stats["failed"]
+    assert mission.planner.stats.failed >= 3
+    assert fallback_count(run) == mission.planner.stats.failed
     assert max_speed_axis(run) > 5.05
 
 
@@ -302,7 +321,7 @@ def _case4(**kw):
     ref = reference(
         [("uav1", ids, (25.0, 0.0, ALT_DOWN_M))], LINE3, [ActiveObstacle("pole", POLE, True, 0.1)]
     )
-    planner = MmpcPlanner(ids, MmpcSettings(disturbance_m=0.05, **kw))
+    planner = mmpc(ids, disturbance_m=0.05, **kw)
     return planner, simulate_fleet(planner, lambda t: ref, start_on_slots(LINE3), 12.0)
 
 
@@ -316,7 +335,7 @@ def test_case4_step_constraint_prevents_crossing():
     assert crossings(run, POLE) == 0
     h_star = [info.extra["h_star"]["uav1"] for info in run.infos if "uav1" in info.extra.get("h_star", {})]
     assert min(h_star) < 1.0  # (4.20) was active, and the problem stayed a QP that solved
-    assert planner.stats["failed"] == 0
+    assert planner.stats.failed == 0
 
 
 def test_case4_default_planner_passes_the_popup_and_reaches_the_target():
@@ -344,7 +363,7 @@ def test_case5_multiplexed_leader_responds_faster(target2):
 
     result = {}
     for name, kw in (("mmpc", dict(schedule=LEADER_TWICE)), ("sync", dict(synchronous=True))):
-        run = simulate_fleet(MmpcPlanner(ids, MmpcSettings(**kw)), ref_at, start_on_slots(CASE5_SLOTS), 3.0)
+        run = simulate_fleet(mmpc(ids, **kw), ref_at, start_on_slots(CASE5_SLOTS), 3.0)
         cmd, t = run.commands_ned_m["uav1"], run.plan_t_s
         first = next(t[k] for k in range(1, len(t)) if t[k] > 1.3 and not np.allclose(cmd[k], cmd[k - 1]))
         late = run.t_s >= 1.3
@@ -366,7 +385,7 @@ def test_case6_three_dimensional_flight_over_a_box():
     target = (25.0, 0.0, -2.0)  # descend to 2 m altitude past a 4 m tall, 14 m wide block
     box = Prism(np.array([[4.0, -8.0], [8.0, -8.0], [8.0, 6.0], [4.0, 6.0]]), 0.0, 4.0)
     ref = reference([("uav1", ids, target)], LINE3, [ActiveObstacle("box", box, False, 0.3)])
-    planner = MmpcPlanner(ids, MmpcSettings(dims=3, disturbance_m=0.05))
+    planner = mmpc(ids, dims=3, disturbance_m=0.05)
     run = simulate_fleet(planner, lambda t: ref, start_on_slots(LINE3), 15.0)
     assert planner.qps["uav1"].nx == 6  # 3 positions + 3 velocities per vehicle
     # Every solve flown: where a wingman's faces from its previous plan contradicted each other at
@@ -394,9 +413,7 @@ def test_plant_differing_from_the_model_by_ten_percent_still_converges(scale):
     target = (15.0, 3.0, ALT_DOWN_M)
     ref = reference([("uav1", ids, target)], LINE3)
     plant = AxisLoop(PX4_HORIZONTAL.omega_radps * scale, PX4_HORIZONTAL.zeta)
-    run = simulate_fleet(
-        MmpcPlanner(ids, MmpcSettings()), lambda t: ref, start_on_slots(LINE3), 12.0, horizontal=plant
-    )
+    run = simulate_fleet(mmpc(ids), lambda t: ref, start_on_slots(LINE3), 12.0, horizontal=plant)
     assert np.linalg.norm(run.positions_ned_m["uav1"][-1] - target) < 0.1
     assert formation_error(run, LINE3) < 0.1
 
@@ -409,7 +426,7 @@ def test_start_inside_an_obstacle_margin_falls_back_and_reports_it():
         {"uav1": (0, 0, 0)},
         [ActiveObstacle("b", block, False, 1.2)],
     )
-    planner = MmpcPlanner(ids, MmpcSettings())
+    planner = mmpc(ids)
     obs = {"uav1": VehicleObservation(np.array([0.0, 0.0, ALT_DOWN_M]), np.array([2.0, 0.0, 0.0]), 0.0)}
     cmd = planner.step(0.0, obs, ref)
     assert planner.last_info.fallbacks == {"uav1": "hold"}
@@ -421,7 +438,7 @@ def test_start_inside_an_obstacle_margin_falls_back_and_reports_it():
 def test_bad_observations_and_settings():
     ids = list(LINE3)
     ref = reference([("uav1", ids, (10.0, 0.0, ALT_DOWN_M))], LINE3)
-    planner = MmpcPlanner(ids, MmpcSettings())
+    planner = mmpc(ids)
     good = {i: VehicleObservation(np.array(p), np.zeros(3), 0.0) for i, p in start_on_slots(LINE3).items()}
     planner.step(0.0, good, ref)
     bad = dict(good, uav2=VehicleObservation(np.array([np.nan, 0.0, -5.0]), np.zeros(3), 0.0))
@@ -436,24 +453,43 @@ def test_bad_observations_and_settings():
     out = planner.step(0.5, good, ref)  # slot 5: uav3's
     assert planner.last_info.extra["solved"] == [] and "uav3" in out
     with pytest.raises(ValueError):
-        MmpcSettings(sample_time_s=0.25)  # not a whole number of slots
+        config(sample_time_s=0.25)  # not a whole number of slots
     with pytest.raises(ValueError):
-        MmpcSettings(d_com_m=0.4)
+        config(d_com_m=0.4)
     with pytest.raises(ValueError):
-        MmpcPlanner(ids, MmpcSettings(schedule=("uav1", "uav2")))  # uav3 would never update
+        mmpc(ids, schedule=("uav1", "uav2"))  # uav3 would never update
     with pytest.raises(ValueError):
-        MmpcPlanner(ids, MmpcSettings(disturbance_m=5.0))  # the reach set eats the speed limit
+        mmpc(ids, disturbance_m=5.0)  # the reach set eats the speed limit
 
 
-def test_from_config_reads_the_mission_schema():
-    from gcs.planners.mmpc.config import MmpcConfig
-
+def test_make_planner_reads_the_mission_config():
     cfg = MmpcConfig(
         type="mmpc", schedule=["uav1", "uav2", "uav1", "uav3"], dims=3, d_safe_m=0.6, disturbance_m=0.05
     )
-    planner = MmpcPlanner.from_config(list(LINE3), cfg)
-    assert planner.schedule == LEADER_TWICE and planner.d == 3 and planner.s.d_safe_m == 0.6
+    planner = make_planner(PlannerContext.for_vehicles(list(LINE3)), cfg)
+    assert planner.schedule == LEADER_TWICE and planner.dims == 3 and planner.config.d_safe_m == 0.6
     assert planner.rate_hz == pytest.approx(1.0 / cfg.slot_s)
+
+
+def test_a_mission_speed_limit_tighter_than_the_config_caps_that_vehicles_speed_box():
+    """The mission's `limits.max_speed_mps` (the PlannerContext's) caps the speed box of the vehicle
+    it is set for, where it is tighter than the config's max_speed_mps; a looser one changes nothing."""
+    targets = {"uav1": (20.0, 0.0, ALT_DOWN_M), "uav2": (20.0, -5.0, ALT_DOWN_M)}
+    ref = reference([(i, [i], t) for i, t in targets.items()], {i: (0, 0, 0) for i in targets})
+    start = {"uav1": np.array([0.0, 0.0, ALT_DOWN_M]), "uav2": np.array([0.0, -5.0, ALT_DOWN_M])}
+
+    def fly(uav2_limits: Limits):
+        context = PlannerContext((default_vehicle("uav1"), default_vehicle("uav2", limits=uav2_limits)))
+        return simulate_fleet(MmpcPlanner(context, config()), lambda t: ref, start, 16.0)
+
+    capped, free, loose = fly(Limits(max_speed_mps=2.0)), fly(Limits()), fly(Limits(max_speed_mps=8.0))
+    speed = {i: float(np.max(np.abs(capped.velocities_ned_mps[i]))) for i in targets}
+    assert speed["uav2"] <= 2.0 * 1.05 and speed["uav1"] > 4.5  # only uav2 is capped
+    assert float(np.max(np.abs(free.velocities_ned_mps["uav2"]))) > 4.5
+    assert fallback_count(capped) == 0
+    for i, t in targets.items():
+        assert np.linalg.norm(capped.positions_ned_m[i][-1] - t) < 0.1
+    assert all(np.array_equal(free.commands_ned_m[i], loose.commands_ned_m[i]) for i in targets)
 
 
 def test_a_vehicle_inside_a_safety_margin_steps_out_and_carries_on():
@@ -464,7 +500,7 @@ def test_a_vehicle_inside_a_safety_margin_steps_out_and_carries_on():
         {"uav1": (0, 0, 0)},
         [ActiveObstacle("b", block, False, 0.6)],
     )
-    planner = MmpcPlanner(ids, MmpcSettings())
+    planner = mmpc(ids)
     run = simulate_fleet(planner, lambda t: ref, {"uav1": np.array([0.0, 0.0, ALT_DOWN_M])}, 8.0)
     margin = block.inflated(0.6)
     inside = np.array([margin.contains(p) for p in run.positions_ned_m["uav1"]])
@@ -479,12 +515,12 @@ def test_a_vehicle_inside_a_safety_margin_steps_out_and_carries_on():
 
 
 def test_pole_polygon_is_conservative_and_points_a_vertex_at_the_vehicle():
+    from gcs.obstacles import oriented_polygon
     from gcs.obstacles import polytope_segment_enters as _segment_enters
-    from gcs.planners.mmpc.planner import _oriented_polygon
 
     pole = Cylinder(np.array([3.0, -2.0]), 0.5, 0.0, 10.0)
     vehicle = np.array([3.0 - 4.0, -2.0])  # due south of it
-    a2, b2, a3, b3 = _oriented_polygon(pole, vehicle)
+    a2, b2, a3, b3 = oriented_polygon(pole, vehicle)
     circle = pole.footprint_ne_m(64)
     assert np.all(circle @ a2.T <= b2 + 1e-9)  # the disc lies inside the polygon
     toward = pole.center_ne_m + (vehicle - pole.center_ne_m) / 4.0 * 0.5 / np.cos(np.pi / 8)
@@ -538,7 +574,7 @@ def _case1_on_estimates(seed, **settings):
     target = (25.0, 0.0, ALT_DOWN_M)
     # the mission file's values (mission_files/zhao_ch4_case1.yaml)
     ref = reference([("uav1", ids, target)], LINE3, [ActiveObstacle("tri", TRIANGLE, False, 0.5)])
-    planner = MmpcPlanner(ids, MmpcSettings(disturbance_m=0.05, d_safe_m=0.6, **settings))
+    planner = mmpc(ids, disturbance_m=0.05, d_safe_m=0.6, **settings)
     faster = AxisLoop(PX4_HORIZONTAL.omega_radps * 1.15, PX4_HORIZONTAL.zeta)
     run = simulate_fleet(
         LateNoisyEstimates(planner, seed=seed), lambda t: ref, start_on_slots(LINE3), 15.0, horizontal=faster
@@ -567,7 +603,7 @@ def test_a_repeated_estimate_is_dead_reckoned():
     is now (p + v age), not where it was."""
     ids = ["uav1"]
     ref = reference([("uav1", ids, (30.0, 0.0, ALT_DOWN_M))], {"uav1": (0, 0, 0)})
-    planner = MmpcPlanner(ids, MmpcSettings())
+    planner = mmpc(ids)
     obs = {"uav1": VehicleObservation(np.array([0.0, 0.0, ALT_DOWN_M]), np.array([4.0, 0.0, 0.0]), 0.0)}
     planner.step(0.0, obs, ref)
     assert "stale_s" not in planner.last_info.extra
@@ -589,7 +625,7 @@ def test_case1_through_telemetry_stalls_keeps_separation():
     ref = reference(
         [("uav1", ids, (25.0, 0.0, ALT_DOWN_M))], LINE3, [ActiveObstacle("tri", TRIANGLE, False, 0.5)]
     )
-    planner = MmpcPlanner(ids, MmpcSettings(disturbance_m=0.05, d_safe_m=0.6))
+    planner = mmpc(ids, disturbance_m=0.05, d_safe_m=0.6)
     est = LateNoisyEstimates(planner, seed=0, frozen=((2.0, 2.3), (3.5, 3.8)))
     run = simulate_fleet(est, lambda t: ref, start_on_slots(LINE3), 12.0)
     assert fallback_count(run) == 0
@@ -604,8 +640,8 @@ def test_a_wingman_whose_solver_keeps_failing_is_flown_around_not_through():
     ids = ["uav1", "uav2"]
     slots = {"uav1": (0, 0, 0), "uav2": (0, -1.0, 0)}
     ref = reference([("uav1", ids, (10.0, 0.0, ALT_DOWN_M))], slots)
-    planner = MmpcPlanner(ids, MmpcSettings(d_safe_m=0.6, disturbance_m=0.05))
-    planner.qps["uav2"].qp.solve = lambda: QpResult(False, None, "solver failure (test)", 0.0, 0, np.nan)
+    planner = mmpc(ids, d_safe_m=0.6, disturbance_m=0.05)
+    planner.qps["uav2"].solver.solve = lambda: QpResult(False, None, "solver failure (test)", 0.0, 0, np.nan)
     start = {"uav1": np.array([0.0, 0.0, ALT_DOWN_M]), "uav2": np.array([3.0, 0.2, ALT_DOWN_M])}
     run = simulate_fleet(planner, lambda t: ref, start, 8.0)
     assert {f for info in run.infos for f in info.fallbacks.values()} <= {"terminal_law", "hold"}
