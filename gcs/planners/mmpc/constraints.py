@@ -79,9 +79,6 @@ class ObstacleRows:
     known_faces: list[Faces]  # every obstacle it knows (the t = 0 check, the hold's escape)
     active: list[Faces]  # the closest max_obstacles that a plan can reach: the QP's face slots
     h_star: float  # (4.20) radius: distance to the closest sensed obstacle it imposes it for; inf: none
-    # TRANSITION: the in-range flag of the last sensed obstacle looked at, None if none (see
-    # range_rows_on below)
-    last_sensed_in_range: bool | None = None
 
 
 def sense_obstacles(
@@ -108,7 +105,6 @@ def sense_obstacles(
     known_faces: list[Faces] = []
     chosen: list[tuple[float, str, Faces]] = []
     h_star = math.inf
-    last_in_range: bool | None = None
     for ob in obstacles:
         live_ids.add(ob.id)
         g = geometry.of(ob)
@@ -130,7 +126,6 @@ def sense_obstacles(
                     <= ob.shape.alt_max_m + config.sensor_range_m
                 )
             )
-            last_in_range = in_range
             if in_range:
                 sensed.add(ob.id)
                 if config.step_constraint and (
@@ -144,7 +139,7 @@ def sense_obstacles(
             chosen.append((dist, ob.id, faces))
     sensed &= live_ids
     chosen.sort(key=lambda c: c[0])
-    return ObstacleRows(known_faces, [c[2] for c in chosen[: config.max_obstacles]], h_star, last_in_range)
+    return ObstacleRows(known_faces, [c[2] for c in chosen[: config.max_obstacles]], h_star)
 
 
 def known_shapes(
@@ -280,18 +275,10 @@ def prefer_slot_axis(gmat: np.ndarray, rel_path: np.ndarray, offset: np.ndarray,
         gmat[t, k] = sign
 
 
-def range_rows_on(solve: VehicleSolve, rows: ObstacleRows) -> bool:
-    """Whether the range rows (4.12) are imposed: the cost neighbours' flag.
-
-    TRANSITION (kept to stay bit-identical with the planner before issue 12, fixed next): the
-    old code reused the flag's name for a sensed obstacle's in-range test, so the flag of the
-    last sensed obstacle looked at replaced it."""
-    return solve.neighbours.range_rows if rows.last_sensed_in_range is None else rows.last_sensed_in_range
-
-
-def fill_range_rows(qp: VehicleQp, config: MmpcConfig, solve: VehicleSolve, on: bool) -> None:
-    """(4.12) |p_i - p_j|_inf <= d_com (less both reaches) with each cost neighbour j."""
-    for c, j in enumerate(solve.neighbours.ids if on else []):
+def fill_range_rows(qp: VehicleQp, config: MmpcConfig, solve: VehicleSolve) -> None:
+    """(4.12) |p_i - p_j|_inf <= d_com (less both reaches) with each cost neighbour j (none for a
+    wingman that took the group leader as its neighbour because it is out of range)."""
+    for c, j in enumerate(solve.neighbours.ids if solve.neighbours.range_rows else []):
         pj = solve.predict(j)[:, : config.dims]
         for pt in range(1, config.horizon_steps + 1):
             rng = config.d_com_m - 2.0 * solve.role.margin_axis[pt]

@@ -40,7 +40,6 @@ from gcs.planners.mmpc.constraints import (
     group_sightings,
     initial_state_outside,
     known_shapes,
-    range_rows_on,
     sense_obstacles,
 )
 from gcs.planners.mmpc.fallbacks import choose_fallback, vehicles_near
@@ -335,7 +334,7 @@ class MmpcPlanner(Planner):
         )
         fill_obstacle_rows(qp, cfg, solve, rows, solve.path)
         fill_separation_rows(qp, cfg, solve, snapshot, self.state)
-        fill_range_rows(qp, cfg, solve, range_rows_on(solve, rows))
+        fill_range_rows(qp, cfg, solve)
         fill_step_rows(qp, solve, rows.h_star)
         qp.load()
         return rows
@@ -352,6 +351,7 @@ class MmpcPlanner(Planner):
             res = QpResult(False, None, "initial state outside X (4.16, t=0)", 0.0, 0, math.nan)
         else:
             res = qp.solve()
+            info.solve_ms += res.solve_ms
             if not res.ok and rows.active and not cfg.sample_point_obstacles:
                 goal = solve.x_ref[self.n, : self.dims]
                 fill_obstacle_rows(
@@ -362,12 +362,11 @@ class MmpcPlanner(Planner):
                     straight_path(solve.x0[: self.dims], goal, solve.grid, solve.max_speed_mps),
                 )
                 qp.load(cost=False)
-                res2 = qp.solve()
-                info.solve_ms += res2.solve_ms
-                if res2.ok:
-                    res = res2
+                rescue = qp.solve()
+                info.solve_ms += rescue.solve_ms
+                if rescue.ok:
+                    res = rescue
                     info.extra.setdefault("rescued", []).append(i)
-        info.solve_ms += res.solve_ms
         info.extra["status"][i] = res.status
         return res
 
