@@ -162,11 +162,11 @@ class MmpcPlanner(Planner):
         info.extra = {"slot": slot, "solved": list(solvers), "status": {}}
         if stale:
             info.extra["stale_s"] = stale
-        if solvers:
+        if solvers and slot is not None:  # (solvers only at a new slot)
             snapshot = Snapshot.take(reference, obs, self.ids, self.dims)
             new_held = {}
             for i in solvers:
-                new_held[i] = self._update_vehicle(i, float(t_s), obs[i], snapshot, info)
+                new_held[i] = self._update_vehicle(i, float(t_s), slot, obs[i], snapshot, info)
                 self.state[i].fell_back = i in info.fallbacks
             for i, h in new_held.items():  # synchronous: all from the same snapshot, applied together
                 self.state[i].held_ned_m = h
@@ -226,7 +226,7 @@ class MmpcPlanner(Planner):
 
     # -- one vehicle's update ---------------------------------------------------------------------
     def _update_vehicle(
-        self, i: str, t_s: float, o: VehicleObservation, snapshot: Snapshot, info: PlannerStepInfo
+        self, i: str, t_s: float, slot: int, o: VehicleObservation, snapshot: Snapshot, info: PlannerStepInfo
     ) -> np.ndarray:
         """The command vehicle i holds from this slot on: its solve's u_0, else a fallback's."""
         st = self.state[i]
@@ -234,8 +234,9 @@ class MmpcPlanner(Planner):
         if group is None:  # in no group: keep flying the held command
             info.fallbacks[i] = "hold"
             info.extra["status"][i] = "no group"
+            assert st.held_ned_m is not None, "an observed vehicle always has a held command"
             return st.held_ned_m
-        solve = self._frame(i, t_s, o, snapshot, group)
+        solve = self._frame(i, t_s, slot, o, snapshot, group)
         if solve is None:  # a NaN target or slot: documented safe behaviour, hold where it is
             info.fallbacks[i] = "hold"
             info.extra["status"][i] = "non-finite reference"
@@ -259,12 +260,12 @@ class MmpcPlanner(Planner):
         return self._command(fallback.command, solve.down_m)
 
     def _frame(
-        self, i: str, t_s: float, o: VehicleObservation, snapshot: Snapshot, group: Group
+        self, i: str, t_s: float, slot: int, o: VehicleObservation, snapshot: Snapshot, group: Group
     ) -> VehicleSolve | None:
         """Vehicle i's solve at this slot: its time grid, state, role and the reference it tracks
         (None when the reference is not finite)."""
         cfg, n, d, nx = self.config, self.n, self.dims, self.model.nx
-        gap_slots = self._gap(i, self.last_slot)
+        gap_slots = self._gap(i, slot)
         hold_s = gap_slots * cfg.slot_s
         grid = t_s + np.concatenate([[0.0], hold_s + cfg.sample_time_s * np.arange(n)])
 
@@ -372,6 +373,7 @@ class MmpcPlanner(Planner):
 
     def _adopt(self, solve: VehicleSolve, qp: VehicleQp, res: QpResult, info: PlannerStepInfo) -> np.ndarray:
         """Keep the solved plan and fly its first input."""
+        assert res.x is not None, "a solved QP has a solution"
         u_plan, xs, slack = qp.split(res.x)
         if slack.size and float(np.max(slack)) > 1e-4:
             info.extra.setdefault("separation_slack_m", {})[solve.vehicle_id] = float(np.max(slack))

@@ -79,7 +79,7 @@ class VehicleQp:
         self.a_data = self.solver.A.data.copy()
         # first-step input matrix entries (the first step lasts until the vehicle's next slot)
         b_rows, b_cols = np.nonzero(b)
-        self.b0_idx = csc_pattern_index(self.solver.A, b_rows, np.array([self.iu(0, j) for j in b_cols]))
+        self.b0_idx = csc_pattern_index(self.solver.A, b_rows, np.array([self.iu(0, int(j)) for j in b_cols]))
         self.b0_pos = (b_rows, b_cols)
         fr = np.array([e[0] for e in face_entries], dtype=int)
         fc = np.array([e[1] for e in face_entries], dtype=int)

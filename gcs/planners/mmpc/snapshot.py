@@ -178,13 +178,16 @@ def predicted_trajectory(
     (this keeps the coupling constraints consistent), continued past the plan's end under its
     last planned input; without a recent plan, its current state under its held command (Zhao:
     "current states plus their models")."""
-    plan = state.plan
+    plan = state.plan if state.plan is not None and state.plan.covers(grid[0]) else None
     traj = np.empty((len(grid), model.nx))
     traj[0] = x
-    use_plan = plan is not None and plan.covers(grid[0])
-    u = plan.u[-1] if use_plan else state.held_ned_m[: model.dims]
+    if plan is not None:
+        u = plan.u[-1]
+    else:
+        assert state.held_ned_m is not None, "an observed vehicle always has a held command"
+        u = state.held_ned_m[: model.dims]
     for k in range(1, len(grid)):
-        if use_plan and grid[k] <= plan.grid[-1] + 1e-9:
+        if plan is not None and grid[k] <= plan.grid[-1] + 1e-9:
             for ax in range(model.nx):
                 traj[k, ax] = np.interp(grid[k], plan.grid, plan.x[:, ax])
         else:
