@@ -67,12 +67,5 @@ def planner_class(kind: str):
 
 def make_planner(context: PlannerContext, config: PlannerConfig) -> Planner:
     """The planner named by config.type, built for `context` (gcs.planners.base.PlannerContext)."""
-    from gcs.planners.base import Planner
-
-    cls = planner_class(config.type)
-    if not issubclass(cls, Planner):  # TRANSITION (issue 12): until every planner takes the new shape
-        planner = cls.from_config(context.vehicle_ids, config, limits=context.fleet_limits())
-        legacy = getattr(planner, "prepare", None)
-        planner.prepare = (lambda: legacy(len(context.obstacles))) if legacy else (lambda: None)
-        return planner
+    cls: type[Planner] = planner_class(config.type)
     return cls(context, config)
