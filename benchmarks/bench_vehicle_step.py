@@ -309,9 +309,9 @@ def tick_pieces(vehicle: str, batch: int, repeats: int) -> list[tuple[str, float
         af = ap.airframe
         rows.append(
             (
-                "PlaneAirframe._guidance_for",
+                "PlaneFlight.guidance_for",
                 1.0,
-                time_calls(lambda: af._guidance_for(af.sim.params), batch, repeats),
+                time_calls(lambda: af.flight.guidance_for(af.sim.params), batch, repeats),
             )
         )
     return rows

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gcs.frames import position_in_shared_frame
 from mavproto.codec import MAV
 from mavproto.modes import MAV_AUTOPILOT_ARDUPILOTMEGA, MAV_AUTOPILOT_PX4, FlightMode, ModeCodec, mode_codec
 from vehicles.frames import GeoPoint, geodetic_to_ned
@@ -148,7 +149,7 @@ class Fleet:
     def _local_position(self, v: VehicleState, msg, now_s: float) -> None:
         if v.home_offset_ned_m is None:
             return
-        v.position_ned_m = v.home_offset_ned_m + np.array((msg.x, msg.y, msg.z))
+        v.position_ned_m = position_in_shared_frame((msg.x, msg.y, msg.z), v.home_offset_ned_m)
         v.velocity_ned_mps = np.array((msg.vx, msg.vy, msg.vz))
         v.position_time_s = now_s
 

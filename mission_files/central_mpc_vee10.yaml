@@ -63,7 +63,7 @@ obstacles:
      alt_range_m: [0.0, 30.0], margin_m: 0.4}
 events:
   - {type: formation, t_s: 0, formation: vee}
-criteria:                    # measured in the batch sim (gcs.batch_sim.simulate) and over MAVLink (speedup 1)
+criteria:                    # measured in the batch sim (gcs.sim.batch.simulate) and over MAVLink (speedup 1)
   min_separation_m: 0.6      # d_safe itself (measured 0.83 m batch; the first planner: 0.29-0.33 m)
   steady_state_settle_s: 20
   waypoint_tolerance_m: 0.5  # measured miss 0.00 m batch, 0.005 m MAVLink

@@ -11,7 +11,7 @@
 # thesis's, 7.5 times larger.
 #
 # Measured time constants of our plane under velocity setpoints (in-process, SimPlaneVehicle of
-# gcs/batch_plane.py at 400 Hz, 40 m, still air; step from straight and level at 15 m/s;
+# gcs/sim/plane.py at 400 Hz, 40 m, still air; step from straight and level at 15 m/s;
 # tau = least-squares fit of ln(1 - fraction) between 10 % and 90 % of the step, and the 63 % time):
 #   speed 15 -> 16, 15 -> 14, 15 -> 17 m/s:   tau_v = 5.00 s   (63 % at 5.00 s)
 #   course 0 -> 5, 10, 20 deg:                 tau_psi = 0.75 s (63 % at 0.76 s)

@@ -52,7 +52,7 @@ planner:
   neighbours: 2              # thesis: two closest neighbours
   # Spec proposal 3 m (> the 1.5 m one-step travel). Project choice 5 m: on the real quad physics a
   # 5 m/s Hummingbird needs ~3.5 m to stop (tilt-limited braking plus up to one 0.3 s cycle before
-  # its next solve); sighted at 3 m it ran into the pole's margin (batch_sim, 3 violations).
+  # its next solve); sighted at 3 m it ran into the pole's margin (gcs/sim/batch.py, 3 violations).
   sensor_range_m: 5.0
   step_constraint: true      # (4.20)
   dims: 2                    # thesis: 2-D

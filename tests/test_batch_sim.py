@@ -3,8 +3,8 @@
 import pytest
 import yaml
 
-from gcs.batch_sim import simulate
 from gcs.mission.loader import load_mission, parse_mission
+from gcs.sim.batch import simulate
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """Every shipped MPC mission file meets its own success criteria in the batch simulator.
 
-The batch simulator (gcs/batch_sim.py) flies the mission's planner on the real vehicle models
+The batch simulator (gcs/sim/batch.py) flies the mission's planner on the real vehicle models
 (quads with their onboard controller at its rate, the low-order plane) with no sockets, so a
 mission file that no longer flies, or whose criteria drifted from what the planner achieves,
 is caught here in seconds. tests/test_integration_mpc.py flies the same files over MAVLink.
@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from gcs.batch_sim import simulate
 from gcs.mission.loader import load_mission
+from gcs.sim.batch import simulate
 
 MISSIONS = Path(__file__).resolve().parents[1] / "mission_files"
 FILES = sorted(MISSIONS.glob("zhao_*.yaml")) + [MISSIONS / "central_mpc_vee10.yaml"]

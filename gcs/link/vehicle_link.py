@@ -24,6 +24,7 @@ import numpy as np
 
 from gcs.clock import Clock
 from gcs.fleet import MESSAGE_IDS_LATEST_ONLY, MESSAGE_IDS_USED
+from gcs.frames import command_in_home_frame
 from gcs.planners.base import SetpointCommand
 from mavproto import fastcodec
 from mavproto.codec import BUNDLE_MAX_BYTES, MAV, DatagramParser, new_mavlink
@@ -287,12 +288,13 @@ class VehicleLink(asyncio.DatagramProtocol):
         self, cmd: SetpointCommand, home_offset_ned_m: np.ndarray, time_boot_ms: int = 0
     ) -> None:
         """SET_POSITION_TARGET_LOCAL_NED from a planner command in the shared frame."""
+        cmd = command_in_home_frame(cmd, home_offset_ned_m)
         has_pos, has_vel, has_acc = (
             cmd.position_ned_m is not None,
             cmd.velocity_ned_mps is not None,
             cmd.acceleration_ned_mps2 is not None,
         )
-        pos = (np.asarray(cmd.position_ned_m) - home_offset_ned_m) if has_pos else (0.0, 0.0, 0.0)
+        pos = cmd.position_ned_m if has_pos else (0.0, 0.0, 0.0)
         vel = cmd.velocity_ned_mps if has_vel else (0.0, 0.0, 0.0)
         acc = cmd.acceleration_ned_mps2 if has_acc else (0.0, 0.0, 0.0)
         mask = type_mask_for(

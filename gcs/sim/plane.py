@@ -1,15 +1,14 @@
-"""The fixed-wing vehicle of the in-process batch simulator (gcs/batch_sim.py, `type: plane`).
+"""The fixed-wing vehicle of the in-process batch simulator (gcs/sim/batch.py, `type: plane`).
 
-`SimPlaneVehicle` has the interface of batch_sim's `_SimVehicle` (id, offset_ned_m, setpoint;
-tick(dt_s), observation(), truth()) and is made of the pieces the plane SITL flies
-(sitl/vehicle_process.py -> sitl/autopilot/plane_airframe.py): a SimulatedPlane
+`SimPlaneVehicle` (a gcs.sim.vehicle.SimVehicle, like the quad) is made of the pieces the plane
+SITL flies (sitl/vehicle_process.py -> sitl/autopilot/plane_airframe.py): a SimulatedPlane
 (vehicles/simulated_plane.py: the low-order plane of vehicles/fixed_wing.py, Zhao 2012's
-first-order speed/heading autopilot, with the mission's wind, GPS and sensors) inside a
-PlaneAirframe, whose `step` turns the setpoint into a FixedWingCommand through
-FixedWingGuidance (vehicles/control/fixed_wing_guidance.py) exactly as the SITL does in its FLY
-phase: a velocity-only setpoint is a ground course atan2(v_e, v_n) at airspeed |v| (through the
-wind triangle), with climb = -v_d; a finite down position is an altitude hold. Nothing of that
-logic is repeated here.
+first-order speed/heading autopilot, with the mission's wind, GPS and sensors) flown by
+vehicles/plane_flight.py's PlaneFlight, which turns the setpoint into a FixedWingCommand through
+FixedWingGuidance (vehicles/control/fixed_wing_guidance.py) exactly as the SITL's airframe does
+in its FLY phase (the same code): a velocity-only setpoint is a ground course atan2(v_e, v_n) at
+airspeed |v| (through the wind triangle), with climb = -v_d; a finite down position is an
+altitude hold. Nothing of that logic is repeated here.
 
 Start (project choice, the brief of issue 5): a plane cannot hover through the batch
 simulator's take-off warm-up, so it starts AIRBORNE at the mission's take-off altitude above its
@@ -32,13 +31,11 @@ import math
 import numpy as np
 
 from gcs.mission.vehicle_config import gps_spec, gusts, sensor_spec
-from gcs.planners.base import VehicleObservation
-from sitl.autopilot.airframes import Phase
-from sitl.autopilot.plane_airframe import PlaneAirframe
+from gcs.sim.vehicle import SimVehicle
 from vehicles.control.setpoint import Setpoint
 from vehicles.environment import build_wind
 from vehicles.fixed_wing import FixedWingParams, state_in_flight
-from vehicles.frames import euler_from_quat
+from vehicles.plane_flight import PlaneFlight
 from vehicles.simulated_plane import SimulatedPlane
 
 
@@ -50,12 +47,16 @@ def cruise_setpoint(heading_rad: float, speed_mps: float, alt_m: float) -> Setpo
     )
 
 
-class SimPlaneVehicle:
-    """One plane of a batch simulation: setpoints in its own local NED frame (home = spawn)."""
+class SimPlaneVehicle(SimVehicle):
+    """One plane of a batch simulation: setpoints in its own local NED frame (home = spawn).
+
+    `vehicle` and `mission` need only the attributes used here (tests pass SimpleNamespaces):
+    vehicle.id, spawn_ned_m, spawn_yaw_rad; mission.seed, takeoff_alt_m, environment.
+    """
 
     def __init__(self, vehicle, mission, index: int, params: FixedWingParams | None = None) -> None:
         self.id = vehicle.id
-        self.offset_ned_m = np.array(vehicle.spawn_ned_m, dtype=float)  # home in the shared frame
+        self.home_ned_m = np.array(vehicle.spawn_ned_m, dtype=float)
         params = params or FixedWingParams()
         heading = float(vehicle.spawn_yaw_rad)
         alt = float(mission.takeoff_alt_m)
@@ -66,28 +67,13 @@ class SimPlaneVehicle:
         wind = build_wind(env.wind_ned_mps, env.turbulence, gusts(mission), seed)
         steady = tuple(float(w) for w in env.wind_ned_mps)
         state = state_in_flight((0.0, 0.0, -alt), heading, params.cruise_airspeed_mps, params, steady)
-        sim = SimulatedPlane(params, state, wind, gps_spec(mission), seed, sensors=sensor_spec(mission))
-        self.airframe = PlaneAirframe(sim)
-        self.airframe.landed = False
-        self.airframe.reset(heading)
+        gps, sensors = gps_spec(mission), sensor_spec(mission)
+        self.plane = SimulatedPlane(params, state, wind, gps, seed, sensors=sensors)
+        self.sim = self.plane
+        self.flight = PlaneFlight(self.plane)
+        self.flight.guidance.reset()
         self.setpoint = cruise_setpoint(heading, params.cruise_airspeed_mps, alt)
 
-    @property
-    def plane(self) -> SimulatedPlane:
-        return self.airframe.sim
-
     def tick(self, dt_s: float) -> None:
-        # The SITL's FLY phase, armed (offboard / guided): guidance + plane model.
-        self.airframe.step(self.setpoint, Phase.FLY, True, dt_s)
-
-    def observation(self) -> VehicleObservation:
-        e = self.plane.estimate()
-        return VehicleObservation(
-            np.array(e.position_ned_m) + self.offset_ned_m,
-            np.array(e.velocity_ned_mps),
-            euler_from_quat(e.attitude_q)[2],
-        )
-
-    def truth(self) -> tuple[np.ndarray, np.ndarray]:
-        s = self.plane.state
-        return np.array(s.position_ned_m) + self.offset_ned_m, np.array(s.velocity_ned_mps)
+        # What the SITL's airframe does in its FLY phase, armed (offboard / guided).
+        self.plane.advance(self.flight.command(self.setpoint, dt_s), dt_s)

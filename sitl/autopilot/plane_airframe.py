@@ -1,7 +1,8 @@
 """A fixed-wing vehicle for the commander: SimulatedPlane + FixedWingGuidance + land detector.
 
 How the commander's setpoints read on a plane (PX4's fixed-wing offboard rules, ArduPlane's
-GUIDED), since a plane can neither hover nor stop:
+GUIDED), since a plane can neither hover nor stop (the FLY phase's reading is
+vehicles/plane_flight.py, shared with the GCS's batch simulator):
 - position only (HOLD, loiter items, a client's position setpoint): loiter around the point at
   the loiter radius (NAV_LOITER_RAD / WP_LOITER_RAD; a loiter item's param3 overrides it);
 - position + velocity (the commander's "fly to" legs: missions, RTL, reposition): fly straight
@@ -47,6 +48,7 @@ from vehicles.control.setpoint import Setpoint
 from vehicles.environment import GpsSpec, WindModel
 from vehicles.fixed_wing import FixedWingCommand, FixedWingParams, propulsion_power_w, state_on_ground
 from vehicles.fixed_wing_6dof import load_airframe, performance_params, state_on_launcher
+from vehicles.plane_flight import PlaneFlight
 from vehicles.sensors import SensorSpec
 from vehicles.simulated_plane import SimulatedPlane, SixDofPlaneModel
 
@@ -65,15 +67,24 @@ class PlaneAirframe:
     def __init__(self, sim: SimulatedPlane) -> None:
         self.sim = sim
         self.base_params = sim.params
-        self.guidance = FixedWingGuidance(sim.params)
+        self.flight = PlaneFlight(sim)  # the FLY phase: setpoint -> guidance -> command
         self.landed = True
-        self.loiter_radius_m = DEFAULT_GUIDANCE.loiter_radius_m
-        self.leg_loiter_radius_m = 0.0  # a loiter item's own radius (0: the parameter's)
         self._runway_heading_rad = math.nan
         self._approach_heading_rad = math.nan
         self._phase = Phase.IDLE
-        self._clockwise = True
-        self._guidance_key = None
+
+    @property
+    def guidance(self) -> FixedWingGuidance:
+        return self.flight.guidance
+
+    @property
+    def leg_loiter_radius_m(self) -> float:
+        """A loiter item's own radius (0: the parameter's); the commander sets it per leg."""
+        return self.flight.leg_loiter_radius_m
+
+    @leg_loiter_radius_m.setter
+    def leg_loiter_radius_m(self, radius_m: float) -> None:
+        self.flight.leg_loiter_radius_m = radius_m
 
     @property
     def plane_model(self) -> str:
@@ -128,21 +139,9 @@ class PlaneAirframe:
         else:
             params = _narrowed_envelope(base, ps)
         self.sim.params = params
-        self.loiter_radius_m = abs(ps.loiter_radius_m) or DEFAULT_GUIDANCE.loiter_radius_m
-        self._clockwise = ps.loiter_radius_m >= 0
-        self._guidance_for(params)
-
-    def _guidance_for(self, params: FixedWingParams) -> None:
-        """Rebuild the guidance when its airframe or loiter circle changed (cheap when not)."""
-        radius = self.leg_loiter_radius_m or self.loiter_radius_m
-        key = (radius, self._clockwise)
-        if params is self.guidance.params and key == self._guidance_key:
-            return
-        self._guidance_key = key
-        config = dataclasses.replace(
-            DEFAULT_GUIDANCE, loiter_radius_m=radius, loiter_clockwise=self._clockwise
-        )
-        self.guidance = FixedWingGuidance(params, config)
+        self.flight.loiter_radius_m = abs(ps.loiter_radius_m) or DEFAULT_GUIDANCE.loiter_radius_m
+        self.flight.loiter_clockwise = ps.loiter_radius_m >= 0
+        self.flight.guidance_for(params)
 
     def reset(self, yaw_rad: float) -> None:
         self.guidance.reset()
@@ -196,16 +195,7 @@ class PlaneAirframe:
                 self._estimated_state(), touchdown, self._approach_heading_rad, sim.params
             )
         else:
-            self._guidance_for(sim.params)
-            est = sim.estimate()
-            command = self.guidance.update(
-                est.position_ned_m,
-                est.velocity_ned_mps,
-                sim.state.heading_rad,
-                sim.airspeed_mps,
-                _pursuit(sp, est.position_ned_m),
-                dt_s,
-            )
+            command = self.flight.command(sp, dt_s)
         sim.advance(command, dt_s)
 
     def update_landed(self, armed: bool, controlling: bool, dt_s: float) -> str:
@@ -237,21 +227,4 @@ def _narrowed_envelope(base: FixedWingParams, ps) -> FixedWingParams:
         max_bank_rad=min(ps.bank_max_rad, base.max_bank_rad),
         max_climb_mps=min(ps.climb_max_mps, base.max_climb_mps),
         max_sink_mps=min(ps.sink_max_mps, base.max_sink_mps),
-    )
-
-
-def _pursuit(sp: Setpoint, position_ned_m) -> Setpoint:
-    """A fly-to setpoint (position + velocity) becomes a course straight at the point."""
-    px, py, pz = sp.position_ned_m
-    vx, vy, _ = sp.velocity_ned_mps
-    if not (math.isfinite(px) and math.isfinite(vx) and math.isfinite(vy)):
-        return sp
-    speed = math.hypot(vx, vy)
-    dn, de = px - position_ned_m[0], py - position_ned_m[1]
-    dist = math.hypot(dn, de)
-    if dist < 1e-6 or speed < 0.5:
-        return Setpoint(position_ned_m=sp.position_ned_m)
-    return Setpoint(
-        position_ned_m=(math.nan, math.nan, pz),
-        velocity_ned_mps=(speed * dn / dist, speed * de / dist, math.nan),
     )

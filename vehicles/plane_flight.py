@@ -1,0 +1,85 @@
+"""A plane in the air flying a Setpoint: what a setpoint means to a fixed-wing in flight.
+
+The one copy of this reading, shared by the SITL's plane airframe (sitl/autopilot/plane_airframe.py,
+its FLY phase) and the ground station's in-process batch simulator (gcs/sim/plane.py), so that
+both fly a setpoint the same way and the GCS needs nothing from sitl/. PX4's fixed-wing offboard
+rules (ArduPlane's GUIDED), since a plane can neither hover nor stop:
+- position + velocity (a "fly to": the commander's mission legs, RTL, reposition): a course
+  straight at the point at the speed of the velocity, climbing or sinking to its altitude
+  (`pursuit_setpoint`);
+- anything else goes to FixedWingGuidance as it is (vehicles/control/fixed_wing_guidance.py:
+  position only -> loiter about it; velocity only -> course, climb and airspeed; nothing -> hold).
+The guidance flies within the plane's current envelope (`sim.params`) on the current loiter
+circle, and is rebuilt when either changes. Take-off, landing, the land detector and the
+autopilot parameters stay with the SITL's airframe.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from vehicles.control.fixed_wing_guidance import DEFAULT_GUIDANCE, FixedWingGuidance
+from vehicles.control.setpoint import Setpoint
+from vehicles.fixed_wing import FixedWingCommand, FixedWingParams
+from vehicles.simulated_plane import SimulatedPlane
+
+
+class PlaneFlight:
+    """FixedWingGuidance over one SimulatedPlane: `command(setpoint, dt_s)` each tick in flight.
+
+    loiter_radius_m: the loiter radius parameter (NAV_LOITER_RAD / WP_LOITER_RAD);
+    leg_loiter_radius_m: a loiter item's own radius (0: the parameter's); loiter_clockwise: the
+    direction (PX4's default clockwise; a negative radius parameter turns it).
+    """
+
+    def __init__(self, sim: SimulatedPlane) -> None:
+        self.sim = sim
+        self.guidance = FixedWingGuidance(sim.params)
+        self.loiter_radius_m = DEFAULT_GUIDANCE.loiter_radius_m
+        self.leg_loiter_radius_m = 0.0
+        self.loiter_clockwise = True
+        self._guidance_key: tuple[float, bool] | None = None
+
+    def guidance_for(self, params: FixedWingParams) -> None:
+        """Rebuild the guidance when its airframe or loiter circle changed (cheap when not)."""
+        radius = self.leg_loiter_radius_m or self.loiter_radius_m
+        key = (radius, self.loiter_clockwise)
+        if params is self.guidance.params and key == self._guidance_key:
+            return
+        self._guidance_key = key
+        config = dataclasses.replace(
+            DEFAULT_GUIDANCE, loiter_radius_m=radius, loiter_clockwise=self.loiter_clockwise
+        )
+        self.guidance = FixedWingGuidance(params, config)
+
+    def command(self, sp: Setpoint, dt_s: float) -> FixedWingCommand:
+        """The speed/heading/climb command that flies `sp` (in the plane's own NED frame) now."""
+        sim = self.sim
+        self.guidance_for(sim.params)
+        est = sim.estimate()
+        return self.guidance.update(
+            est.position_ned_m,
+            est.velocity_ned_mps,
+            sim.state.heading_rad,
+            sim.airspeed_mps,
+            pursuit_setpoint(sp, est.position_ned_m),
+            dt_s,
+        )
+
+
+def pursuit_setpoint(sp: Setpoint, position_ned_m) -> Setpoint:
+    """A fly-to setpoint (position + velocity) becomes a course straight at the point."""
+    px, py, pz = sp.position_ned_m
+    vx, vy, _ = sp.velocity_ned_mps
+    if not (math.isfinite(px) and math.isfinite(vx) and math.isfinite(vy)):
+        return sp
+    speed = math.hypot(vx, vy)
+    dn, de = px - position_ned_m[0], py - position_ned_m[1]
+    dist = math.hypot(dn, de)
+    if dist < 1e-6 or speed < 0.5:
+        return Setpoint(position_ned_m=sp.position_ned_m)
+    return Setpoint(
+        position_ned_m=(math.nan, math.nan, pz),
+        velocity_ned_mps=(speed * dn / dist, speed * de / dist, math.nan),
+    )
