@@ -1,9 +1,11 @@
-"""Shared fixtures: real SITL vehicle processes on free loopback ports."""
+"""Shared fixtures: real SITL vehicle processes on free loopback ports; the test tiers' markers."""
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -16,6 +18,96 @@ import pytest
 from pymavlink import mavutil
 
 os.environ.setdefault("MAVLINK20", "1")
+
+
+# ---------------------------------------------------------------------------------------------
+# Markers (pyproject.toml): the quick tier is `pytest -m "not sitl and not slow"`.
+#
+# sitl: the test starts SITL vehicle processes. Found from the code, so a new test is marked
+# without a list to keep: it is an `integration` test, or it, a fixture it uses, or a helper of
+# its module it calls (directly or through other helpers) constructs conftest's `Vehicle` /
+# `running_vehicle` or runs `python -m sitl`.
+# slow: starts no process but takes more than ~3.5 s (setup included), so that the quick tier
+# stays under 2 minutes on the 2-core development machine: measured with `-m "not integration"
+# --durations=0` under load 1.5-3.5, seconds in the comments. A name without [...] marks every
+# parametrization of the test.
+
+_STARTS_SITL = re.compile(r'(?<![\w.])(?:running_vehicle|Vehicle)\(|"-m",\s*"sitl"')
+
+# test file -> test (with [...]: that parametrization only) -> seconds measured
+SLOW_TESTS: dict[str, dict[str, float]] = {
+    "test_zhao_missions.py": {
+        "test_mission_meets_its_criteria_in_the_batch_simulator[zhao_ch5_wand_obstacle]": 36.0,
+        "test_mission_meets_its_criteria_in_the_batch_simulator[central_mpc_vee10]": 7.7,
+    },
+    "test_batch_sim.py": {
+        "test_a_fleet_of_mixed_controllers_and_airframes_flies_the_liao_mission": 14.1,
+        # these two share the module's run of the Liao mission (whichever runs first pays it)
+        "test_batch_flight_of_the_liao_mission_meets_its_criteria": 9.9,
+        "test_uav2_sits_on_the_virtual_leader_when_the_reference_is_steady": 9.9,
+    },
+    "test_hold_mpc.py": {"test_wand_mission_holds_formation_and_avoids_the_obstacle": 4.8},
+    "test_fixed_wing_6dof.py": {
+        "test_sitl_mission_then_rtl_loiters_over_home_in_wind": 4.3,
+        "test_sitl_launch_climb_out_to_100_m_loiter_and_glide_slope_landing": 3.9,
+    },
+    "test_cli.py": {
+        "test_clock_and_speedup_values_that_make_no_sense_are_refused_with_the_accepted_ones": 3.9,
+    },
+}
+
+_sitl_callables: dict[str, set[str]] = {}
+
+
+def _source(func) -> str:
+    try:
+        return inspect.getsource(func)
+    except (OSError, TypeError):
+        return ""
+
+
+def _calls_any(source: str, names: set[str]) -> bool:
+    return any(re.search(rf"(?<![\w.]){re.escape(n)}\(", source) for n in names)
+
+
+def _module_sitl_callables(module) -> set[str]:
+    """Names of the module's functions that start a SITL process, directly or via one another."""
+    key = module.__name__
+    if key not in _sitl_callables:
+        sources = {
+            name: _source(obj)
+            for name, obj in vars(module).items()
+            if inspect.isfunction(obj) and obj.__module__ == module.__name__
+        }
+        found = {name for name, src in sources.items() if _STARTS_SITL.search(src)}
+        while True:
+            more = {n for n, src in sources.items() if n not in found and _calls_any(src, found)}
+            if not more:
+                break
+            found |= more
+        _sitl_callables[key] = found
+    return _sitl_callables[key]
+
+
+def _starts_sitl(item) -> bool:
+    if item.get_closest_marker("integration") is not None:
+        return True
+    helpers = _module_sitl_callables(item.module)
+    sources = [_source(item.function)]
+    for defs in item._fixtureinfo.name2fixturedefs.values():
+        sources += [_source(d.func) for d in defs]
+    return any(_STARTS_SITL.search(src) or _calls_any(src, helpers) for src in sources)
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    for item in items:
+        if not hasattr(item, "function"):
+            continue
+        if _starts_sitl(item):
+            item.add_marker(pytest.mark.sitl)
+        slow = SLOW_TESTS.get(os.path.basename(item.nodeid.split("::", 1)[0]), {})
+        if item.originalname in slow or item.name in slow:
+            item.add_marker(pytest.mark.slow)
 
 
 def free_udp_ports(count: int) -> int:

@@ -294,9 +294,10 @@ class VehicleLink(asyncio.DatagramProtocol):
             cmd.velocity_ned_mps is not None,
             cmd.acceleration_ned_mps2 is not None,
         )
-        pos = cmd.position_ned_m if has_pos else (0.0, 0.0, 0.0)
-        vel = cmd.velocity_ned_mps if has_vel else (0.0, 0.0, 0.0)
-        acc = cmd.acceleration_ned_mps2 if has_acc else (0.0, 0.0, 0.0)
+        zero = (0.0, 0.0, 0.0)
+        pos = cmd.position_ned_m if cmd.position_ned_m is not None else zero
+        vel = cmd.velocity_ned_mps if cmd.velocity_ned_mps is not None else zero
+        acc = cmd.acceleration_ned_mps2 if cmd.acceleration_ned_mps2 is not None else zero
         mask = type_mask_for(
             has_pos, has_vel, has_acc, cmd.yaw_rad is not None, cmd.yaw_rate_radps is not None
         )
