@@ -1,0 +1,81 @@
+"""In-process batch simulator: a mission's planner flying the vehicle models, no sockets.
+
+The same pieces as the real system, minus MAVLink: each vehicle is its SITL's vehicle model
+(gcs/sim/quad.py: a SimulatedQuad of its mission airframe with its onboard controller, the
+mission's `controller:`, at that controller's rate; gcs/sim/plane.py: a SimulatedPlane on the
+SITL's fixed-wing guidance); the planner runs at its own rate on the vehicles' estimates in the
+shared frame and its setpoints are held between steps, as the GCS streams them. Used by fast
+tests, Monte-Carlo studies and benchmarks: `simulate(mission)`. Quads take off at their spawn
+points and hover before the mission clock starts, as in the flight procedure (takeoff ->
+formation); planes start airborne.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gcs.mission.schema import Mission, Vehicle
+from gcs.mission.timeline import MissionTimeline
+from gcs.mission.vehicle_config import gps_spec, planner_context
+from gcs.planners import make_planner
+from gcs.report import Trace, compute_metrics
+from gcs.sim.plane import SimPlaneVehicle
+from gcs.sim.quad import SimQuadVehicle
+from gcs.sim.vehicle import SimVehicle
+from vehicles.simulated_quad import PHYSICS_RATE_HZ
+
+HOVER_SETTLE_S = 8.0
+CLIMB_MPS = 1.0  # a conservative climb rate for the take-off warm-up
+
+
+def make_vehicle(vehicle: Vehicle, mission: Mission, index: int) -> SimVehicle:
+    """The simulated vehicle of the mission's `vehicles[index]`, by its type."""
+    if vehicle.type == "plane":
+        return SimPlaneVehicle(vehicle, mission, index)
+    return SimQuadVehicle(vehicle, mission, index)
+
+
+def simulate(
+    mission: Mission, duration_s: float | None = None, record_hz: float = 10.0
+) -> tuple[Trace, dict]:
+    """Fly the mission in-process; returns the trace and its metrics (report.compute_metrics)."""
+    timeline = MissionTimeline(mission)
+    ids = mission.vehicle_ids
+    vehicles = [make_vehicle(v, mission, k) for k, v in enumerate(mission.vehicles)]
+    planner = make_planner(planner_context(mission, timeline), mission.planner)
+    planner.prepare()
+    dt = 1.0 / PHYSICS_RATE_HZ
+    gps = gps_spec(mission)
+
+    # Takeoff and hover at the spawn points (what the GCS does before "start formation"); planes
+    # start airborne (gcs/sim/plane.py) and are left on their own guidance meanwhile.
+    for v in vehicles:
+        if isinstance(v, SimQuadVehicle):
+            v.take_off_to(mission.takeoff_alt_m)
+    warmup_s = gps.fix_delay_s + mission.takeoff_alt_m / CLIMB_MPS + HOVER_SETTLE_S
+    for _ in range(int(round(warmup_s / dt))):
+        for v in vehicles:
+            v.tick(dt)
+
+    duration = mission.duration_s if duration_s is None else duration_s
+    ticks_per_plan = max(1, int(round(PHYSICS_RATE_HZ / planner.rate_hz)))
+    ticks_per_record = max(1, int(round(PHYSICS_RATE_HZ / record_hz)))
+    trace = Trace(ids)
+    n_ticks = int(round(duration / dt))
+    for k in range(n_ticks + 1):
+        t = k * dt
+        if k % ticks_per_record == 0:
+            truth = [v.truth() for v in vehicles]
+            trace.add(t, np.stack([p for p, _ in truth]), np.stack([u for _, u in truth]))
+        if k == n_ticks:
+            break
+        if k % ticks_per_plan == 0:
+            obs = {v.id: v.observation() for v in vehicles}
+            commands = planner.step(t, obs, timeline.reference(t))
+            trace.add_planner_step(planner.last_info)
+            for v in vehicles:
+                if v.id in commands:
+                    v.send(commands[v.id])
+        for v in vehicles:
+            v.tick(dt)
+    return trace, compute_metrics(trace, mission)
