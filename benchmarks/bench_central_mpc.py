@@ -5,7 +5,7 @@ The scenario is the one of tests/test_central_mpc.py: 10 quads from scattered st
 V behind uav1 and fly 40 m to its target around a 4 x 6 m box, on the planner's own linear
 model (the PX4 position loop with the command acting model_delay_s late, exact over 10 ms
 sub-steps). The same mission on the real quad physics: mission_files/central_mpc_vee10.yaml
-(gcs.batch_sim.simulate, or `python -m gcs run` over MAVLink). Reported per scenario:
+(gcs.sim.batch.simulate, or `python -m gcs run` over MAVLink). Reported per scenario:
 `solve` = PlannerStepInfo.solve_ms (the OSQP solves of a step plus the updates that refactor
 its KKT matrix), `step` = the whole planner.step (convexification, vectors, commands), and the
 OSQP iteration count (deterministic, unlike times on a shared machine). Target (issue 5):

@@ -2,7 +2,7 @@
 
 Run: .venv/bin/python benchmarks/bench_mmpc.py [--quick]
 Each mission_files/zhao_ch4_case*.yaml is flown through its own MissionTimeline on the linear
-fleet (gcs.planners.linear_fleet, no sockets). Per slot one vehicle re-solves (MMPC), so a step's
+fleet (gcs.sim.linear_fleet, no sockets). Per slot one vehicle re-solves (MMPC), so a step's
 solve_ms is one vehicle's OSQP time; "step" is the whole planner.step (reference handling,
 convexification, the QP, the fallbacks), which is what the GCS loop pays every 0.1 s slot.
 The first solve of every vehicle (OSQP's cold start) is reported apart. Target: solve <= 1 ms
@@ -23,8 +23,8 @@ import numpy as np
 from gcs.mission.loader import load_mission
 from gcs.mission.timeline import MissionTimeline
 from gcs.mission.vehicle_config import planner_context
-from gcs.planners.linear_fleet import simulate_fleet
 from gcs.planners.mmpc.planner import MmpcPlanner
+from gcs.sim.linear_fleet import simulate_fleet
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -12,7 +12,7 @@ Cases (each a closed loop, every sample's solve timed):
 - offset + terminal: the terminal constraint on a feasible case (tests' claim 5: the wingman
   starts at x, y = 2.05, 1.97 m, the leader flies straight).
 - mission: mission_files/zhao_ch3_heading_step.yaml flown by two SimPlaneVehicles in-process
-  (gcs/batch_plane.py), 60 s; the planner's step (measurements, solve, setpoints, predictions).
+  (gcs/sim/plane.py), 60 s; the planner's step (measurements, solve, setpoints, predictions).
 Last line: `solve_ms_median X p95 Y max Z` (OSQP solve, thesis case).
 OSQP 1.1 prints "Polishing not needed..." on stdout from C even with verbose off; the script
 silences file descriptor 1 while it measures and prints the table afterwards.
@@ -33,8 +33,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gcs.batch_plane import SimPlaneVehicle  # noqa: E402
-from gcs.batch_sim import to_setpoint  # noqa: E402
 from gcs.mission.loader import load_mission  # noqa: E402
 from gcs.mission.vehicle_config import planner_context  # noqa: E402
 from gcs.planners.base import FormationReference, Group  # noqa: E402
@@ -42,6 +40,8 @@ from gcs.planners.pair_mpc.config import PairMpcConfig  # noqa: E402
 from gcs.planners.pair_mpc.model import PairState, pair_step  # noqa: E402
 from gcs.planners.pair_mpc.mpc import PairMeasurement, PairMpc  # noqa: E402
 from gcs.planners.pair_mpc.planner import PairMpcPlanner  # noqa: E402
+from gcs.sim.plane import SimPlaneVehicle  # noqa: E402
+from gcs.sim.vehicle import to_setpoint  # noqa: E402
 
 MISSION = Path(__file__).resolve().parents[1] / "mission_files" / "zhao_ch3_heading_step.yaml"
 
@@ -121,7 +121,7 @@ def mission_loop(duration_s: float | None) -> tuple[list[float], list[float], in
             solve_ms.append(planner.last_info.solve_ms)
             fallbacks += len(planner.last_info.fallbacks)
             for i, p in planes.items():
-                p.setpoint = to_setpoint(cmds[i], p.offset_ned_m)
+                p.setpoint = to_setpoint(cmds[i], p.home_ned_m)
         for p in planes.values():
             p.tick(dt)
     return solve_ms, step_ms, fallbacks

@@ -14,7 +14,6 @@ import pytest
 import yaml
 from scipy.linalg import solve_discrete_are
 
-from gcs.batch_sim import simulate
 from gcs.mission.loader import parse_mission
 from gcs.obstacles import Cylinder, Prism
 from gcs.planners import make_planner
@@ -23,6 +22,8 @@ from gcs.planners.base import Limits as FleetLimits
 from gcs.planners.central_mpc.config import CentralMpcConfig
 from gcs.planners.central_mpc.planner import CentralMpcPlanner
 from gcs.planners.quad_model import PX4_HORIZONTAL, continuous_model, position_command_model, zoh
+from gcs.sim.batch import simulate
+from gcs.sim.linear_fleet import PositionCommandFleet
 from vehicles.control.registry import make_controller
 from vehicles.control.setpoint import FlightLimits, Setpoint
 from vehicles.quad_airframes import load_quad_airframe
@@ -51,41 +52,13 @@ def planner_for(ids, **values) -> CentralMpcPlanner:
     return CentralMpcPlanner(PlannerContext.for_vehicles(ids), config(**values))
 
 
-class LinearFleet:
+def linear_fleet(starts_ned_m, sample_time_s: float, dims: int = 3) -> PositionCommandFleet:
     """x+ = A x + B u per quad at the 10 ms sub-step, u = the commanded position, held, taking
     effect model_delay_s after it is sent (horizontal 0.13 s, vertical 0.03 s): the planner's
-    model of the quad (quad_model's PX4 loop plus the input delay, central_mpc's docstring)."""
-
-    def __init__(self, starts_ned_m, sample_time_s: float, dims: int = 3) -> None:
-        self.dims = dims
-        self.a, self.b = position_command_model(sample_time_s / SUBSTEPS, dims)
-        n = len(starts_ned_m)
-        self.x = np.zeros((n, 2 * dims))
-        self.x[:, :dims] = np.asarray(starts_ned_m, float)[:, :dims]
-        self.down = np.asarray(starts_ned_m, float)[:, 2].copy()
-        self.u_prev = self.x[:, :dims].copy()  # hovering on the start
-        self.delay = np.array([DELAY_SUBSTEPS[0], DELAY_SUBSTEPS[0], DELAY_SUBSTEPS[1]][:dims])
-
-    def positions(self) -> np.ndarray:
-        p = self.x[:, : self.dims]
-        return p if self.dims == 3 else np.column_stack([p, self.down])
-
-    def velocities(self) -> np.ndarray:
-        v = self.x[:, self.dims :]
-        return v if self.dims == 3 else np.column_stack([v, np.zeros(len(v))])
-
-    def fly(self, commands_ned_m: np.ndarray) -> list[np.ndarray]:
-        """One planner period; returns the states after each sub-step."""
-        u = commands_ned_m[:, : self.dims]
-        out = []
-        for k in range(SUBSTEPS):
-            u_now = np.where(k < self.delay, self.u_prev, u)
-            self.x = self.x @ self.a.T + u_now @ self.b.T
-            out.append(self.x.copy())
-        self.u_prev = u.copy()
-        if self.dims == 2:
-            self.down = commands_ned_m[:, 2].copy()  # altitude held by the vehicle's own loop
-        return out
+    model of the quad (quad_model's PX4 loop plus the input delay; gcs/sim/linear_fleet.py)."""
+    return PositionCommandFleet(
+        starts_ned_m, sample_time_s / SUBSTEPS, dims, input_delay_steps=DELAY_SUBSTEPS
+    )
 
 
 def v_slots(ids, spacing_m=1.5):
@@ -130,7 +103,7 @@ def run(planner, ids, fleet, reference, steps, reference_at=None):
         u = np.array([cmd[vid].position_ned_m for vid in ids])
         infos.append(planner.last_info)
         commands.append(u)
-        traj += fleet.fly(u)
+        traj += fleet.fly(u, SUBSTEPS)
     return np.array(traj), infos, commands
 
 
@@ -161,7 +134,7 @@ def ten_quads_around_a_box():
     box = Prism(np.array([[18.0, -3.0], [22.0, -3.0], [22.0, 3.0], [18.0, 3.0]]), 0.0, 30.0)
     reference = led_by_uav1(ids, v_slots(ids), target, ActiveObstacle("box", box, False, 0.3))
     planner = planner_for(ids)
-    fleet = LinearFleet(starts, planner.config.sample_time_s)
+    fleet = linear_fleet(starts, planner.config.sample_time_s)
     traj, infos, _ = run(planner, ids, fleet, reference, steps=120)
     return ids, starts, target, box, reference, traj, infos
 
@@ -228,7 +201,7 @@ def test_fleet_speed_limit_from_the_mission_caps_the_plan():
     planner = make_planner(
         PlannerContext.for_vehicles(ids, limits=FleetLimits(2.0, None, None)), mission_config
     )
-    fleet = LinearFleet(np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]]), 0.2)
+    fleet = linear_fleet(np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]]), 0.2)
     traj, infos, _ = run(planner, ids, fleet, ref, steps=60)
     speed = np.abs(traj[:, :, 3:]).max()
     assert 1.8 < speed <= 2.0
@@ -257,7 +230,7 @@ def test_solver_failure_falls_back_without_raising_and_is_counted():
     target = np.array([15.0, 0.0, -5.0])
     starts = np.array([[0.0, 0.0, -5.0], [0.0, -1.5, -5.0], [0.0, -3.0, -5.0]])
     planner = planner_for(ids)
-    fleet = LinearFleet(starts, planner.config.sample_time_s)
+    fleet = linear_fleet(starts, planner.config.sample_time_s)
     clear = led_by_uav1(ids, slots, target)
     _, infos, _ = run(planner, ids, fleet, clear, steps=50)
     assert all(not i.fallbacks for i in infos)
@@ -277,7 +250,7 @@ def test_solver_failure_falls_back_without_raising_and_is_counted():
         assert info.extra["status"] != "solved"
         assert set(info.fallbacks) == set(ids) and set(info.predicted_ned_m) == set(ids)
         kinds.append(info.fallbacks)
-        fleet.fly(np.array([cmd[v].position_ned_m for v in ids]))
+        fleet.fly(np.array([cmd[v].position_ned_m for v in ids]), SUBSTEPS)
     n_h = planner.config.horizon_steps
     assert kinds[: n_h - 1] == [dict.fromkeys(ids, "previous_plan")] * (n_h - 1)
     # uav2's own step would stay inside the pole -> hold; the others are clear -> terminal law
@@ -293,7 +266,7 @@ def test_first_step_failure_holds_a_vehicle_started_inside_an_obstacle():
     box = Prism(np.array([[-1.0, -3.0], [1.0, -3.0], [1.0, -1.0], [-1.0, -1.0]]), 0.0, 30.0)
     ref = led_by_uav1(ids, slots, target, ActiveObstacle("box", box, False, 0.3))
     planner = planner_for(ids)
-    fleet = LinearFleet(inside, 0.2)
+    fleet = linear_fleet(inside, 0.2)
     cmd = planner.step(0.0, observe(ids, fleet), ref)
     info = planner.last_info
     assert info.extra["status"] != "solved"
@@ -310,7 +283,7 @@ def test_a_vehicle_inside_the_inflation_margin_only_is_brought_out_instead_of_fa
     wall = Prism(np.array([[-5.0, 0.1], [5.0, 0.1], [5.0, 2.0], [-5.0, 2.0]]), 0.0, 30.0)
     ref = led_by_uav1(ids, slots, target, ActiveObstacle("wall", wall, False, 0.3))
     planner = planner_for(ids)
-    fleet = LinearFleet(np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]]), 0.2)
+    fleet = linear_fleet(np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]]), 0.2)
     traj, infos, _ = run(planner, ids, fleet, ref, steps=10)
     assert infos[0].extra["recovering"] == ["uav1:wall"]
     assert all(not i.fallbacks for i in infos)
@@ -339,7 +312,7 @@ def test_split_groups_reach_their_own_targets_in_their_own_formations():
         groups=(Group("uav1", ("uav1", "uav2", "uav3"), t1), Group("uav4", ("uav4", "uav5"), t2)),
     )
     planner = planner_for(ids)
-    fleet = LinearFleet(starts, 0.2)
+    fleet = linear_fleet(starts, 0.2)
     traj, infos, _ = run(planner, ids, fleet, ref, steps=70)
     p = traj[:, :, :3]
     assert np.linalg.norm(p[-1, 0] - t1) < 0.05
@@ -357,9 +330,9 @@ def test_a_lost_vehicle_is_left_out_and_keeps_its_held_command():
     target = np.array([10.0, 0.0, -5.0])
     ref = led_by_uav1(ids, slots, target)
     planner = planner_for(ids)
-    fleet = LinearFleet(np.array([[0.0, 0.0, -5.0], [0.0, -1.5, -5.0], [0.0, -3.0, -5.0]]), 0.2)
+    fleet = linear_fleet(np.array([[0.0, 0.0, -5.0], [0.0, -1.5, -5.0], [0.0, -3.0, -5.0]]), 0.2)
     first = planner.step(0.0, observe(ids, fleet), ref)
-    fleet.fly(np.array([first[v].position_ned_m for v in ids]))
+    fleet.fly(np.array([first[v].position_ned_m for v in ids]), SUBSTEPS)
     obs = observe(ids, fleet)
     del obs["uav3"]
     obs["uav2"] = VehicleObservation(np.array([np.nan, 0.0, -5.0]), np.zeros(3), 0.0)  # garbage
@@ -378,7 +351,7 @@ def test_a_non_finite_target_falls_back_instead_of_reaching_the_solver():
     bad = np.array([np.nan, 0.0, -5.0])
     ref = led_by_uav1(ids, slots, bad)
     planner = planner_for(ids)
-    fleet = LinearFleet(np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]]), 0.2)
+    fleet = linear_fleet(np.array([[0.0, 0.0, -5.0], [0.0, -2.0, -5.0]]), 0.2)
     cmd = planner.step(0.0, observe(ids, fleet), ref)
     assert planner.last_info.extra["status"] == "bad reference"
     assert planner.last_info.fallbacks == {"uav1": "hold", "uav2": "hold"}
@@ -391,7 +364,7 @@ def test_two_dimensional_planning_keeps_each_vehicle_at_its_formation_altitude()
     target = np.array([15.0, 0.0, -5.0])
     ref = led_by_uav1(ids, slots, target)
     planner = planner_for(ids, dims=2, horizon_steps=5)
-    fleet = LinearFleet(np.array([[0.0, 3.0, -5.0], [0.0, 0.0, -5.0], [0.0, -3.0, -5.0]]), 0.2, dims=2)
+    fleet = linear_fleet(np.array([[0.0, 3.0, -5.0], [0.0, 0.0, -5.0], [0.0, -3.0, -5.0]]), 0.2, dims=2)
     traj, infos, commands = run(planner, ids, fleet, ref, steps=40)
     assert all(not i.fallbacks for i in infos)
     np.testing.assert_allclose([c[:, 2] for c in commands], [[-5.0, -6.0, -5.0]] * len(commands))
@@ -441,7 +414,7 @@ def test_bad_settings_are_refused():
 
 
 # ---------------------------------------------------------------------------------------------
-# On the real quad physics (gcs.batch_sim: SimulatedQuad + the onboard pid, whose saturations and
+# On the real quad physics (gcs.sim.batch: SimulatedQuad + the onboard pid, whose saturations and
 # attitude lag the planner's linear model leaves out)
 
 

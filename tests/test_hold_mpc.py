@@ -18,6 +18,7 @@ from gcs.planners.hold_mpc.config import HoldMpcConfig
 from gcs.planners.hold_mpc.core import HoldMpc
 from gcs.planners.hold_mpc.model import NX, hover_model
 from gcs.planners.hold_mpc.planner import HoldMpcPlanner
+from gcs.sim.linear_fleet import LinearVehicle
 from vehicles.control.closed_loop import hover_state
 from vehicles.control.registry import make_controller
 from vehicles.control.setpoint import Setpoint
@@ -57,10 +58,11 @@ def in_target_set(core: HoldMpc, x, target_pos) -> bool:
 def linear_loop(core: HoldMpc, x0, updates: int, rng=None, obstacles=()):
     """The two layers on the linear model: each update solves, then the plan is flown for N fine
     steps by the tracking law u = u_plan + K (x - x_plan) (the bottom layer following x_m), with a
-    disturbance acceleration drawn uniformly from W when rng is given. Returns the reports and
-    the true fine-step states."""
+    disturbance acceleration drawn uniformly from W when rng is given (the plant: the planner's
+    linear model, gcs/sim/linear_fleet.py). Returns the reports and the true fine-step states."""
     s = core.config
-    x = np.asarray(x0, float).copy()
+    plant = LinearVehicle(core.a, core.b, np.asarray(x0, float), e=core.e)
+    x = plant.x
     reports, traj = [], [x.copy()]
     for k in range(updates):
         rep = core.solve(x, LEADER, np.zeros(3), SLOT, t0_s=k * s.update_period_s, obstacles=obstacles)
@@ -70,9 +72,8 @@ def linear_loop(core: HoldMpc, x0, updates: int, rng=None, obstacles=()):
         plan = rep.plan
         for j in range(s.hold_steps):
             u = plan.inputs[j // plan.block_steps] + core.k_tight @ (x - plan.states[j])
-            x = core.a @ x + core.b @ u
-            if rng is not None:
-                x = x + core.e @ rng.uniform(-s.disturbance_mps2, s.disturbance_mps2, 3)
+            w = None if rng is None else rng.uniform(-s.disturbance_mps2, s.disturbance_mps2, 3)
+            x = plant.step(u, w)
             traj.append(x.copy())
     return reports, np.array(traj)
 

@@ -1,6 +1,6 @@
 """Zhao 2012 ch. 4 multiplexed robust decentralized MPC (gcs.planners.mmpc), Cases 1-6 of §4.6.
 
-All runs fly the thesis's linear vehicles (gcs.planners.linear_fleet: the position-command quad,
+All runs fly the thesis's linear vehicles (gcs.sim.linear_fleet: the position-command quad,
 truth every 0.02 s) through the planner interface. Geometry the thesis does not give (obstacles,
 targets, V offsets) follows the spec's proposals (spec §3.11), or is stated here where it differs.
 Claim numbers are the spec's §7.
@@ -22,11 +22,11 @@ from gcs.planners.base import (
     VehicleObservation,
     default_vehicle,
 )
-from gcs.planners.linear_fleet import simulate_fleet
 from gcs.planners.mmpc.config import MmpcConfig
 from gcs.planners.mmpc.planner import MmpcPlanner
 from gcs.planners.qp import QpResult
 from gcs.planners.quad_model import PX4_HORIZONTAL, AxisLoop
+from gcs.sim.linear_fleet import simulate_fleet
 
 ALT_DOWN_M = -5.0
 LINE3 = {"uav1": (0.0, 0.0, 0.0), "uav2": (0.0, -1.0, 0.0), "uav3": (0.0, -2.0, 0.0)}

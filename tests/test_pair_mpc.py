@@ -1,4 +1,4 @@
-"""Zhao 2012 ch. 3 pair MPC (gcs/planners/pair_mpc/) and the batch simulator's plane (gcs/batch_plane.py).
+"""Zhao 2012 ch. 3 pair MPC (gcs/planners/pair_mpc/) and the batch simulator's plane (gcs/sim/plane.py).
 
 Spec: docs/methods/zhao2012_mpc_ch1-4.md section 2 and section 7 claims 1-5. The thesis numbers
 (tau_v 5 s, tau_psi 0.75 s, Ts 0.2 s, Nu 3, N2 20, V 2 m/s, x_bar = y_bar = 2 m, 60 deg leader
@@ -16,8 +16,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from gcs.batch_plane import SimPlaneVehicle
-from gcs.batch_sim import to_setpoint
 from gcs.mission.loader import load_mission
 from gcs.mission.schema import Environment
 from gcs.mission.vehicle_config import planner_context
@@ -37,6 +35,8 @@ from gcs.planners.pair_mpc.mpc import PairMeasurement, PairMpc
 from gcs.planners.pair_mpc.planner import PairMpcPlanner
 from gcs.planners.quad_model import zoh
 from gcs.report import timing_metrics
+from gcs.sim.plane import SimPlaneVehicle
+from gcs.sim.vehicle import to_setpoint
 from vehicles.control.setpoint import Setpoint
 from vehicles.frames import wrap_angle_rad as wrap_rad
 
@@ -551,7 +551,7 @@ def _fly_mission_planes(heading_sign=1.0):
             cmds = planner.step(t, obs, reference(yaw, speed, slots, alt_down=-mission.takeoff_alt_m))
             fallbacks += len(planner.last_info.fallbacks)
             for i, p in planes.items():
-                p.setpoint = to_setpoint(cmds[i], p.offset_ned_m)
+                p.setpoint = to_setpoint(cmds[i], p.home_ned_m)
             m = pair_measurement(obs["wing"], obs["lead"])
             log.append(
                 (
@@ -616,9 +616,9 @@ def test_plane_boots_airborne_with_noisy_sensors_and_wind():
 
 
 def test_batch_simulator_flies_the_mission():
-    """The whole in-process path: gcs.batch_sim with `type: plane` vehicles -> SimPlaneVehicle,
+    """The whole in-process path: gcs.sim.batch with `type: plane` vehicles -> SimPlaneVehicle,
     the planner from the registry (gcs/planners/__init__.py)."""
-    from gcs import batch_sim
+    from gcs.sim import batch as batch_sim
 
     trace, metrics = batch_sim.simulate(load_mission(MISSION))
     crit = metrics["criteria"]
