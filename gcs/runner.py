@@ -576,8 +576,9 @@ class MissionRunner:
         for vid, cmd in commands.items():
             if vid in self.lost:
                 continue
-            v = self.fleet[vid]
-            self.links[vid].send_setpoint(cmd, v.home_offset_ned_m)
+            home = self.fleet[vid].home_offset_ned_m
+            assert home is not None, "setpoints follow the home wait"
+            self.links[vid].send_setpoint(cmd, home)
         self.last_commands = dict(commands)
 
     def _observations(self, now_s: float) -> dict[str, VehicleObservation]:

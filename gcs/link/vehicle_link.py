@@ -22,7 +22,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from gcs.clock import Clock
+from gcs.clock import Clock, LockstepClock
 from gcs.fleet import MESSAGE_IDS_LATEST_ONLY, MESSAGE_IDS_USED
 from gcs.frames import command_in_home_frame
 from gcs.planners.base import SetpointCommand
@@ -237,7 +237,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         for attempt in range(retries + 1):
             fut = loop.create_future()
             waiters[key] = fut
-            sent_us = self.clock.now_us if self.clock.lockstep else 0
+            sent_us = self.clock.now_us if isinstance(self.clock, LockstepClock) else 0
             send(attempt)
             try:
                 while True:
@@ -246,7 +246,7 @@ class VehicleLink(asyncio.DatagramProtocol):
                         return fut.result()
                     # In lockstep the vehicle answers in the frame after the send: until that
                     # frame is in, silence says nothing about the network (the machine is slow).
-                    if not (self.clock.lockstep and self.clock.now_us <= sent_us):
+                    if not (isinstance(self.clock, LockstepClock) and self.clock.now_us <= sent_us):
                         break
             finally:
                 waiters.pop(key, None)
