@@ -14,7 +14,7 @@ For each fleet size N it writes a potential-field grid mission for N quads (gcs.
     .venv/bin/python benchmarks/bench_fleet_scale.py [--sizes 10,30,100] [--duration S]
         [--no-wall] [--no-capped] [--vehicles-per-process K|auto] [--repeat R] [--quick]
 
-Last line: `rtf_lockstep_N1 X ... cpu_per_vehicle_ms Y ...` (simulated s per wall s, and CPU ms per
+Last line: `rtf_lockstep_N X cpu_per_vehicle_ms_N Y ...` (simulated s per wall s, and CPU ms per
 vehicle per simulated second, per size).
 """
 
