@@ -199,6 +199,9 @@ def start_fleet(
                         stdin=subprocess.DEVNULL,
                         env=env,
                         preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+                        # Its own session: a Ctrl-C in the terminal reaches the GCS only, which
+                        # lands the fleet and then stops it (the vehicles die with the GCS anyway).
+                        start_new_session=True,
                     )
                 )
             logs.append(log_path)
