@@ -18,7 +18,10 @@ def test_mavproxy_connects_sets_modes_arms_and_loads_a_qgc_wpl_mission(tmp_path)
             try:
                 mp.wait_connected(timeout=30)
                 mp.wait_mode("LOITER")
-                mp.expect(r"AP: Home position set", timeout=20, since=0)
+                # The vehicle says "Home position set" once, as ArduPilot does; when its fix came
+                # before MAVProxy was listening, MAVProxy's own "GPS lock" (from GPS_RAW_INT) is
+                # what shows the position is there.
+                mp.expect(r"AP: Home position set|GPS lock at", timeout=20, since=0)
                 assert mp.load_mission(WAYPOINTS) == "ACCEPTED"
                 mp.command("wp list", expect=r"Saved 6 waypoints", timeout=15)
                 assert mp.set_mode("GUIDED") == "ACCEPTED"
