@@ -17,11 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from gcs.planners.central_mpc.model import AXIS_LOOPS, FleetModel
+from gcs.planners.central_mpc.model import AXIS_LOOPS, FleetModel, StackedSizes
 
 
 @dataclass(frozen=True)
-class QpLayout:
+class QpLayout(StackedSizes):
     """Index arithmetic of z and of the constraint rows."""
 
     vehicles: int  # M
@@ -34,18 +34,6 @@ class QpLayout:
     def of(cls, vehicles: int, dims: int, horizon: int, max_obstacles: int) -> QpLayout:
         pairs = tuple((i, j) for i in range(vehicles) for j in range(i + 1, vehicles))
         return cls(vehicles, dims, horizon, max_obstacles, pairs)
-
-    @property
-    def state_size(self) -> int:
-        return 2 * self.dims
-
-    @property
-    def nx(self) -> int:
-        return self.vehicles * self.state_size
-
-    @property
-    def nu(self) -> int:
-        return self.vehicles * self.dims
 
     @property
     def nz(self) -> int:

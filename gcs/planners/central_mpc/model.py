@@ -55,8 +55,28 @@ class Plan:
     states: np.ndarray
 
 
+class StackedSizes:
+    """The sizes of M stacked vehicles of d dimensions (fields `vehicles`, `dims`)."""
+
+    vehicles: int
+    dims: int
+
+    @property
+    def state_size(self) -> int:
+        """One vehicle's state [p; v]."""
+        return 2 * self.dims
+
+    @property
+    def nx(self) -> int:
+        return self.vehicles * self.state_size
+
+    @property
+    def nu(self) -> int:
+        return self.vehicles * self.dims
+
+
 @dataclass(frozen=True, eq=False)
-class FleetModel:
+class FleetModel(StackedSizes):
     """The stacked fleet of M quads over N steps of sample_time_s in d dimensions."""
 
     vehicles: int  # M
@@ -73,19 +93,6 @@ class FleetModel:
     v_lo: np.ndarray  # (M, d) velocity box
     v_hi: np.ndarray  # (M, d)
     a_max: np.ndarray  # (d,) acceleration bound per axis
-
-    @property
-    def state_size(self) -> int:
-        """One vehicle's state [p; v]."""
-        return 2 * self.dims
-
-    @property
-    def nx(self) -> int:
-        return self.vehicles * self.state_size
-
-    @property
-    def nu(self) -> int:
-        return self.vehicles * self.dims
 
 
 def fleet_model(config: CentralMpcConfig, vehicles: int, limits: Limits) -> FleetModel:
