@@ -35,6 +35,14 @@ from the noisy estimates the planner used. Definitions:
   came to each waypoint while that waypoint was active (did the fleet get there).
 - a formation is "reached" when its steady-state RMS formation error is below the mission's
   `criteria.shape_reached_rms_m`.
+- settling: `pair_distance_settle_s` is the first mission time after which every same-group
+  pair distance stays within its tolerance of the desired distance |p*_i - p*_j| to the end
+  (`criteria.pair_distance_tolerance_m`, default max(2 % of the desired distance, 0.5 m));
+  `formation_error_settle_s` likewise for every follower's slot error (tolerance
+  `criteria.formation_error_tolerance_m`, default max(2 % of its slot's distance from its
+  leader's, 0.5 m)). NaN when the run ends unsettled. Samples of a lost vehicle do not count.
+- speed: `max_speed_mps` is each vehicle's largest true ground speed, `max_speed_fleet_mps`
+  the largest of them.
 - collisions: pairs that come closer than COLLISION_DISTANCE_M (two rotor discs touching).
 - lost vehicles: from the moment a vehicle's link is lost its samples are NaN (what it does is
   not known); it counts in no metric from then on, `vehicles_lost` names it and the criterion
@@ -141,14 +149,18 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     else:
         metrics["min_separation_m"] = math.inf
         metrics["collisions"] = 0
-    speeds = np.linalg.norm(vel, axis=2)
-    metrics["max_speed_mps"] = float(np.max(speeds[alive])) if alive.any() else math.nan
+    speeds = np.where(alive, np.linalg.norm(vel, axis=2), np.nan)
+    metrics["max_speed_mps"] = {
+        vid: float(np.nanmax(speeds[:, i])) if alive[:, i].any() else math.nan for i, vid in enumerate(ids)
+    }
+    metrics["max_speed_fleet_mps"] = float(np.nanmax(speeds)) if alive.any() else math.nan
     metrics.update(_obstacle_metrics(t, pos, ids, timeline))
 
     # Desired relative geometry at every sample; pairs count only while in the same group.
     slot_stack = np.empty_like(pos)
     same_group = np.ones((len(t), len(pairs)), dtype=bool)
     desired = np.empty_like(pos)  # where each vehicle should be (the slot error)
+    slot_offset = np.zeros((len(t), n))  # how far each slot is from its group leader's
     index_of = {vid: i for i, vid in enumerate(ids)}
     group_of = np.empty(n, dtype=int)
     leading = np.zeros((len(t), n), dtype=bool)  # vehicle leaders of their group at that sample
@@ -157,13 +169,16 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
         slot_stack[k] = np.stack([ref.slots_ned_m[v] for v in ids])
         for gi, g in enumerate(ref.groups):
             if g.leader_id is None:  # virtual leader: the slot offset from the leader itself
-                anchor = ref.leader_position_ned_m - ref.leader_slot_ned_m
+                leader_slot = ref.leader_slot_ned_m
+                anchor = ref.leader_position_ned_m - leader_slot
             else:  # a vehicle leader: the slot offset from where that leader actually is
-                anchor = pos[k, index_of[g.leader_id]] - ref.slots_ned_m[g.leader_id]
+                leader_slot = ref.slots_ned_m[g.leader_id]
+                anchor = pos[k, index_of[g.leader_id]] - leader_slot
                 leading[k, index_of[g.leader_id]] = True
             for vid in g.member_ids:
                 group_of[index_of[vid]] = gi
                 desired[k, index_of[vid]] = anchor + ref.slots_ned_m[vid]
+                slot_offset[k, index_of[vid]] = np.linalg.norm(ref.slots_ned_m[vid] - leader_slot)
         if pairs:
             same_group[k] = (group_of[pi] == group_of[pj]) & both[k]
 
@@ -198,6 +213,26 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
         metrics["slot_error_max_m"] = float(np.max(slot_err[counted]))
     else:
         metrics["slot_error_rms_m"] = metrics["slot_error_max_m"] = math.nan
+
+    # Settling times (the module docstring): the first sample from which every counted error stays
+    # inside its tolerance.
+    c = mission.criteria
+    if pairs:
+        desired_d = np.linalg.norm(rel_des, axis=2)
+        tol = c.pair_distance_tolerance_m
+        tol_d = np.maximum(0.02 * desired_d, 0.5) if tol is None else np.full_like(desired_d, tol)
+        inside = np.all(~same_group | (dist_err <= tol_d), axis=1)
+        metrics["pair_distance_settle_s"] = _settle_time_s(t, inside)
+    else:
+        metrics["pair_distance_settle_s"] = math.nan
+    followers = ~leading & np.isfinite(slot_err)
+    if followers.any():
+        tol = c.formation_error_tolerance_m
+        tol_f = np.maximum(0.02 * slot_offset, 0.5) if tol is None else np.full_like(slot_offset, tol)
+        inside = np.all(~followers | (slot_err <= tol_f), axis=1)
+        metrics["formation_error_settle_s"] = _settle_time_s(t, inside)
+    else:
+        metrics["formation_error_settle_s"] = math.nan
 
     windows = timeline.steady_windows(mission.criteria.steady_state_settle_s)
     in_steady = np.zeros(len(t), dtype=bool)
@@ -290,6 +325,14 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     return metrics
 
 
+def _settle_time_s(t: np.ndarray, inside: np.ndarray) -> float:
+    """The first time from which `inside` holds at every later sample (NaN: not at the end)."""
+    if not inside[-1]:
+        return math.nan
+    outside = np.flatnonzero(~inside)
+    return float(t[0] if outside.size == 0 else t[outside[-1] + 1])
+
+
 def timing_metrics(trace: Trace) -> dict:
     """What the machine measured: the planner's solve times (they differ from run to run)."""
     return {
@@ -342,6 +385,17 @@ def evaluate_criteria(metrics: dict, mission: Mission, timeline: MissionTimeline
         if limit is not None:
             v = metrics[measured]
             check(key, limit, v, math.isfinite(v) and v <= limit)
+    for key, measured in (
+        ("pair_distance_settle_max_s", "pair_distance_settle_s"),
+        ("formation_error_settle_max_s", "formation_error_settle_s"),
+    ):
+        limit = getattr(c, key)
+        if limit is not None:
+            v = metrics[measured]
+            check(key, limit, v, math.isfinite(v) and v <= limit)
+    if c.max_speed_max_mps is not None:
+        v = metrics["max_speed_fleet_mps"]
+        check("max_speed_max_mps", c.max_speed_max_mps, v, math.isfinite(v) and v <= c.max_speed_max_mps)
     if c.planner_fallbacks_max is not None:
         v = metrics["planner_fallbacks"]["total"]
         check("planner_fallbacks_max", c.planner_fallbacks_max, v, v <= c.planner_fallbacks_max)

@@ -69,7 +69,7 @@ def test_liao2014_reconfiguration_over_mavlink(tmp_path):
     assert m["min_separation_m"] >= 3.5
     assert m["waypoint_miss_max_m"] < 1.0  # uav2, on the leader's slot, reaches every waypoint
     assert m["leader_path_deviation_max_m"] < 5.5  # measured 4.6 m: the turn at 130-150 s
-    assert m["max_speed_mps"] < 5.5  # Table I cruise speed, plus tracking overshoot
+    assert m["max_speed_fleet_mps"] < 5.5  # Table I cruise speed, plus tracking overshoot
     assert report["ok"] and report["_exit"] == 0
 
 

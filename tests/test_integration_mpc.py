@@ -70,7 +70,7 @@ def test_hold_mpc_follower_keeps_its_slot_by_the_wand_and_never_touches_the_obst
     assert m["obstacle_violations"] == 0
     assert m["obstacle_clearance_min_m"] > 0.27  # the airframe's radius: it never touches the box
     assert m["slot_error_rms_m"] < 0.45 and m["slot_error_max_m"] < 2.0
-    assert m["max_speed_mps"] < 2.0 * 1.1  # |v_h| <= 2 m/s (Table 5.1), plus tracking overshoot
+    assert m["max_speed_fleet_mps"] < 2.0 * 1.1  # |v_h| <= 2 m/s (Table 5.1), plus tracking overshoot
     assert report["ok"] and report["_exit"] == 0, report["_output"]
 
 

@@ -36,11 +36,12 @@ IDS = ["uav1", "uav2", "uav3"]
 def small_mission(kind: str, obstacle: bool = False) -> Mission:
     """Three vehicles of the kind the planner flies, led the way it needs, its config's defaults."""
     config = planner_config(kind)
-    plane = config.vehicle_type == "plane"
+    kind_flown = config.vehicle_types[0]
+    plane = kind_flown == "plane"
     spacing_m = 15.0 if plane else 3.0
     alt_m = 40.0 if plane else 5.0
     slots = {vid: [-spacing_m * k, -spacing_m * k, 0.0] for k, vid in enumerate(IDS)}
-    vehicles = [{"id": vid, "type": config.vehicle_type, "spawn_ned_m": slots[vid]} for vid in IDS]
+    vehicles = [{"id": vid, "type": kind_flown, "spawn_ned_m": slots[vid]} for vid in IDS]
     if config.leader_type == "vehicle":
         leader = {"type": "vehicle", "vehicle": IDS[0]}
         if kind == "pair_mpc":
@@ -164,7 +165,7 @@ def test_an_infeasible_start_raises_nothing(kind):
         check_commands(planner, commands, IDS)
 
 
-@pytest.mark.parametrize("kind", [k for k in KINDS if planner_config(k).vehicle_type == "quad"])
+@pytest.mark.parametrize("kind", [k for k in KINDS if "quad" in planner_config(k).vehicle_types])
 def test_a_vehicle_inside_an_obstacle_raises_nothing(kind):
     mission, timeline, planner = built(kind, obstacle=True)
     positions = hover_positions(mission)

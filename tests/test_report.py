@@ -86,3 +86,47 @@ def test_report_is_strict_json(tmp_path):
     text = path.read_text()
     assert "Infinity" not in text and "NaN" not in text
     assert json.loads(text) == {"a": None, "b": [None, 1.0], "c": 2.5}
+
+
+def decaying_offset_trace(mission, amplitude_m=3.0, tau_s=2.0) -> Trace:
+    """A perfect flight but uav3 starts amplitude_m north of its slot, the error decaying as
+    exp(-t / tau_s), and flies at 1 + its index m/s."""
+    trace = perfect_trace(mission)
+    for k, t in enumerate(trace.t_s):
+        trace.truth_ned_m[k][2] = trace.truth_ned_m[k][2] + [amplitude_m * math.exp(-t / tau_s), 0.0, 0.0]
+        trace.truth_velocity_ned_mps[k] = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 3.0]])
+    return trace
+
+
+def test_settling_times_and_speeds_are_measured():
+    m = compute_metrics(decaying_offset_trace(MISSION), MISSION)
+    # Its slot error 3 exp(-t/2) is first <= 0.5 m (the default: its slot is ~10 m from the
+    # leader's, 2 % of it is 0.2 m) at t = 2 ln 6 = 3.58 s: the next 0.5 s sample, 4.0 s.
+    assert m["formation_error_settle_s"] == pytest.approx(4.0)
+    # A pair distance error is at most the offset, so its distances settle no later.
+    assert 0.0 < m["pair_distance_settle_s"] <= 4.0
+    assert m["max_speed_mps"] == {"uav1": 1.0, "uav2": 2.0, "uav3": 3.0}
+    assert m["max_speed_fleet_mps"] == 3.0
+
+
+def test_settling_criteria_use_the_missions_tolerance():
+    mission = MISSION.model_copy(
+        update={
+            "criteria": MISSION.criteria.model_copy(
+                update={
+                    "formation_error_tolerance_m": 1.5,  # 3 exp(-t/2) <= 1.5 from t = 1.39 s: 1.5 s
+                    "formation_error_settle_max_s": 1.0,
+                    "max_speed_max_mps": 2.5,
+                }
+            )
+        }
+    )
+    m = compute_metrics(decaying_offset_trace(mission), mission)
+    assert m["formation_error_settle_s"] == pytest.approx(1.5)
+    assert not m["criteria"]["formation_error_settle_max_s"]["held"]
+    assert not m["criteria"]["max_speed_max_mps"]["held"]
+
+
+def test_a_run_that_never_settles_has_no_settling_time():
+    m = compute_metrics(decaying_offset_trace(MISSION, tau_s=1e9), MISSION)
+    assert math.isnan(m["formation_error_settle_s"])

@@ -351,6 +351,23 @@ class Criteria(_Strict):
     )
     slot_error_max_m: Positive | None = Field(None, description="the same, largest")
     planner_fallbacks_max: int | None = Field(None, ge=0, description="at most this many planner fallbacks")
+    pair_distance_tolerance_m: Positive | None = Field(
+        None,
+        description="a same-group pair distance counts as settled within this of its desired distance "
+        "(default: max(2 % of the desired distance, 0.5 m))",
+    )
+    pair_distance_settle_max_s: Positive | None = Field(
+        None, description="every pair distance settled (pair_distance_settle_s) by this mission time"
+    )
+    formation_error_tolerance_m: Positive | None = Field(
+        None,
+        description="a follower's slot error counts as settled below this (default: max(2 % of its "
+        "slot's distance from its leader's, 0.5 m))",
+    )
+    formation_error_settle_max_s: Positive | None = Field(
+        None, description="every slot error settled (formation_error_settle_s) by this mission time"
+    )
+    max_speed_max_mps: Positive | None = Field(None, description="no vehicle faster than this (true ground speed)")
 
 
 class Mission(_Strict):
@@ -502,11 +519,11 @@ def _check_planner_fleet(planner: Any, leader: Any, vehicles: Any, events: Any):
         yield ("leader", "type"), f"planner {kind} needs a {wanted} leader (leader.type: {wanted})"
     elif leader.get("type") == wanted:
         yield from config.leader_problems(leader)
-    vehicle_type = config.vehicle_type
+    flies = " and ".join(f"{t}s" for t in config.vehicle_types)
     for k, v in enumerate(_seq(vehicles)):
         t = _map(v).get("type")
-        if t in ("quad", "plane") and t != vehicle_type:
-            yield ("vehicles", k, "type"), f"planner {kind} flies {vehicle_type}s, not {t}s"
+        if t in ("quad", "plane") and t not in config.vehicle_types:
+            yield ("vehicles", k, "type"), f"planner {kind} flies {flies}, not {t}s"
     if not config.can_split:
         splitters = ", ".join(name for name in PLANNERS if planner_config(name).can_split)
         for k, e in enumerate(_seq(events)):

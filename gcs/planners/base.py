@@ -137,7 +137,7 @@ class PlannerConfig(Strict):
     mission (vehicle ids), on plain data as gcs.mission.schema.cross_field_problems runs them.
     """
 
-    vehicle_type: ClassVar[Literal["quad", "plane"]] = "quad"  # what it flies
+    vehicle_types: ClassVar[tuple[Literal["quad", "plane"], ...]] = ("quad",)  # what it flies
     leader_type: ClassVar[Literal["virtual", "vehicle"]] = "virtual"  # how it is led
     can_split: ClassVar[bool] = False  # split / rejoin events
 

@@ -31,7 +31,7 @@ class PairMpcConfig(PlannerConfig):
     mission sets the time constants it measured on its plane (mission_files/zhao_ch3_heading_step.yaml).
     """
 
-    vehicle_type: ClassVar[Literal["plane"]] = "plane"
+    vehicle_types: ClassVar[tuple[Literal["plane"], ...]] = ("plane",)
     leader_type: ClassVar[Literal["vehicle"]] = "vehicle"
 
     @classmethod
