@@ -44,6 +44,9 @@ from the noisy estimates the planner used. Definitions:
 - speed: `max_speed_mps` is each vehicle's largest true ground speed, `max_speed_fleet_mps`
   the largest of them.
 - collisions: pairs that come closer than COLLISION_DISTANCE_M (two rotor discs touching).
+- leader tracking: with a `leader.trajectory`, `leader_tracking_error_m` (max, rms, final) is the
+  distance of the vehicle that should be on it (the vehicle leader, or the one on a virtual
+  leader's slot) from the trajectory at each sample.
 - lost vehicles: from the moment a vehicle's link is lost its samples are NaN (what it does is
   not known); it counts in no metric from then on, `vehicles_lost` names it and the criterion
   `no_vehicle_lost` fails.
@@ -298,7 +301,16 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     slot_vehicle = (
         ids.index(leader.slot_of) if leader.type == "virtual" and leader.slot_of is not None else None
     )
-    if slot_vehicle is not None and (after & alive[:, slot_vehicle]).any():
+    tracker = slot_vehicle if leader.type == "virtual" else ids.index(leader.vehicle)
+    if timeline.trajectory is not None and tracker is not None and alive[:, tracker].any():
+        reference = np.array([timeline.trajectory.position_ned_m(float(tk)) for tk in t])
+        gap = np.linalg.norm(pos[:, tracker] - reference, axis=1)[alive[:, tracker]]
+        metrics["leader_tracking_error_m"] = {
+            "max": float(gap.max()), "rms": float(np.sqrt(np.mean(gap**2))), "final": float(gap[-1]),
+        }  # fmt: skip
+    else:
+        metrics["leader_tracking_error_m"] = {"max": math.nan, "rms": math.nan, "final": math.nan}
+    if slot_vehicle is not None and leader.waypoints and (after & alive[:, slot_vehicle]).any():
         on_leader_slot = pos[:, slot_vehicle, :]
         waypoints = np.array([w.ned_m for w in leader.waypoints], dtype=float)
         metrics["leader_path_deviation_max_m"] = max(

@@ -37,6 +37,7 @@ from gcs.mission.fields import as_map as _map
 from gcs.mission.fields import num as _num
 from gcs.mission.fields import seq as _seq
 from gcs.mission.fields import unknown_vehicle as _unknown
+from gcs.mission.trajectories import Trajectory
 from gcs.obstacles import Cylinder, Prism, convex_polygon
 from gcs.planners import PLANNERS, planner_config, planner_configs
 from gcs.planners.base import PlannerConfig
@@ -154,8 +155,19 @@ class VirtualLeader(_Strict):
         description="steps: each waypoint is held from its time on (Liao's Table II); linear: the leader "
         "moves in a straight line at constant speed from each waypoint to the next (a wand moved by hand)",
     )
-    waypoints: list[Waypoint] = Field(min_length=1)
+    waypoints: list[Waypoint] = Field(default_factory=list, description="its path (or a trajectory)")
+    trajectory: Trajectory | None = Field(
+        None, description="its path as a function of time instead of waypoints (gcs/mission/trajectories.py)"
+    )
     yaw: list[YawSegment] = Field(default_factory=lambda: [YawSegment(t_s=0.0, yaw_rad=0.0)], min_length=1)
+
+    @model_validator(mode="after")
+    def _one_path(self) -> VirtualLeader:
+        if bool(self.waypoints) == (self.trajectory is not None):
+            raise PydanticCustomError(
+                "leader_path", "the virtual leader needs its waypoints or a trajectory (exactly one of them)"
+            )
+        return self
 
 
 class HeadingCommand(_Strict):
@@ -171,10 +183,23 @@ class VehicleLeader(_Strict):
     type: Literal["vehicle"]
     vehicle: str = Field(description="id of the leading vehicle")
     waypoints: list[Waypoint] = Field(default_factory=list, description="targets, each from its time on")
+    trajectory: Trajectory | None = Field(
+        None,
+        description="the reference path it tracks, as a function of time (gcs/mission/trajectories.py); "
+        "instead of waypoints",
+    )
     heading: list[HeadingCommand] = Field(
         default_factory=list, description="heading commands, each from its time on"
     )
     speed_mps: Positive | None = Field(None, description="commanded speed of the leader (pair_mpc)")
+
+    @model_validator(mode="after")
+    def _one_path(self) -> VehicleLeader:
+        if self.waypoints and self.trajectory is not None:
+            raise PydanticCustomError(
+                "leader_path", "the leader follows its waypoints or a trajectory, not both"
+            )
+        return self
 
 
 Leader = Annotated[VirtualLeader | VehicleLeader, Field(discriminator="type")]
@@ -367,7 +392,9 @@ class Criteria(_Strict):
     formation_error_settle_max_s: Positive | None = Field(
         None, description="every slot error settled (formation_error_settle_s) by this mission time"
     )
-    max_speed_max_mps: Positive | None = Field(None, description="no vehicle faster than this (true ground speed)")
+    max_speed_max_mps: Positive | None = Field(
+        None, description="no vehicle faster than this (true ground speed)"
+    )
 
 
 class Mission(_Strict):

@@ -78,7 +78,11 @@ class MissionTimeline:
         self.leader_vehicle: str | None = leader.vehicle if leader.type == "vehicle" else None
         self._slot_of = leader.slot_of if leader.type == "virtual" else leader.vehicle
         self._linear = leader.type == "virtual" and leader.motion == "linear"
-        if leader.waypoints:
+        self.trajectory = leader.trajectory  # gcs.mission.trajectories, or None
+        if self.trajectory is not None:  # the path is a function of time; no waypoint switches
+            self._wp_times_s = [0.0]
+            self._wp_ned_m = [self.trajectory.position_ned_m(0.0)]
+        elif leader.waypoints:
             self._wp_times_s = [w.t_s for w in leader.waypoints]
             self._wp_ned_m = [np.array(w.ned_m, dtype=float) for w in leader.waypoints]
         else:  # a vehicle leader flown on heading/speed only: it "targets" its own takeoff point
@@ -132,6 +136,8 @@ class MissionTimeline:
 
     # ------------------------------------------------------------------ the leader
     def leader_position_ned_m(self, t_s: float) -> np.ndarray:
+        if self.trajectory is not None:
+            return self.trajectory.position_ned_m(t_s)
         k = _active(self._wp_times_s, t_s)
         if self._linear and k + 1 < len(self._wp_times_s) and t_s >= self._wp_times_s[0]:
             t0, t1 = self._wp_times_s[k], self._wp_times_s[k + 1]
@@ -140,10 +146,24 @@ class MissionTimeline:
         return self._wp_ned_m[k].copy()
 
     def leader_velocity_ned_mps(self, t_s: float) -> np.ndarray:
+        if self.trajectory is not None:
+            return self.trajectory.velocity_ned_mps(t_s)
         k = _active(self._wp_times_s, t_s)
         if self._linear and k + 1 < len(self._wp_times_s) and t_s >= self._wp_times_s[0]:
             t0, t1 = self._wp_times_s[k], self._wp_times_s[k + 1]
             return (self._wp_ned_m[k + 1] - self._wp_ned_m[k]) / (t1 - t0)
+        return np.zeros(3)
+
+    def leader_path_ned_m(self, samples: int = 400) -> np.ndarray:
+        """The leader's path to draw, (K, 3): its waypoints, or its trajectory sampled over the mission."""
+        if self.trajectory is None:
+            return np.array(self._wp_ned_m, dtype=float)
+        times = np.linspace(0.0, self.duration_s, samples)
+        return np.array([self.trajectory.position_ned_m(float(t)) for t in times])
+
+    def leader_acceleration_ned_mps2(self, t_s: float) -> np.ndarray:
+        if self.trajectory is not None:
+            return self.trajectory.acceleration_ned_mps2(t_s)
         return np.zeros(3)
 
     def leader_yaw_rad(self, t_s: float) -> float:
@@ -193,6 +213,7 @@ class MissionTimeline:
             leader_slot_ned_m=leader_slot,
             formation_name=name,
             leader_velocity_ned_mps=self.leader_velocity_ned_mps(t_s),
+            leader_acceleration_ned_mps2=self.leader_acceleration_ned_mps2(t_s),
             leader_speed_mps=self._speed_mps,
             groups=groups,
             obstacles=tuple(o.active() for o in self.obstacles if o.appears_s <= t_s),
@@ -216,7 +237,7 @@ class MissionTimeline:
         mission's, or a group's after a split) at its target."""
         out: list[tuple[str, np.ndarray, float, float]] = []
         wp_ends = [*self._wp_times_s[1:], math.inf]
-        if not self.mission.leader.waypoints:  # a heading/speed-led vehicle: no point to reach
+        if not self.mission.leader.waypoints:  # heading/speed or a trajectory: no point to reach
             return out
         if self.leader_vehicle is None:
             if self._slot_of is not None and not self._linear:

@@ -77,7 +77,9 @@ class FormationReference:
     leader_slot_ned_m: the virtual leader's own slot p_fv, rotated likewise (zero when the leader
     is the formation origin or a vehicle).
     leader_position_ned_m: the virtual leader's position, or a vehicle leader's current target.
-    leader_velocity_ned_mps: the virtual leader's velocity (zero between step waypoints).
+    leader_velocity_ned_mps: the virtual leader's velocity (zero between step waypoints), or the
+    velocity of the leader's trajectory; leader_acceleration_ned_mps2 likewise (zero unless a
+    trajectory turns).
     leader_speed_mps: the commanded speed of a vehicle leader (pair_mpc), NaN when not given.
     groups: one Group, or one per part after a split.
     """
@@ -88,6 +90,7 @@ class FormationReference:
     leader_slot_ned_m: np.ndarray
     formation_name: str = ""
     leader_velocity_ned_mps: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    leader_acceleration_ned_mps2: np.ndarray = field(default_factory=lambda: np.zeros(3))
     leader_speed_mps: float = math.nan
     groups: tuple[Group, ...] = ()
     obstacles: tuple[ActiveObstacle, ...] = ()
@@ -152,12 +155,13 @@ class PlannerConfig(Strict):
     @classmethod
     def leader_problems(cls, leader: Mapping) -> Problems:
         """Problems of the mission's `leader:` section (raw mapping, of this planner's
-        leader_type) for this planner: by default a vehicle leader needs a target."""
-        if cls.leader_type == "vehicle" and not seq(leader.get("waypoints")):
+        leader_type) for this planner: by default a vehicle leader needs a target (waypoints or
+        a trajectory)."""
+        if cls.leader_type == "vehicle" and not seq(leader.get("waypoints")) and not leader.get("trajectory"):
             kind = typing.get_args(cls.model_fields["type"].annotation)
             yield (
                 ("leader", "waypoints"),
-                f"{kind[0] if kind else cls.__name__} needs at least one target for the leader",
+                f"{kind[0] if kind else cls.__name__} needs a target for the leader (or a trajectory)",
             )
 
     @classmethod

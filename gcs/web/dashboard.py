@@ -198,7 +198,7 @@ class Dashboard:
 
     def _build_scene(self) -> None:
         scene, mission = self.server.scene, self.runner.mission
-        waypoints_enu_m = ned_to_enu([w.ned_m for w in mission.leader.waypoints])
+        waypoints_enu_m = ned_to_enu(self.runner.timeline.leader_path_ned_m())
         spawns_enu_m = ned_to_enu([v.spawn_ned_m for v in mission.vehicles])
         footprints_enu_m = [_ne_to_enu(o.shape.footprint_ne_m(), 0.0) for o in self.runner.timeline.obstacles]
         known = np.vstack([waypoints_enu_m, spawns_enu_m, *footprints_enu_m])
