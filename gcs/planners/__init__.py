@@ -37,6 +37,10 @@ PLANNERS = {
         "gcs.planners.central_mpc.config:CentralMpcConfig",
         "gcs.planners.central_mpc.planner:CentralMpcPlanner",
     ),
+    "leader_follower_smc": (  # Chen & Deng 2023
+        "gcs.planners.leader_follower_smc.config:LeaderFollowerSmcConfig",
+        "gcs.planners.leader_follower_smc.planner:LeaderFollowerSmcPlanner",
+    ),
 }
 
 
