@@ -61,10 +61,11 @@ events:
   - {type: formation, t_s: 0, formation: chen}
 criteria:
   # The paper gives no number (its results are figures without values, and the pages with the
-  # tracking tests are lost): these are ours (method note 9.6).
+  # tracking tests are lost): every limit is ours (method note 9.6). Measured (RMS / max after
+  # 10 s): batch 0.037 / 0.040 m, over MAVLink 0.072 / 0.110 m; in the band from 3.0-3.4 s.
   steady_state_settle_s: 10.0        # the steady-state window starts 10 s into the formation
-  formation_error_tolerance_m: 0.2   # the 0.2 m band of the note's claim 7
+  formation_error_tolerance_m: 0.2   # the note's 0.2 m band (claim 7: "stays in a small neighbourhood")
   formation_error_settle_max_s: 10.0 # in the band by 10 s and in it to the end
   slot_error_rms_max_m: 0.1          # steady-state RMS of the follower's error
-  slot_error_max_m: 0.2
+  slot_error_max_m: 0.2              # and its largest: inside the band
   min_separation_m: 1.0              # the slot is 1.56 m from the leader

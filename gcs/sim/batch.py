@@ -12,12 +12,15 @@ formation); planes start airborne.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from gcs.mission.schema import Mission, Vehicle
 from gcs.mission.timeline import MissionTimeline
 from gcs.mission.vehicle_config import gps_spec, planner_context
 from gcs.planners import make_planner
+from gcs.planners.base import FormationReference, PlannerStepInfo, SetpointCommand
 from gcs.report import Trace, compute_metrics
 from gcs.sim.plane import SimPlaneVehicle
 from gcs.sim.quad import SimQuadVehicle
@@ -35,10 +38,18 @@ def make_vehicle(vehicle: Vehicle, mission: Mission, index: int) -> SimVehicle:
     return SimQuadVehicle(vehicle, mission, index)
 
 
+StepHook = Callable[[float, dict[str, SetpointCommand], FormationReference, PlannerStepInfo], None]
+
+
 def simulate(
-    mission: Mission, duration_s: float | None = None, record_hz: float = 10.0
+    mission: Mission,
+    duration_s: float | None = None,
+    record_hz: float = 10.0,
+    on_step: StepHook | None = None,
 ) -> tuple[Trace, dict]:
-    """Fly the mission in-process; returns the trace and its metrics (report.compute_metrics)."""
+    """Fly the mission in-process; returns the trace and its metrics (report.compute_metrics).
+    on_step(t_s, commands, reference, info) sees every planner step: its setpoints, the reference
+    it planned on, its PlannerStepInfo (a command log: gcs/sim/law_comparison.py)."""
     timeline = MissionTimeline(mission)
     ids = mission.vehicle_ids
     vehicles = [make_vehicle(v, mission, k) for k, v in enumerate(mission.vehicles)]
@@ -71,8 +82,11 @@ def simulate(
             break
         if k % ticks_per_plan == 0:
             obs = {v.id: v.observation() for v in vehicles}
-            commands = planner.step(t, obs, timeline.reference(t))
+            reference = timeline.reference(t)
+            commands = planner.step(t, obs, reference)
             trace.add_planner_step(planner.last_info)
+            if on_step is not None:
+                on_step(t, commands, reference, planner.last_info)
             for v in vehicles:
                 if v.id in commands:
                     v.send(commands[v.id])

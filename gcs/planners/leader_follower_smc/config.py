@@ -45,9 +45,13 @@ class LeaderFollowerSmcConfig(PlannerConfig):
     # Sliding surface s = c e1 + e2 (eq. 30) and the exponential reaching gain k1 (project choices).
     c_xy_per_s: Positive = Field(1.5, description="surface slope c, horizontal axes (project choice)")
     c_z_per_s: Positive = Field(1.5, description="surface slope c, vertical axis (project choice)")
-    k1_xy_per_s: Positive = Field(3.0, description="exponential reaching gain k1, horizontal (project choice)")
+    k1_xy_per_s: Positive = Field(
+        3.0, description="exponential reaching gain k1, horizontal (project choice)"
+    )
     k1_z_per_s: Positive = Field(3.0, description="exponential reaching gain k1, vertical (project choice)")
-    phi_mps: Positive = Field(0.5, description="boundary-layer width of the reaching law, in s units (project)")
+    phi_mps: Positive = Field(
+        0.5, description="boundary-layer width of the reaching law, in s units (project)"
+    )
     # The switching gain rho_hat (eq. 8): PIDNN output, adapted online (the law is lost; ours).
     rho_min_mps2: NonNegative = Field(0.1, description="floor of the switching gain (project choice)")
     initial_weights_mps2: tuple[NonNegative, NonNegative, NonNegative] = Field(
@@ -60,7 +64,8 @@ class LeaderFollowerSmcConfig(PlannerConfig):
         0.05, description="PIDNN input scale s_ref: the P and I branches see |s| / s_ref (project choice)"
     )
     learn_window: Positive = Field(
-        1.0, description="the weights learn only while |s| < learn_window phi: near the surface, not in a "
+        1.0,
+        description="the weights learn only while |s| < learn_window phi: near the surface, not in a "
         "transient (project choice)",
     )
     adapt_gain: bool = Field(True, description="false: the network's weights stay at their initial values")
@@ -69,15 +74,20 @@ class LeaderFollowerSmcConfig(PlannerConfig):
     )
     alpha_in: float = Field(0.5, gt=0.0, lt=1.0, description="power-law exponent inside the layer (project)")
     alpha_out: float = Field(1.5, gt=1.0, le=3.0, description="power-law exponent outside it (project)")
-    switching_cap: float = Field(2.0, ge=1.0, le=10.0, description="far-field switching at most this x rho_hat")
+    switching_cap: float = Field(
+        2.0, ge=1.0, le=10.0, description="far-field switching at most this x rho_hat"
+    )
     # Baselines.
     sign_gain_mps2: Positive = Field(
-        0.5, description="sign_smc: the constant switching gain (project choice: the proposed law's mean gain)"
+        0.5,
+        description="sign_smc: the constant switching gain (project choice: the proposed law's mean gain)",
     )
     pid_kp_per_s2: Positive = Field(4.5, description="pid: K_p (project choice: c k1, the SMC's linear part)")
     pid_ki_per_s3: NonNegative = Field(1.0, description="pid: K_i (project choice)")
     pid_kd_per_s: Positive = Field(4.5, description="pid: K_d (project choice: c + k1)")
-    pid_integral_limit_m_s: Positive = Field(2.0, description="pid: bound of the error integral (anti-windup)")
+    pid_integral_limit_m_s: Positive = Field(
+        2.0, description="pid: bound of the error integral (anti-windup)"
+    )
     # The nominal model Mn x_ddot + k_d x_dot = u + rho of each axis (method note 9.2).
     nominal_model: Literal["identified", "airframe"] = Field(
         "identified",
@@ -99,7 +109,9 @@ class LeaderFollowerSmcConfig(PlannerConfig):
             )  # fmt: skip
         if self.law != "proposed" and (self.gain_network != "pid3" or self.reaching != "power"):
             raise PydanticCustomError(
-                "law", "gain_network and reaching belong to the proposed law, not law: {law}", {"law": self.law}
+                "law",
+                "gain_network and reaching belong to the proposed law, not law: {law}",
+                {"law": self.law},
             )
         return self
 
@@ -109,7 +121,11 @@ class LeaderFollowerSmcConfig(PlannerConfig):
         stable: too stiff a law for the setpoint rate is refused (the onboard lag only makes it worse)."""
         t = 1.0 / self.rate_hz
         loops = (
-            (("c_xy_per_s", "k1_xy_per_s"), self.c_xy_per_s * self.k1_xy_per_s, self.c_xy_per_s + self.k1_xy_per_s),
+            (
+                ("c_xy_per_s", "k1_xy_per_s"),
+                self.c_xy_per_s * self.k1_xy_per_s,
+                self.c_xy_per_s + self.k1_xy_per_s,
+            ),
             (("c_z_per_s", "k1_z_per_s"), self.c_z_per_s * self.k1_z_per_s, self.c_z_per_s + self.k1_z_per_s),
             (("pid_kp_per_s2", "pid_kd_per_s"), self.pid_kp_per_s2, self.pid_kd_per_s),
         )

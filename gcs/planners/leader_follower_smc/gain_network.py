@@ -49,7 +49,9 @@ class Tanh5Gain:
         v0 = np.asarray(v0, dtype=float)
         if v0.shape != (HIDDEN_NODES,) or np.any(v0 < 0) or np.any(v0 > v_max):
             raise ValueError(f"Tanh5Gain.v0 must be {HIDDEN_NODES} weights in [0, v_max], got {v0!r}")
-        if not (c_per_s > 0 and input_scale > 0 and phi > 0 and rho_min >= 0 and gamma > 0 and leak_per_s >= 0):
+        if not (
+            c_per_s > 0 and input_scale > 0 and phi > 0 and rho_min >= 0 and gamma > 0 and leak_per_s >= 0
+        ):
             raise ValueError("Tanh5Gain needs c, input_scale, phi, gamma > 0 and rho_min, leak >= 0")
         if not 0.0 <= momentum < 1.0:
             raise ValueError(f"Tanh5Gain.momentum must be in [0, 1), got {momentum!r}")

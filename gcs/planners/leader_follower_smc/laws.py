@@ -83,7 +83,9 @@ class FollowerLaw:
     rho_hat: np.ndarray
     limited: bool
 
-    def command(self, e1: np.ndarray, v: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, dt_s: float) -> np.ndarray:
+    def command(
+        self, e1: np.ndarray, v: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, dt_s: float
+    ) -> np.ndarray:
         raise NotImplementedError
 
 
@@ -108,15 +110,29 @@ class SlidingModeLaw(FollowerLaw):
         if plain:  # a constant gain: no network output, the floor is the gain
             rho_min, w0, w_max, adapt = cfg.sign_gain_mps2, (0.0, 0.0, 0.0), 0.0, False
         else:
-            rho_min, w0, w_max, adapt = cfg.rho_min_mps2, cfg.initial_weights_mps2, cfg.max_weight_mps2, cfg.adapt_gain
+            rho_min, w0, w_max, adapt = (
+                cfg.rho_min_mps2,
+                cfg.initial_weights_mps2,
+                cfg.max_weight_mps2,
+                cfg.adapt_gain,
+            )
         self.channels = tuple(
             SlidingChannel(
                 ChannelGains(
-                    float(self.c[i]), float(self.k1[i]), cfg.phi_mps, rho_min, w0, w_max,
-                    gamma=cfg.adaptation_rate, leak=cfg.leakage_per_s, s_ref=cfg.input_scale_mps,
+                    float(self.c[i]),
+                    float(self.k1[i]),
+                    cfg.phi_mps,
+                    rho_min,
+                    w0,
+                    w_max,
+                    gamma=cfg.adaptation_rate,
+                    leak=cfg.leakage_per_s,
+                    s_ref=cfg.input_scale_mps,
                     learn_window=cfg.learn_window,
                 ),
-                self.reaching, self.smc, adapt,
+                self.reaching,
+                self.smc,
+                adapt,
             )  # fmt: skip
             for i in range(3)
         )
@@ -126,8 +142,16 @@ class SlidingModeLaw(FollowerLaw):
         v_max = 3.0 * w_max / HIDDEN_NODES
         self.networks = tuple(
             Tanh5Gain(
-                float(self.c[i]), cfg.input_scale_mps, cfg.phi_mps, rho_min, v0, v_max, cfg.adaptation_rate, cfg.leakage_per_s,
-                cfg.tanh5_momentum, adapt,
+                float(self.c[i]),
+                cfg.input_scale_mps,
+                cfg.phi_mps,
+                rho_min,
+                v0,
+                v_max,
+                cfg.adaptation_rate,
+                cfg.leakage_per_s,
+                cfg.tanh5_momentum,
+                adapt,
             )  # fmt: skip
             for i in range(3)
         )
@@ -145,7 +169,9 @@ class SlidingModeLaw(FollowerLaw):
             a_eq = 0.0 if clipped[i] else float(a_d[i] - self.c[i] * (v[i] - v_d[i]))
             if self.tanh5:
                 rho = self.networks[i].update(float(e1[i]), float(v[i] - v_d[i]), s, dt_s, learn)
-                sw = switching(s, self.phi, self.reaching, self.smc.alpha_in, self.smc.alpha_out, self.smc.switching_cap)
+                sw = switching(
+                    s, self.phi, self.reaching, self.smc.alpha_in, self.smc.alpha_out, self.smc.switching_cap
+                )
                 a = a_eq - self.k1[i] * s - rho * sw
             else:
                 a = self.channels[i].reach(s, a_eq, dt_s, learn)

@@ -94,10 +94,13 @@ def identify_axis(params: QuadParams, controller: str = "pid", axis: int = 0) ->
     steps = VERTICAL_EXCITATION if axis == 2 else EXCITATION
     u_log, v_log = [], []
     for u, hold_s in steps:
-        pos = [start[0], start[1], start[2]]
-        acc = [math.nan, math.nan, math.nan]
-        pos[axis], acc[axis] = math.nan, u
-        sp = Setpoint(position_ned_m=tuple(pos), acceleration_ned_mps2=tuple(acc), yaw_rad=0.0)
+        pos = tuple(math.nan if k == axis else start[k] for k in range(3))
+        acc = tuple(u if k == axis else math.nan for k in range(3))
+        sp = Setpoint(
+            position_ned_m=(pos[0], pos[1], pos[2]),
+            acceleration_ned_mps2=(acc[0], acc[1], acc[2]),
+            yaw_rad=0.0,
+        )
         for _ in range(int(round(hold_s / dt))):
             sim.fly(ctrl, sp, dt)
             u_log.append(-u if axis == 2 else u)  # fitted as "up" on the vertical axis: b > 0 either way

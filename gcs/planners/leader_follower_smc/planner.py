@@ -81,11 +81,15 @@ class LeaderFollowerSmcPlanner(Planner):
         if lim.max_speed_mps is not None:
             speed = min(speed, lim.max_speed_mps)
         tilt = lim.max_tilt_rad if lim.max_tilt_rad is not None else _DEFAULT_LIMITS.max_tilt_rad
-        return FollowerLimits(speed, cfg.max_vertical_speed_mps, GRAVITY_MPS2 * math.tan(tilt), cfg.max_vertical_accel_mps2)
+        return FollowerLimits(
+            speed, cfg.max_vertical_speed_mps, GRAVITY_MPS2 * math.tan(tilt), cfg.max_vertical_accel_mps2
+        )
 
     def _law_of(self, vehicle_id: str) -> FollowerLaw:
         if vehicle_id not in self._laws:
-            self._laws[vehicle_id] = make_law(self.config, self._model_of(vehicle_id), self._limits_of(vehicle_id))
+            self._laws[vehicle_id] = make_law(
+                self.config, self._model_of(vehicle_id), self._limits_of(vehicle_id)
+            )
         return self._laws[vehicle_id]
 
     def step(
@@ -119,8 +123,14 @@ class LeaderFollowerSmcPlanner(Planner):
                 offset = np.asarray(reference.slots_ned_m[vid], float) - np.asarray(base, float)
                 e1 = np.asarray(obs.position_ned_m, float) - (np.asarray(p_leader, float) + offset)
                 law = self._law_of(vid)
-                u = law.command(e1, np.asarray(obs.velocity_ned_mps, float), np.asarray(v_leader, float), a_ref, self.dt_s)
+                u = law.command(
+                    e1, np.asarray(obs.velocity_ned_mps, float), np.asarray(v_leader, float), a_ref, self.dt_s
+                )
                 out[vid] = SetpointCommand(acceleration_ned_mps2=u, yaw_rad=yaw)
-                extra[vid] = {"s": law.s.tolist(), "rho_hat_mps2": law.rho_hat.tolist(), "limited": law.limited}
+                extra[vid] = {
+                    "s": law.s.tolist(),
+                    "rho_hat_mps2": law.rho_hat.tolist(),
+                    "limited": law.limited,
+                }
         self.last_info = PlannerStepInfo((time.perf_counter() - t0) * 1e3, extra)
         return out
