@@ -16,8 +16,6 @@ from pydantic_core import PydanticCustomError
 from gcs.mission.fields import NonNegative, Positive
 from gcs.planners.base import PlannerConfig
 
-LAWS = ("proposed", "pid", "sign_smc")
-
 
 class LeaderFollowerSmcConfig(PlannerConfig):
     """Chen & Deng 2023: the follower's sliding mode per axis at the formation loop."""
@@ -57,7 +55,9 @@ class LeaderFollowerSmcConfig(PlannerConfig):
     initial_weights_mps2: tuple[NonNegative, NonNegative, NonNegative] = Field(
         (0.1, 0.1, 0.05), description="PIDNN output weights (P, I, D) at the start (project choice)"
     )
-    max_weight_mps2: Positive = Field(0.3, description="each weight's bound (project choice)")
+    max_weight_mps2: Positive = Field(
+        0.3, description="each weight's bound: the gain stays <= rho_min + 3 w_max (project choice, note 9.5)"
+    )
     adaptation_rate: Positive = Field(5.0, description="Gamma: weight growth per unit |s| (project choice)")
     leakage_per_s: NonNegative = Field(0.2, description="sigma-modification back to the initial weights")
     input_scale_mps: Positive = Field(
@@ -80,7 +80,8 @@ class LeaderFollowerSmcConfig(PlannerConfig):
     # Baselines.
     sign_gain_mps2: Positive = Field(
         0.5,
-        description="sign_smc: the constant switching gain (project choice: the proposed law's mean gain)",
+        description="sign_smc: the constant switching gain rho_bar (project choice: about the wind "
+        "mission's lumped disturbance, method note 9.5)",
     )
     pid_kp_per_s2: Positive = Field(4.5, description="pid: K_p (project choice: c k1, the SMC's linear part)")
     pid_ki_per_s3: NonNegative = Field(1.0, description="pid: K_i (project choice)")

@@ -11,7 +11,7 @@ gain must not depend on the sign of the error), and the output is
     rho_hat = rho_min + sum_j v_j h_j.
 The output weights adapt by the same Lyapunov-gradient law as the 3-branch network
 (v_j_dot = Gamma |s| h_j - lambda (v_j - v0_j), clipped to [0, v_max], learning only while
-|s| < 3 phi and the command is not saturated), discretised with the paper's inertia:
+|s| < learn_window phi and the command is not saturated), discretised with the paper's inertia:
     dv(k) = dt (Gamma |s| h_j - lambda (v_j - v0_j)) + momentum dv(k - 1).
 The hidden directions are fixed [reconstruction]: adapting them as well buys nothing for a gain
 that only has to grow with |s| and stay bounded. The paper's "20 error-correction iterations"
@@ -27,7 +27,6 @@ import numpy as np
 HIDDEN_NODES = 5
 _ANGLES_RAD = np.deg2rad(np.arange(HIDDEN_NODES) * 180.0 / HIDDEN_NODES)
 DIRECTIONS = np.column_stack([np.cos(_ANGLES_RAD), np.sin(_ANGLES_RAD)])  # (5, 2): w_j
-LEARN_WINDOW = 3.0  # weights learn only while |s| < LEARN_WINDOW phi (as the 3-branch network)
 
 
 class Tanh5Gain:
@@ -45,6 +44,7 @@ class Tanh5Gain:
         leak_per_s: float,
         momentum: float = 0.1,
         adapt: bool = True,
+        learn_window: float = 1.0,
     ) -> None:
         v0 = np.asarray(v0, dtype=float)
         if v0.shape != (HIDDEN_NODES,) or np.any(v0 < 0) or np.any(v0 > v_max):
@@ -57,7 +57,7 @@ class Tanh5Gain:
             raise ValueError(f"Tanh5Gain.momentum must be in [0, 1), got {momentum!r}")
         self.c, self.scale, self.phi, self.rho_min = c_per_s, input_scale, phi, rho_min
         self.v0, self.v_max, self.gamma, self.leak = v0, v_max, gamma, leak_per_s
-        self.momentum, self.adapt = momentum, adapt
+        self.momentum, self.adapt, self.learn_window = momentum, adapt, learn_window
         self.reset()
 
     def reset(self) -> None:
@@ -72,7 +72,7 @@ class Tanh5Gain:
         h = np.abs(np.tanh(DIRECTIONS @ z))
         self.hidden = h
         if self.adapt:
-            grow = self.gamma * abs(s) if learn and abs(s) < LEARN_WINDOW * self.phi else 0.0
+            grow = self.gamma * abs(s) if learn and abs(s) < self.learn_window * self.phi else 0.0
             dv = dt_s * (grow * h - self.leak * (self.v - self.v0)) + self.momentum * self._dv
             v = np.clip(self.v + dv, 0.0, self.v_max)
             self._dv = v - self.v

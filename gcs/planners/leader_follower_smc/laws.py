@@ -133,7 +133,7 @@ class SlidingModeLaw(FollowerLaw):
                 self.reaching,
                 self.smc,
                 adapt,
-            )  # fmt: skip
+            )
             for i in range(3)
         )
         # tanh5: the same total initial weight and the same bound of the gain as the 3 branches
@@ -152,7 +152,8 @@ class SlidingModeLaw(FollowerLaw):
                 cfg.leakage_per_s,
                 cfg.tanh5_momentum,
                 adapt,
-            )  # fmt: skip
+                cfg.learn_window,
+            )
             for i in range(3)
         )
         self.phi = cfg.phi_mps
