@@ -20,6 +20,7 @@ from gcs.planners.base import PlannerConfig
 class LeaderFollowerSmcConfig(PlannerConfig):
     """Chen & Deng 2023: the follower's sliding mode per axis at the formation loop."""
 
+    vehicle_types: ClassVar[tuple[Literal["quad", "plane"], ...]] = ("quad",)  # the paper's quadrotors
     leader_type: ClassVar[Literal["vehicle"]] = "vehicle"
 
     type: Literal["leader_follower_smc"]
