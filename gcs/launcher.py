@@ -63,6 +63,8 @@ def sitl_argv(
         "--seed",
         str(mission.seed),
     ]
+    if v.type == "plane":
+        argv += ["--plane-model", v.plane_model_name]
     if lockstep:
         argv += ["--lockstep", f"127.0.0.1:{master_port_for(base_port + index)}"]
     if gcs_link:

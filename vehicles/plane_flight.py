@@ -9,6 +9,8 @@ rules (ArduPlane's GUIDED), since a plane can neither hover nor stop:
   (`pursuit_setpoint`);
 - anything else goes to FixedWingGuidance as it is (vehicles/control/fixed_wing_guidance.py:
   position only -> loiter about it; velocity only -> course, climb and airspeed; nothing -> hold).
+`cruise_setpoint` is "fly on": a course at an airspeed, altitude held (an airborne plane's start
+in both, and the SITL's POSCTL / CRUISE mode).
 The guidance flies within the plane's current envelope (`sim.params`) on the current loiter
 circle, and is rebuilt when either changes. Take-off, landing, the land detector and the
 autopilot parameters stay with the SITL's airframe.
@@ -82,4 +84,13 @@ def pursuit_setpoint(sp: Setpoint, position_ned_m) -> Setpoint:
     return Setpoint(
         position_ned_m=(math.nan, math.nan, pz),
         velocity_ned_mps=(speed * dn / dist, speed * de / dist, math.nan),
+    )
+
+
+def cruise_setpoint(course_rad: float, speed_mps: float, alt_m: float) -> Setpoint:
+    """Straight and level: ground course `course_rad` at `speed_mps`, altitude hold at `alt_m`
+    (up, in the plane's own frame)."""
+    return Setpoint(
+        position_ned_m=(math.nan, math.nan, -alt_m),
+        velocity_ned_mps=(speed_mps * math.cos(course_rad), speed_mps * math.sin(course_rad), math.nan),
     )

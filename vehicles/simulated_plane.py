@@ -23,10 +23,17 @@ the autopilot above do not know which flies):
   rate loop's 20 rad/s bandwidth sees a 10 ms hold as 0.1 rad of phase, and it keeps one plane's
   model + control under the per-tick budget of benchmarks (benchmarks/bench_models.py).
   `params` is then the airframe's envelope as FixedWingParams (fixed_wing_6dof.performance_params).
+
+`new_plane(model, ...)` builds either, on the ground at home (the low-order plane on its runway,
+the Aerosonde on its launcher) or airborne: `airborne_alt_m` above home, straight and level at
+the model's cruise airspeed on its heading (each model's `state_in_flight`). The one constructor
+of the SITL's plane (sitl/autopilot/plane_airframe.py) and the batch simulator's
+(gcs/sim/plane.py), so an airborne boot is the same in both.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 from vehicles import fixed_wing, fixed_wing_6dof
@@ -37,7 +44,13 @@ from vehicles.onboard_navigation import NavEstimate, OnboardNavigation
 from vehicles.sensors import SensorSpec
 from vehicles.simulated_quad import PHYSICS_RATE_HZ
 
-__all__ = ["PHYSICS_RATE_HZ", "LowOrderPlaneModel", "NavEstimate", "SimulatedPlane", "SixDofPlaneModel"]
+__all__ = [
+    "PHYSICS_RATE_HZ", "PLANE_AIRFRAMES", "PLANE_MODELS", "LowOrderPlaneModel", "NavEstimate",
+    "SimulatedPlane", "SixDofPlaneModel", "new_plane", "plane_envelope",
+]  # fmt: skip
+
+PLANE_MODELS = ("low_order", "6dof")
+PLANE_AIRFRAMES = {"low_order": "low_order", "6dof": "aerosonde"}  # the airframe each model flies
 
 
 class LowOrderPlaneModel:
@@ -145,3 +158,57 @@ class SimulatedPlane:
         self.state = new
         self.t_s += dt_s
         self.navigation.step(old, new, self.t_s, dt_s)
+
+
+@functools.lru_cache(maxsize=1)
+def _aerosonde() -> fixed_wing_6dof.SixDofParams:
+    """The 6-DOF airframe's data file, read once (vehicles/airframes/aerosonde.yaml)."""
+    return fixed_wing_6dof.load_airframe()
+
+
+def plane_envelope(model: str = "low_order") -> FixedWingParams:
+    """The flight envelope (airspeeds, bank, climb; FixedWingParams) of a plane model, as its
+    guidance flies it: the low-order trainer's defaults, or the Aerosonde's performance."""
+    if model == "low_order":
+        return FixedWingParams()
+    if model == "6dof":
+        return fixed_wing_6dof.performance_params(_aerosonde())
+    raise ValueError(f"unknown plane model {model!r}: one of {', '.join(PLANE_MODELS)}")
+
+
+def new_plane(
+    model: str,
+    heading_rad: float,
+    wind: WindModel,
+    gps: GpsSpec,
+    seed: int,
+    sensors: SensorSpec | None = None,
+    airborne_alt_m: float | None = None,
+    wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> SimulatedPlane:
+    """A plane of `model` (one of PLANE_MODELS) at home, pointing along `heading_rad`: at rest on
+    the ground (None) or `airborne_alt_m` above home in straight and level flight at its cruise
+    airspeed, its ground velocity that plus the steady `wind_ned_mps`."""
+    if airborne_alt_m is not None and not (math.isfinite(airborne_alt_m) and airborne_alt_m > 0):
+        raise ValueError(f"an airborne plane needs a finite altitude above home > 0, got {airborne_alt_m!r}")
+    if model == "low_order":
+        params = FixedWingParams()
+        state: FixedWingState | fixed_wing_6dof.SixDofState
+        if airborne_alt_m is None:
+            state = fixed_wing.state_on_ground((0.0, 0.0, 0.0), heading_rad)
+        else:
+            state = fixed_wing.state_in_flight(
+                (0.0, 0.0, -airborne_alt_m), heading_rad, params.cruise_airspeed_mps, params, wind_ned_mps
+            )
+        return SimulatedPlane(params, state, wind, gps, seed, sensors=sensors)
+    if model == "6dof":
+        airframe = _aerosonde()
+        perf = fixed_wing_6dof.performance_params(airframe)
+        if airborne_alt_m is None:
+            state = fixed_wing_6dof.state_on_launcher((0.0, 0.0, 0.0), heading_rad, airframe)
+        else:
+            state = fixed_wing_6dof.state_in_flight(
+                (0.0, 0.0, -airborne_alt_m), heading_rad, perf.cruise_airspeed_mps, airframe, wind_ned_mps
+            )
+        return SimulatedPlane(perf, state, wind, gps, seed, model=SixDofPlaneModel(airframe), sensors=sensors)
+    raise ValueError(f"unknown plane model {model!r}: one of {', '.join(PLANE_MODELS)}")

@@ -49,6 +49,10 @@ AVAILABLE_CONTROLLERS = tuple(CONTROLLERS)
 MAX_VEHICLES = 250  # sysids 1..250; 255 is the GCS
 MIN_SPACING_M = 1.0  # closer spawns/slots are certainly a typo (and a collision)
 CROSS_FIELD_ERROR = "mission_cross_field"
+# plane_start: airborne: the mission clock starts this long (simulated) after the planes boot in
+# flight, in the batch simulator and over MAVLink alike (the GCS needs ~6 s to connect, get every
+# home, set the streams and switch to OFFBOARD: the GPS's first fix alone takes 3 s).
+AIRBORNE_START_S = 10.0
 
 
 _fixed_length = fixed_length
@@ -92,9 +96,22 @@ class Vehicle(_Strict):
         + ", ".join(available_quad_airframes())
         + " (vehicles/airframes/), or the path of your own airframe YAML (relative to the mission file)",
     )
+    plane_model: Literal["low_order", "6dof"] | None = Field(
+        None,
+        description="a plane's model (type: plane only; omitted: low_order): low_order, Zhao 2012 ch. 3's "
+        "speed/heading point mass (a 2 kg trainer, 10/15/20 m/s); 6dof, the rigid-body Aerosonde "
+        "flown by NDI (Zhu 2017; 22/39/47 m/s)",
+    )
     spawn_ned_m: Vec3 = Field(description="home position in the shared NED frame (d = 0: on the ground)")
-    spawn_yaw_rad: float = 0.0
+    spawn_yaw_rad: float = Field(
+        0.0, description="heading at the start (a plane's course when it starts airborne)"
+    )
     limits: VehicleLimits = VehicleLimits()
+
+    @property
+    def plane_model_name(self) -> str:
+        """The plane model this vehicle flies (low_order unless it says 6dof); quads: ""."""
+        return (self.plane_model or "low_order") if self.type == "plane" else ""
 
     @field_validator("airframe")
     @classmethod
@@ -404,6 +421,15 @@ class Mission(_Strict):
     origin: Origin
     duration_s: Positive = Field(description="length of the formation phase; t = 0 when formation starts")
     takeoff_alt_m: Positive = 5.0
+    plane_start: Literal["airborne", "runway"] = Field(
+        "airborne",
+        description="how planes start: airborne (default), in flight at takeoff_alt_m above their spawn, "
+        "straight and level at cruise airspeed on spawn_yaw_rad, armed (a fleet of planes only: the "
+        f"mission clock starts {AIRBORNE_START_S:g} s after they boot): the same start in the batch "
+        "simulator and over MAVLink; "
+        "runway: over MAVLink they take off from their spawn and loiter there until the formation "
+        "starts (the batch simulator flies airborne starts only)",
+    )
     vehicles: list[Vehicle] = Field(min_length=1, max_length=MAX_VEHICLES)
     formations: dict[FormationName, Formation] = Field(min_length=1)
     leader: Leader
@@ -476,6 +502,11 @@ def _check_vehicles(vehicles: Any):
             seen.setdefault(vid, k)
         if spawn is not None:
             spawns[k] = spawn
+        if _map(v).get("type") == "quad" and _map(v).get("plane_model") is not None:
+            yield (
+                ("vehicles", k, "plane_model"),
+                "plane_model is for planes (type: plane); a quad flies its airframe: and controller:",
+            )
     names = [_map(v).get("id") for v in _seq(vehicles)]
     for k, j, gap_m in _too_close(spawns):
         yield (

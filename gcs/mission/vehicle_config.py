@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from gcs.mission.schema import Mission, Vehicle
+from gcs.mission.schema import AIRBORNE_START_S, Mission, Vehicle
 from gcs.planners.base import Limits, PlannerContext, VehicleSpec
 from vehicles.control.setpoint import FlightLimits
 from vehicles.environment import DiscreteGust, GpsSpec
@@ -17,6 +17,12 @@ from vehicles.fixed_wing import FixedWingParams
 from vehicles.quad_airframes import load_quad_airframe
 from vehicles.quadcopter import QuadParams
 from vehicles.sensors import BaroSpec, SensorSpec
+from vehicles.simulated_plane import PLANE_AIRFRAMES, plane_envelope
+
+__all__ = [
+    "AIRBORNE_START_S", "airborne_planes", "flight_limits", "gps_spec", "gusts", "limit_params",
+    "plane_params", "planner_context", "sensor_spec",
+]  # fmt: skip
 
 
 def flight_limits(vehicle: Vehicle) -> FlightLimits:
@@ -77,6 +83,17 @@ def px4_limit_params(vehicle: Vehicle) -> dict[str, float]:
     return out
 
 
+def plane_params(vehicle: Vehicle) -> FixedWingParams:
+    """The flight envelope of a mission plane's model (`plane_model`): airspeeds, bank, climb."""
+    return plane_envelope(vehicle.plane_model_name)
+
+
+def airborne_planes(mission: Mission) -> bool:
+    """The mission's planes start in flight (plane_start: airborne) and it has planes; with
+    planes only, the mission clock starts AIRBORNE_START_S after they boot."""
+    return mission.plane_start == "airborne" and any(v.type == "plane" for v in mission.vehicles)
+
+
 def gps_spec(mission: Mission) -> GpsSpec:
     noise = mission.environment.gps_noise
     if noise is None:
@@ -113,8 +130,9 @@ def gusts(mission: Mission) -> tuple[DiscreteGust, ...]:
 
 def planner_context(mission: Mission, timeline=None, real_time: bool = False) -> PlannerContext:
     """What the planner is told of the mission's fleet (gcs.planners.base.PlannerContext): each
-    vehicle's kind, the model of the airframe it flies, its limits as the mission sets them,
-    its home; the obstacles; the timeline (gcs.mission.timeline.MissionTimeline)."""
+    vehicle's kind, the model of the airframe it flies (a quad's airframe file, a plane's
+    model's envelope: FixedWingParams of low_order or of the 6-DOF Aerosonde), its limits as the
+    mission sets them, its home; the obstacles; the timeline (gcs.mission.timeline.MissionTimeline)."""
     from gcs.mission.timeline import MissionTimeline
 
     timeline = timeline if timeline is not None else MissionTimeline(mission)
@@ -124,8 +142,9 @@ def planner_context(mission: Mission, timeline=None, real_time: bool = False) ->
         if v.type == "quad":
             model = load_quad_airframe(v.airframe).params
         else:
-            model = FixedWingParams()
+            model = plane_params(v)
         lim = v.limits
         limits = Limits(lim.max_speed_mps, lim.max_tilt_rad, lim.max_yaw_rate_radps)
-        specs.append(VehicleSpec(v.id, v.type, v.airframe, model, limits, np.array(v.spawn_ned_m, float)))
+        airframe = v.airframe if v.type == "quad" else PLANE_AIRFRAMES[v.plane_model_name]
+        specs.append(VehicleSpec(v.id, v.type, airframe, model, limits, np.array(v.spawn_ned_m, float)))
     return PlannerContext(tuple(specs), timeline.obstacles, timeline, real_time)

@@ -185,8 +185,10 @@ class VehicleSpec:
     """One vehicle as the mission describes it to a planner.
 
     model: the parameters of the airframe it flies (vehicles.quadcopter.QuadParams of the
-    mission's `airframe:` for a quad; vehicles.fixed_wing.FixedWingParams for a plane): mass,
-    inertia, thrust and speed envelope. home_ned_m: its home (spawn) in the shared frame.
+    mission's `airframe:` for a quad; for a plane the vehicles.fixed_wing.FixedWingParams
+    envelope of its `plane_model`, vehicles.simulated_plane.plane_envelope): mass, inertia,
+    thrust and speed envelope. airframe: a quad's airframe (name or file); a plane's model,
+    "low_order" or "aerosonde" (the 6-DOF). home_ned_m: its home (spawn) in the shared frame.
     """
 
     id: str
@@ -236,22 +238,32 @@ class PlannerContext:
 
     @classmethod
     def for_vehicles(
-        cls, vehicle_ids, kind: Literal["quad", "plane"] = "quad", limits: Limits = Limits(), **kw
+        cls,
+        vehicle_ids,
+        kind: Literal["quad", "plane"] = "quad",
+        limits: Limits = Limits(),
+        plane_model: Literal["low_order", "6dof"] = "low_order",
+        **kw,
     ) -> PlannerContext:
-        """A context of default vehicles (Hummingbird quads, or the default plane), for a
+        """A context of default vehicles (Hummingbird quads, or planes of `plane_model`), for a
         planner driven without a mission file (tests, benchmarks)."""
-        return cls(tuple(default_vehicle(vid, kind, limits) for vid in vehicle_ids), **kw)
+        return cls(tuple(default_vehicle(vid, kind, limits, plane_model) for vid in vehicle_ids), **kw)
 
 
-def default_vehicle(vehicle_id: str, kind: Literal["quad", "plane"] = "quad", limits: Limits = Limits()):
+def default_vehicle(
+    vehicle_id: str,
+    kind: Literal["quad", "plane"] = "quad",
+    limits: Limits = Limits(),
+    plane_model: Literal["low_order", "6dof"] = "low_order",
+):
     if kind == "quad":
         from vehicles.quad_airframes import load_quad_airframe
 
         params = load_quad_airframe("hummingbird").params
         return VehicleSpec(vehicle_id, "quad", "hummingbird", params, limits)
-    from vehicles.fixed_wing import FixedWingParams
+    from vehicles.simulated_plane import PLANE_AIRFRAMES, plane_envelope
 
-    return VehicleSpec(vehicle_id, "plane", "default", FixedWingParams(), limits)
+    return VehicleSpec(vehicle_id, "plane", PLANE_AIRFRAMES[plane_model], plane_envelope(plane_model), limits)
 
 
 # ---------------------------------------------------------------------------------------------

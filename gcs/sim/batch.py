@@ -7,7 +7,10 @@ SITL's fixed-wing guidance); the planner runs at its own rate on the vehicles' e
 shared frame and its setpoints are held between steps, as the GCS streams them. Used by fast
 tests, Monte-Carlo studies and benchmarks: `simulate(mission)`. Quads take off at their spawn
 points and hover before the mission clock starts, as in the flight procedure (takeoff ->
-formation); planes start airborne.
+formation); planes start airborne (`plane_start: airborne`, gcs/sim/plane.py). A fleet of planes
+only starts its mission clock AIRBORNE_START_S (10 s) after they boot, as the GCS does over
+MAVLink (gcs/runner.py), so both start the formation from the same state; with quads in the
+fleet the quads' take-off sets the warm-up and the planes fly on meanwhile.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import numpy as np
 
 from gcs.mission.schema import Mission, Vehicle
 from gcs.mission.timeline import MissionTimeline
-from gcs.mission.vehicle_config import gps_spec, planner_context
+from gcs.mission.vehicle_config import AIRBORNE_START_S, gps_spec, planner_context
 from gcs.planners import make_planner
 from gcs.report import Trace, compute_metrics
 from gcs.sim.plane import SimPlaneVehicle
@@ -35,25 +38,36 @@ def make_vehicle(vehicle: Vehicle, mission: Mission, index: int) -> SimVehicle:
     return SimQuadVehicle(vehicle, mission, index)
 
 
+def warmup_s(mission: Mission) -> float:
+    """Simulated time from the vehicles' boot to the mission clock's t = 0: quads take off and
+    hover; a fleet of planes only flies on for AIRBORNE_START_S, as over MAVLink."""
+    if all(v.type == "plane" for v in mission.vehicles):
+        return AIRBORNE_START_S
+    return gps_spec(mission).fix_delay_s + mission.takeoff_alt_m / CLIMB_MPS + HOVER_SETTLE_S
+
+
 def simulate(
     mission: Mission, duration_s: float | None = None, record_hz: float = 10.0
 ) -> tuple[Trace, dict]:
     """Fly the mission in-process; returns the trace and its metrics (report.compute_metrics)."""
+    if mission.plane_start != "airborne" and any(v.type == "plane" for v in mission.vehicles):
+        raise ValueError(
+            f"plane_start: {mission.plane_start} is flown over MAVLink only (gcs run): the batch simulator "
+            "starts planes airborne (plane_start: airborne)"
+        )
     timeline = MissionTimeline(mission)
     ids = mission.vehicle_ids
     vehicles = [make_vehicle(v, mission, k) for k, v in enumerate(mission.vehicles)]
     planner = make_planner(planner_context(mission, timeline), mission.planner)
     planner.prepare()
     dt = 1.0 / PHYSICS_RATE_HZ
-    gps = gps_spec(mission)
 
     # Takeoff and hover at the spawn points (what the GCS does before "start formation"); planes
     # start airborne (gcs/sim/plane.py) and are left on their own guidance meanwhile.
     for v in vehicles:
         if isinstance(v, SimQuadVehicle):
             v.take_off_to(mission.takeoff_alt_m)
-    warmup_s = gps.fix_delay_s + mission.takeoff_alt_m / CLIMB_MPS + HOVER_SETTLE_S
-    for _ in range(int(round(warmup_s / dt))):
+    for _ in range(int(round(warmup_s(mission) / dt))):
         for v in vehicles:
             v.tick(dt)
 

@@ -9,6 +9,9 @@ vehicles/plane_flight.py, shared with the GCS's batch simulator):
   at the point at the speed of the velocity, climbing or sinking to its altitude;
 - velocity only (a client's velocity setpoint): course, climb and airspeed;
 - TAKEOFF phase: ground roll on the heading the plane stands at, climb-out to the altitude;
+- POSCTL (PX4's fixed-wing position mode; ArduPlane's CRUISE), no sticks: straight on at the
+  cruise airspeed on the course it had, holding its altitude (`course_hold`); a plane booted in
+  the air (`python -m sitl --airborne ALT_M`) starts so, armed, on its boot heading;
 - LAND phase: glide slope to the touchdown point along the heading at the start of the landing
   (a plane not lined up first loiters down onto the final), flare, roll-out.
 Two plane models (`PlaneAirframe.create(..., model=...)`, `plane_model` says which):
@@ -46,15 +49,14 @@ from vehicles.control.fixed_wing_guidance import (
 )
 from vehicles.control.setpoint import Setpoint
 from vehicles.environment import GpsSpec, WindModel
-from vehicles.fixed_wing import FixedWingCommand, FixedWingParams, propulsion_power_w, state_on_ground
-from vehicles.fixed_wing_6dof import load_airframe, performance_params, state_on_launcher
-from vehicles.plane_flight import PlaneFlight
+from vehicles.fixed_wing import FixedWingCommand, FixedWingParams, propulsion_power_w
+from vehicles.plane_flight import PlaneFlight, cruise_setpoint
 from vehicles.sensors import SensorSpec
-from vehicles.simulated_plane import SimulatedPlane, SixDofPlaneModel
+from vehicles.simulated_plane import PLANE_MODELS, SimulatedPlane, new_plane
 
 STOPPED_MPS = 1.0  # ground speed under which a plane on the ground counts as landed
 IDLE = FixedWingCommand(airspeed_mps=0.0, throttle_idle=True)
-PLANE_MODELS = ("low_order", "6dof")
+__all__ = ["PLANE_MODELS", "PlaneAirframe"]
 
 
 class PlaneAirframe:
@@ -99,26 +101,16 @@ class PlaneAirframe:
         seed: int,
         model: str = "low_order",
         sensors: SensorSpec | None = None,
+        airborne_alt_m: float | None = None,
+        wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> PlaneAirframe:
-        """A plane at rest at home pointing along `heading_rad`; `model` is one of PLANE_MODELS."""
-        if model == "low_order":
-            params = FixedWingParams()
-            state = state_on_ground((0.0, 0.0, 0.0), heading_rad)
-            return cls(SimulatedPlane(params, state, wind, gps, seed, sensors=sensors))
-        if model == "6dof":
-            airframe = load_airframe()
-            state = state_on_launcher((0.0, 0.0, 0.0), heading_rad, airframe)
-            sim = SimulatedPlane(
-                performance_params(airframe),
-                state,
-                wind,
-                gps,
-                seed,
-                model=SixDofPlaneModel(airframe),
-                sensors=sensors,
-            )
-            return cls(sim)
-        raise ValueError(f"unknown plane model {model!r}: one of {', '.join(PLANE_MODELS)}")
+        """A plane at home pointing along `heading_rad`; `model` is one of PLANE_MODELS. At rest
+        on the ground, or (`airborne_alt_m`) that high above home, straight and level at the
+        model's cruise airspeed (vehicles.simulated_plane.new_plane, as the batch simulator's)."""
+        sim = new_plane(model, heading_rad, wind, gps, seed, sensors, airborne_alt_m, wind_ned_mps)
+        airframe = cls(sim)
+        airframe.landed = airborne_alt_m is None
+        return airframe
 
     def apply(self, settings: AutopilotSettings) -> None:
         ps = settings.plane
@@ -142,6 +134,16 @@ class PlaneAirframe:
         self.flight.loiter_radius_m = abs(ps.loiter_radius_m) or DEFAULT_GUIDANCE.loiter_radius_m
         self.flight.loiter_clockwise = ps.loiter_radius_m >= 0
         self.flight.guidance_for(params)
+
+    def course_hold(self, course_rad: float | None = None) -> Setpoint:
+        """POSCTL (PX4's fixed-wing position mode, ArduPlane's CRUISE) without sticks: straight
+        on, at the cruise airspeed the plane flies (its envelope's trim), holding the altitude it
+        has now; the course is `course_rad`, or the ground track it flies now."""
+        est = self.sim.estimate()
+        if course_rad is None:
+            vn, ve, _ = est.velocity_ned_mps
+            course_rad = math.atan2(ve, vn) if math.hypot(vn, ve) > 1.0 else self.sim.state.heading_rad
+        return cruise_setpoint(course_rad, self.sim.params.cruise_airspeed_mps, -est.position_ned_m[2])
 
     def reset(self, yaw_rad: float) -> None:
         self.guidance.reset()
