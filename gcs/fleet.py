@@ -56,7 +56,8 @@ class VehicleState:
     truth_position_ned_m: np.ndarray | None = None
     truth_velocity_ned_mps: np.ndarray | None = None
     truth_time_s: float = -math.inf
-    time_boot_s: float = 0.0
+    time_boot_s: float = 0.0  # the vehicle's own clock (since its boot) in its last message
+    time_boot_heard_s: float = -math.inf  # GCS time that message came
     first_time_boot: tuple[float, float] | None = None  # (vehicle time, GCS time) at first contact
     clock_lag_s: float = 0.0  # how far the vehicle's simulated time lags the GCS clock
     load_permille: int = 0
@@ -78,6 +79,11 @@ class VehicleState:
     @property
     def yaw_rad(self) -> float:
         return self.attitude_rpy_rad[2]
+
+    def vehicle_time_s(self, t_s: float) -> float:
+        """The vehicle's clock (simulated seconds since its boot) at GCS time t_s, from its last
+        time-stamped message (-inf: none heard yet)."""
+        return self.time_boot_s + (t_s - self.time_boot_heard_s)
 
     def estimate_at(self, t_s: float) -> np.ndarray:
         """The vehicle's position estimate moved to GCS time t_s at its velocity: the last
@@ -120,6 +126,7 @@ class Fleet:
 
     def _track_clock(self, v: VehicleState, boot_s: float, now_s: float) -> None:
         v.time_boot_s = boot_s
+        v.time_boot_heard_s = now_s
         if v.first_time_boot is None:
             v.first_time_boot = (boot_s, now_s)
             return

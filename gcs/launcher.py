@@ -65,6 +65,8 @@ def sitl_argv(
     ]
     if v.type == "plane":
         argv += ["--plane-model", v.plane_model_name]
+        if mission.plane_start == "airborne":  # in flight at the take-off altitude (gcs/sim/plane.py)
+            argv += ["--airborne", f"{mission.takeoff_alt_m:g}"]
     if lockstep:
         argv += ["--lockstep", f"127.0.0.1:{master_port_for(base_port + index)}"]
     if gcs_link:

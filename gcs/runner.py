@@ -38,7 +38,14 @@ from gcs.link.lockstep_master import LockstepMaster
 from gcs.link.vehicle_link import CommandFailed, VehicleLink, open_link
 from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
-from gcs.mission.vehicle_config import limit_params, planner_context
+from gcs.mission.vehicle_config import (
+    AIRBORNE_START_S,
+    airborne_fleet,
+    boots_in_flight,
+    fly_on_command,
+    limit_params,
+    planner_context,
+)
 from gcs.planners import make_planner
 from gcs.planners.base import Planner, PlannerStepInfo, SetpointCommand, VehicleObservation
 from gcs.report import Trace, compute_metrics, criteria_held, timing_metrics
@@ -84,6 +91,11 @@ PHASE_OF = {
 
 class MissionAborted(Exception):
     pass
+
+
+def _arduplane(v) -> bool:
+    """The vehicle says it is an ArduPilot plane (its heartbeat)."""
+    return v.codec is not None and v.codec.dialect == "ardupilot" and v.mav_type == MAV.MAV_TYPE_FIXED_WING
 
 
 @dataclass
@@ -161,6 +173,8 @@ class MissionRunner:
         self.unfaithful: list[str] = []  # wall clock: what fell behind, when
         self.wall_lag_max_s = 0.0
         self._last_wall_warning = -math.inf
+        self.formation_after_boot_s: float | None = None  # a fleet booted in flight: when t = 0 came
+        self.handed_back: list[str] = []  # planes left in RTL at the end instead of landed (ArduPlane)
 
     # ------------------------------------------------------------------ operator hooks
     def request(self, action: str) -> None:
@@ -485,11 +499,23 @@ class MissionRunner:
 
         await self._for_all(params)
 
+    def _in_flight(self, vid: str) -> bool:
+        """The vehicle booted in the air (a plane of a `plane_start: airborne` mission)."""
+        return boots_in_flight(self.mission, self.mission.vehicles[self.ids.index(vid)])
+
     async def _arm(self) -> None:
         self._set_phase("arming")
         self._armed_by_us = True
 
         async def arm(vid: str) -> None:
+            if self._in_flight(vid):  # booted armed, flying on: nothing to arm, nothing to take off
+                v = self.fleet[vid]
+                await self._wait_until(
+                    f"{vid} (booted in flight) to report itself armed in the air",
+                    lambda: v.armed and v.landed_state == LANDED_STATE_IN_AIR,
+                    timeout_s=5.0,
+                )
+                return
             deadline = self.clock.now_s() + 20.0
             while True:
                 try:
@@ -510,7 +536,13 @@ class MissionRunner:
         async def takeoff(vid: str) -> None:
             v = self.fleet[vid]
             link = self.links[vid]
-            if v.codec is not None and v.codec.dialect == "ardupilot":
+            if self._in_flight(vid):
+                return
+            if _arduplane(v):
+                # ArduPlane: NAV_TAKEOFF (param7 m above home) flies its TAKEOFF mode, then LOITER.
+                await link.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, alt)
+                done = FlightMode.HOLD
+            elif v.codec is not None and v.codec.dialect == "ardupilot":
                 # ArduCopter takes off inside GUIDED, with param7 in metres above home.
                 await self._set_mode(vid, FlightMode.OFFBOARD)
                 await link.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, alt)
@@ -539,9 +571,14 @@ class MissionRunner:
         gc.freeze()
         holds = {}
         for vid in self.flying_ids:
-            here = self.fleet[vid].position_ned_m
-            assert here is not None, "offboard follows takeoff: every flying vehicle has a position"
-            holds[vid] = SetpointCommand(position_ned_m=here.copy(), yaw_rad=self.fleet[vid].yaw_rad)
+            v = self.fleet[vid]
+            here = v.position_ned_m
+            assert here is not None and v.home_offset_ned_m is not None, "every flying vehicle has a position"
+            if self._in_flight(vid):  # it flies on as it booted (a loiter would break the formation)
+                vehicle = self.mission.vehicles[self.ids.index(vid)]
+                holds[vid] = fly_on_command(self.mission, vehicle, v.home_offset_ned_m)
+            else:
+                holds[vid] = SetpointCommand(position_ned_m=here.copy(), yaw_rad=v.yaw_rad)
         end = self.clock.now_s() + PRE_OFFBOARD_STREAM_S
         while self.clock.now_s() < end:
             self._send_setpoints(holds)
@@ -553,8 +590,27 @@ class MissionRunner:
         stream = asyncio.ensure_future(self._keep_streaming(holds))
         try:
             await self._for_all(offboard)
+            if airborne_fleet(self.mission):
+                await self._airborne_start()
         finally:
             stream.cancel()
+
+    async def _airborne_start(self) -> None:
+        """A fleet booted in flight starts its mission clock AIRBORNE_START_S after the boot, as the
+        batch simulator does (gcs/sim/batch.py): both fly the formation from the same state."""
+        now = self.clock.now_s()
+        lag = max(now - self.fleet[vid].vehicle_time_s(now) for vid in self.flying_ids)
+        if isinstance(self.clock, LockstepClock) and abs(lag) < 0.01:
+            lag = 0.0  # the vehicles run on our clock (their time stamps are whole milliseconds)
+        start = AIRBORNE_START_S + lag
+        if now > start + 1e-6:
+            self._log(
+                f"the formation starts {now - lag:.2f} s after the planes booted, later than the batch "
+                f"simulator's {AIRBORNE_START_S:g} s: its start differs"
+            )
+        else:
+            await self.clock.sleep_until(start)
+        self.formation_after_boot_s = self.clock.now_s() - lag
 
     async def _set_mode(self, vid: str, mode: FlightMode) -> None:
         """DO_SET_MODE in the vehicle's dialect, then wait for its heartbeat to show the mode."""
@@ -713,6 +769,13 @@ class MissionRunner:
 
         async def land(vid: str) -> None:
             v = self.fleet[vid]
+            if _arduplane(v):
+                # ArduPlane lands only from a mission (NAV_LAND, DO_LAND_START): hand it back to
+                # RTL, which flies home and loiters there at RTL_ALTITUDE, as a pilot would.
+                await self.links[vid].command(MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+                await self._wait_until(f"{vid} to return to launch", lambda: v.mode_is(FlightMode.RTL), 5.0)
+                self.handed_back.append(vid)
+                return
             await self.links[vid].command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0)
             await self._wait_until(
                 f"{vid} to land and disarm",
@@ -727,11 +790,18 @@ class MissionRunner:
             self._log(f"{vid}: could not be landed: {err}")
         if failed:
             raise failed[0][1]
-        self._log(
-            "all vehicles landed and disarmed"
-            if not self.lost
-            else "every vehicle still heard landed and disarmed"
-        )
+        if self.handed_back:
+            landed = [vid for vid in airborne if vid not in self.handed_back]
+            self._log(
+                f"{', '.join(self.handed_back)} returning to launch (ArduPlane has no land command)"
+                + (f"; {', '.join(landed)} landed and disarmed" if landed else "")
+            )
+        else:
+            self._log(
+                "all vehicles landed and disarmed"
+                if not self.lost
+                else "every vehicle still heard landed and disarmed"
+            )
 
     # ------------------------------------------------------------------ report
     def _report(self, error: str, flown: bool, wall_s: float) -> dict:
@@ -772,6 +842,7 @@ class MissionRunner:
                 for k, v in enumerate(self.fleet)
             ],
             "events": self.status.events,
+            "plane_start": self._plane_start_report(),
             "metrics": metrics,
             "timing": {
                 **timing_metrics(self.trace),
@@ -779,6 +850,22 @@ class MissionRunner:
                 "vehicle_clock_lag_max_s": max(abs(v.clock_lag_s) for v in self.fleet),
             },
         }
+
+    def _plane_start_report(self) -> dict | None:
+        """How the planes started, and (a fleet booted in flight) when the formation began."""
+        if not any(v.type == "plane" for v in self.mission.vehicles):
+            return None
+        out: dict = {"mode": self.mission.plane_start, "handed_back_to_rtl": self.handed_back}
+        if airborne_fleet(self.mission):
+            out["formation_after_boot_s"] = self.formation_after_boot_s
+            out["batch_formation_after_boot_s"] = AIRBORNE_START_S
+        if self.trace.t_s:  # where each vehicle was at t = 0 (truth), to compare with the batch simulator
+            pos, vel = self.trace.truth_ned_m[0], self.trace.truth_velocity_ned_mps[0]
+            out["at_t0"] = {
+                vid: {"position_ned_m": p.tolist(), "velocity_ned_mps": u.tolist()}
+                for vid, p, u in zip(self.ids, pos, vel)
+            }
+        return out
 
     def _clock_description(self) -> str:
         if isinstance(self.clock, WallClock):

@@ -24,7 +24,7 @@ MAV_TYPE_QUADROTOR = 2
 class FlightMode(enum.Enum):
     """Behaviours the vehicles implement, by their PX4 names (ArduPilot names in brackets)."""
 
-    POSCTL = "POSCTL"  # [POSHOLD]: position hold without sticks
+    POSCTL = "POSCTL"  # [POSHOLD]: position hold without sticks; a plane's: course and altitude [CRUISE]
     HOLD = "HOLD"  # AUTO.LOITER [LOITER]
     TAKEOFF = "TAKEOFF"  # AUTO.TAKEOFF [ArduPlane TAKEOFF; ArduCopter takes off inside GUIDED]
     LAND = "LAND"  # AUTO.LAND [LAND]
@@ -167,6 +167,7 @@ _COPTER_ENCODING = {
 ARDUCOPTER = _codec("ardupilot", "copter", _COPTER_ENCODING, shown_only=(FlightMode.TAKEOFF,))
 
 _PLANE_ENCODING = {
+    FlightMode.POSCTL: 7,  # CRUISE: course and altitude hold at the cruise airspeed (PX4 FW POSCTL)
     FlightMode.HOLD: 12,  # LOITER
     FlightMode.TAKEOFF: 13,
     FlightMode.LAND: 10,  # ArduPlane lands in AUTO (a NAV_LAND item); there is no LAND mode

@@ -35,11 +35,13 @@ origin:                      # NTU, Singapore: the thesis's university
   alt_m: 20.0
 duration_s: 60               # 10 s straight, the turn, 50 s to recover and hold (thesis: >= ~10 s shown)
 takeoff_alt_m: 40.0          # project choice: both planes fly level at 40 m (the model is planar, (3.8))
+plane_start: airborne        # (the default) both start in flight at 40 m, 15 m/s, heading north, 10 s
+                             # before t = 0, in the batch simulator and over MAVLink alike
 
 vehicles:
   # The planes start in formation (the thesis's pair is in formation before the turn): the
-  # wingman at (-x_bar, -y_bar) = (-15, -15) m from the leader, both heading north. The batch
-  # simulator starts them airborne at takeoff_alt_m at cruise airspeed on spawn_yaw_rad.
+  # wingman at (-x_bar, -y_bar) = (-15, -15) m from the leader, both heading north. Both start
+  # airborne (plane_start) at takeoff_alt_m at cruise airspeed on spawn_yaw_rad.
   - {id: lead, type: plane, spawn_ned_m: [0.0, 0.0, 0.0], spawn_yaw_rad: 0.0}
   - {id: wing, type: plane, spawn_ned_m: [-15.0, -15.0, 0.0], spawn_yaw_rad: 0.0}
 
@@ -88,10 +90,10 @@ events:
 criteria:
   min_separation_m: 10.0     # what x >= 7.5, y >= 7.5 guarantee (10.6 m); measured minimum 21 m
   steady_state_settle_s: 35  # the turn at 10 s + the 20 s recovery of spec claim 3 + 5 s margin
-  # Spec claim 3's 0.1 m x 7.5 = 0.75 m holds in the batch simulator (measured < 0.001 m after
-  # 35 s). Over MAVLink the wingman flies on its navigation estimate and the pair starts from
-  # two separate take-off loiters: measured 0.96 m at most, 0.20 m RMS, at 10x. 10 % of the
-  # 15 m separation:
-  slot_error_max_m: 1.5
-  slot_error_rms_max_m: 0.5
+  # Spec claim 3's 0.1 m x 7.5 = 0.75 m: measured < 0.001 m in the batch simulator after 35 s,
+  # 0.011 m at most (0.006 m RMS) over MAVLink in lockstep, from the airborne start (from
+  # plane_start: runway, the two take-off loiters, the same; 0.96 m at most in an earlier wall-clock
+  # run at 10x). The thesis's number:
+  slot_error_max_m: 0.75
+  slot_error_rms_max_m: 0.5  # project choice (the thesis gives none)
   planner_fallbacks_max: 5   # batch: none; over MAVLink 0-2 per run (a noisy estimate, the previous plan flown)

@@ -103,6 +103,13 @@ def build_parser() -> argparse.ArgumentParser:
         "22/39/47 m/s, launcher takeoff, belly landing)",
     )
     ap.add_argument(
+        "--airborne",
+        type=float,
+        metavar="ALT_M",
+        help="a plane boots in flight ALT_M above home, straight and level at its cruise airspeed on "
+        "--yaw-deg, armed, in POSCTL (ArduPlane: CRUISE): flying on, course and altitude held",
+    )
+    ap.add_argument(
         "--dialect",
         choices=["px4", "ardupilot"],
         default="px4",
@@ -232,6 +239,11 @@ def config_from_args(args) -> VehicleConfig:
             lockstep_master = parse_endpoint(args.lockstep)
         except ValueError as err:
             raise ValueError(f"--lockstep: {err}") from None
+    if args.airborne is not None:
+        if args.vehicle != "plane":
+            raise ValueError("--airborne is for planes (--vehicle plane): a quad boots on the ground")
+        if not (math.isfinite(args.airborne) and args.airborne > 0):
+            raise ValueError(f"--airborne must be an altitude above home > 0 m, got {args.airborne}")
     try:
         sensors = _sensors(args)
     except ValueError as err:
@@ -252,6 +264,7 @@ def config_from_args(args) -> VehicleConfig:
         controller=args.controller,
         airframe=args.airframe,
         plane_model=args.plane_model,
+        airborne_alt_m=args.airborne,
         turbulence=args.turbulence,
         gusts=tuple(args.gust),
         sensors=sensors,
@@ -320,6 +333,8 @@ def describe(cfg: VehicleConfig, proc: VehicleProcess) -> str:
     host, port = proc.link.local_address
     outs = ", ".join(f"{h}:{p}" for h, p in cfg.outputs)
     kind = f" {cfg.airframe} controller {cfg.controller}" if cfg.vehicle == "quad" else f" {cfg.plane_model}"
+    if cfg.airborne_alt_m is not None:
+        kind += f" airborne at {cfg.airborne_alt_m:g} m"
     clock = (
         f" lockstep (master {cfg.lockstep_master[0]}:{cfg.lockstep_master[1]})"
         if cfg.lockstep_master

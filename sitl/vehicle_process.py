@@ -65,6 +65,7 @@ class VehicleConfig:
     controller: str = "pid"  # a multicopter's onboard controller (vehicles/control/registry.py)
     airframe: str = "hummingbird"  # a multicopter's airframe: a name in vehicles/airframes/ or a YAML path
     plane_model: str = "low_order"  # a plane's: low_order (Zhao 2012 ch. 3) or 6dof (Aerosonde + NDI)
+    airborne_alt_m: float | None = None  # a plane boots in flight this high above home (None: on the ground)
     turbulence: float | str | None = None  # Dryden: W20 m/s or light/moderate/severe (None: none)
     gusts: tuple[DiscreteGust, ...] = ()
     sensors: SensorSpec = field(default_factory=SensorSpec)  # IMU, barometer, AHRS (default ideal)
@@ -80,7 +81,14 @@ def build_airframe(cfg: VehicleConfig, spec: QuadAirframeSpec | None = None):
         from sitl.autopilot.plane_airframe import PlaneAirframe
 
         return PlaneAirframe.create(
-            cfg.yaw_rad, wind, cfg.gps, seed, model=cfg.plane_model, sensors=cfg.sensors
+            cfg.yaw_rad,
+            wind,
+            cfg.gps,
+            seed,
+            model=cfg.plane_model,
+            sensors=cfg.sensors,
+            airborne_alt_m=cfg.airborne_alt_m,
+            wind_ned_mps=cfg.wind_ned_mps,
         )
     spec = spec or load_quad_airframe(cfg.airframe)
     quad = SimulatedQuad(
@@ -126,7 +134,7 @@ def build_autopilot(cfg: VehicleConfig, missions: MissionStore | None = None) ->
     missions.set_home(cfg.home)
     spec = load_quad_airframe(cfg.airframe) if cfg.vehicle == "quad" else None
     airframe = build_airframe(cfg, spec)
-    return Autopilot(
+    autopilot = Autopilot(
         airframe,
         build_params(cfg, airframe_param_defaults(cfg, airframe, spec)),
         cfg.home,
@@ -135,6 +143,9 @@ def build_autopilot(cfg: VehicleConfig, missions: MissionStore | None = None) ->
         missions,
         cfg.sysid,
     )
+    if cfg.airborne_alt_m is not None:  # a plane booted in flight (gcs/sim/plane.py's start)
+        autopilot.boot_in_flight(cfg.yaw_rad)
+    return autopilot
 
 
 class VehicleProcess:

@@ -16,6 +16,10 @@ from gcs.mission.loader import MissionError, parse_mission
 from gcs.mission.schema import Environment
 from gcs.mission.vehicle_config import planner_context
 from gcs.sim.plane import SimPlaneVehicle
+from mavproto.modes import FlightMode
+from sitl.__main__ import build_parser, config_from_args
+from sitl.autopilot.commander import LandedState
+from sitl.vehicle_process import VehicleConfig, build_autopilot
 
 MISSIONS = Path(__file__).resolve().parents[1] / "mission_files"
 
@@ -80,3 +84,81 @@ def test_batch_plane_of_either_model_starts_airborne_and_flies_on(model, cruise_
     assert math.hypot(v1[0], v1[1]) == pytest.approx(cruise_mps, abs=0.05)
     travelled = np.linalg.norm((p1 - p0)[:2])
     assert travelled == pytest.approx(10.0 * cruise_mps, rel=0.01)
+
+
+# ---------------------------------------------------------------------------------------------
+# The SITL's airborne boot (`python -m sitl --airborne ALT_M`): the batch simulator's start
+
+
+def _airborne_autopilot(model: str, dialect: str, wind=(0.0, 0.0, 0.0), yaw_rad: float = 0.4):
+    cfg = VehicleConfig(
+        sysid=1,
+        vehicle="plane",
+        dialect=dialect,
+        plane_model=model,
+        airborne_alt_m=40.0,
+        yaw_rad=yaw_rad,
+        wind_ned_mps=wind,
+    )
+    return build_autopilot(cfg)
+
+
+@pytest.mark.parametrize("model", ["low_order", "6dof"])
+@pytest.mark.parametrize("dialect", ["px4", "ardupilot"])
+def test_a_plane_booted_in_flight_flies_exactly_the_batch_simulators_start(model, dialect):
+    """Armed, in POSCTL (ArduPlane: CRUISE), flying on: 10 s later bit for bit where the batch
+    simulator's plane of the same model, seed and wind is (both built by new_plane, both flying
+    cruise_setpoint through the same guidance)."""
+    wind = (2.0, 1.0, 0.0)
+    ap = _airborne_autopilot(model, dialect, wind)
+    mission = SimpleNamespace(seed=0, takeoff_alt_m=40.0, environment=Environment(wind_ned_mps=wind))
+    vehicle = SimpleNamespace(id="p", spawn_ned_m=(0.0, 0.0, 0.0), spawn_yaw_rad=0.4, plane_model=model)
+    batch = SimPlaneVehicle(vehicle, mission, 0)
+    assert ap.armed and not ap.landed and ap.landed_state is LandedState.IN_AIR
+    assert ap.mode_name() == ("POSCTL" if dialect == "px4" else "CRUISE")
+    for _ in range(4000):
+        ap.tick()
+        batch.tick(1.0 / 400.0)
+    np.testing.assert_array_equal(ap.sim.state.position_ned_m, batch.plane.state.position_ned_m)
+    np.testing.assert_array_equal(ap.sim.state.velocity_ned_mps, batch.plane.state.velocity_ned_mps)
+    n, e, d = ap.sim.state.position_ned_m
+    vn, ve, _ = ap.sim.state.velocity_ned_mps
+    assert d == pytest.approx(-40.0, abs=0.05) and math.atan2(ve, vn) == pytest.approx(0.4, abs=1e-3)
+    assert math.hypot(n, e) > 10.0 * ap.sim.params.cruise_airspeed_mps  # flew on, with the wind
+    assert ap.armed and ap.mode_name() == ("POSCTL" if dialect == "px4" else "CRUISE")
+
+
+def test_posctl_on_a_plane_holds_its_course_and_altitude_instead_of_loitering():
+    """PX4's fixed-wing position mode without sticks (ArduPlane's CRUISE): a plane circling in
+    HOLD, switched to POSCTL, flies straight on along the ground track it had, at its altitude."""
+    ap = _airborne_autopilot("low_order", "px4")
+    assert ap.request_mode(FlightMode.HOLD) == 0
+    for _ in range(400 * 6):  # circling: the course turns
+        ap.tick()
+    vn, ve, _ = ap.sim.state.velocity_ned_mps
+    course0, alt0 = math.atan2(ve, vn), -ap.sim.state.position_ned_m[2]
+    assert abs(course0 - 0.4) > 0.3
+    assert ap.request_mode(FlightMode.POSCTL) == 0
+    courses = []
+    for k in range(400 * 20):
+        ap.tick()
+        if k % 400 == 399:
+            vn, ve, _ = ap.sim.state.velocity_ned_mps
+            courses.append(math.atan2(ve, vn))
+    assert np.abs(np.array(courses[2:]) - course0).max() < 0.05  # a loiter turns 360 deg in ~20 s
+    assert -ap.sim.state.position_ned_m[2] == pytest.approx(alt0, abs=1.0)
+
+
+def test_airborne_boot_is_for_planes_and_follows_plane_start():
+    parser = build_parser()
+    for argv, problem in (
+        (["--sysid", "1", "--airborne", "40"], "--airborne is for planes"),
+        (["--sysid", "1", "--vehicle", "plane", "--airborne", "-5"], "altitude above home > 0"),
+    ):
+        with pytest.raises(ValueError, match=problem):
+            config_from_args(parser.parse_args(argv))
+    airborne = parse_mission(yaml.safe_dump(heading_step()))
+    argv = sitl_argv(airborne, 0, 14540, None)
+    assert argv[argv.index("--airborne") + 1] == "40"
+    runway = parse_mission(yaml.safe_dump(heading_step(plane_start="runway")))
+    assert "--airborne" not in sitl_argv(runway, 0, 14540, None)

@@ -4,7 +4,7 @@
 shipped mission files (shortened where the whole file would take minutes). The batch
 simulator flies the same files in tests/test_zhao_missions.py; here the point is that the
 planners hold up over real MAVLink: estimates instead of truth, latency, the vehicles' own
-offboard rules, planes taking off from a runway.
+offboard rules, planes booted in flight.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def test_pair_mpc_wingman_holds_its_plane_leader_through_the_60_degree_turn(tmp_
     assert m["truth_source"] == "SIM_STATE"
     # The output bounds x >= 7.5 m, y >= 7.5 m keep the planes at least 10.6 m apart.
     assert m["min_separation_m"] > 10.6
-    assert m["slot_error_max_m"] < 1.5 and m["slot_error_rms_m"] < 0.5  # measured 0.96 / 0.20 m
+    assert m["slot_error_max_m"] < 0.75 and m["slot_error_rms_m"] < 0.5  # measured 0.011 / 0.006 m
     # Batch: no fallback. Over MAVLink a noisy estimate now and then leaves a QP unsolved (0-2
     # per run measured): the wingman flies its previous plan's next move then.
     assert m["planner_fallbacks"]["total"] <= 5

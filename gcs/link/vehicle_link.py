@@ -28,7 +28,7 @@ from gcs.frames import command_in_home_frame
 from gcs.planners.base import SetpointCommand
 from mavproto import fastcodec
 from mavproto.codec import BUNDLE_MAX_BYTES, MAV, DatagramParser, new_mavlink
-from mavproto.setpoints import type_mask_for
+from mavproto.setpoints import IGNORE_AX, IGNORE_PX, IGNORE_VX, type_mask_for
 from mavproto.tlog import TlogWriter
 
 GCS_SYSID = 255
@@ -287,20 +287,22 @@ class VehicleLink(asyncio.DatagramProtocol):
     def send_setpoint(
         self, cmd: SetpointCommand, home_offset_ned_m: np.ndarray, time_boot_ms: int = 0
     ) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED from a planner command in the shared frame."""
+        """SET_POSITION_TARGET_LOCAL_NED from a planner command in the shared frame. A NaN
+        component of a vector is an axis not commanded (its type_mask bit set): a plane's
+        altitude hold with a horizontal velocity is position (NaN, NaN, d) + velocity (n, e, NaN)."""
         cmd = command_in_home_frame(cmd, home_offset_ned_m)
         has_pos, has_vel, has_acc = (
             cmd.position_ned_m is not None,
             cmd.velocity_ned_mps is not None,
             cmd.acceleration_ned_mps2 is not None,
         )
-        zero = (0.0, 0.0, 0.0)
-        pos = cmd.position_ned_m if cmd.position_ned_m is not None else zero
-        vel = cmd.velocity_ned_mps if cmd.velocity_ned_mps is not None else zero
-        acc = cmd.acceleration_ned_mps2 if cmd.acceleration_ned_mps2 is not None else zero
         mask = type_mask_for(
             has_pos, has_vel, has_acc, cmd.yaw_rad is not None, cmd.yaw_rate_radps is not None
         )
+        pos, pos_mask = _axes(cmd.position_ned_m, IGNORE_PX)
+        vel, vel_mask = _axes(cmd.velocity_ned_mps, IGNORE_VX)
+        acc, acc_mask = _axes(cmd.acceleration_ned_mps2, IGNORE_AX)
+        mask |= pos_mask | vel_mask | acc_mask
         if self.transport is None or self.peer is None:
             return
         self._queue(
@@ -352,3 +354,18 @@ async def open_link(
     except OSError as err:
         raise OSError(f"{vehicle_id}: cannot listen on UDP {host}:{port}: {err.strerror or err}") from None
     return protocol
+
+
+def _axes(vector, first_ignore_bit: int) -> tuple[tuple[float, float, float], int]:
+    """A command vector's three values for the wire (0 where not commanded) and the type_mask
+    bits of its NaN components (x, y, z: the bit, twice it, four times it)."""
+    if vector is None:
+        return (0.0, 0.0, 0.0), 0
+    values, mask = [], 0
+    for i in range(3):
+        x = float(vector[i])
+        if math.isnan(x):
+            mask |= first_ignore_bit << i
+            x = 0.0
+        values.append(x)
+    return (values[0], values[1], values[2]), mask

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from gcs.mission.schema import AIRBORNE_START_S, Mission, Vehicle
-from gcs.planners.base import Limits, PlannerContext, VehicleSpec
+from gcs.planners.base import Limits, PlannerContext, SetpointCommand, VehicleSpec
 from vehicles.control.setpoint import FlightLimits
 from vehicles.environment import DiscreteGust, GpsSpec
 from vehicles.fixed_wing import FixedWingParams
@@ -20,8 +20,8 @@ from vehicles.sensors import BaroSpec, SensorSpec
 from vehicles.simulated_plane import PLANE_AIRFRAMES, plane_envelope
 
 __all__ = [
-    "AIRBORNE_START_S", "airborne_planes", "flight_limits", "gps_spec", "gusts", "limit_params",
-    "plane_params", "planner_context", "sensor_spec",
+    "AIRBORNE_START_S", "airborne_fleet", "boots_in_flight", "flight_limits", "fly_on_command",
+    "gps_spec", "gusts", "limit_params", "plane_params", "planner_context", "sensor_spec",
 ]  # fmt: skip
 
 
@@ -88,10 +88,26 @@ def plane_params(vehicle: Vehicle) -> FixedWingParams:
     return plane_envelope(vehicle.plane_model_name)
 
 
-def airborne_planes(mission: Mission) -> bool:
-    """The mission's planes start in flight (plane_start: airborne) and it has planes; with
-    planes only, the mission clock starts AIRBORNE_START_S after they boot."""
-    return mission.plane_start == "airborne" and any(v.type == "plane" for v in mission.vehicles)
+def boots_in_flight(mission: Mission, vehicle: Vehicle) -> bool:
+    """A plane of a `plane_start: airborne` mission: it boots in the air, armed, flying on."""
+    return vehicle.type == "plane" and mission.plane_start == "airborne"
+
+
+def airborne_fleet(mission: Mission) -> bool:
+    """Every vehicle boots in flight: the mission clock starts AIRBORNE_START_S after the boot,
+    in the batch simulator and over MAVLink alike."""
+    return all(boots_in_flight(mission, v) for v in mission.vehicles)
+
+
+def fly_on_command(mission: Mission, vehicle: Vehicle, home_ned_m: np.ndarray) -> SetpointCommand:
+    """What an airborne plane flies until the planner speaks (gcs/sim/plane.py): its spawn
+    course at its model's cruise airspeed, holding the take-off altitude above its home, as a
+    command in the shared frame (NaN components: axes not commanded)."""
+    speed, course = plane_params(vehicle).cruise_airspeed_mps, vehicle.spawn_yaw_rad
+    return SetpointCommand(
+        position_ned_m=np.array([math.nan, math.nan, home_ned_m[2] - mission.takeoff_alt_m]),
+        velocity_ned_mps=np.array([speed * math.cos(course), speed * math.sin(course), math.nan]),
+    )
 
 
 def gps_spec(mission: Mission) -> GpsSpec:

@@ -98,7 +98,9 @@ class FormationReference:
 
 @dataclass(frozen=True, slots=True)
 class SetpointCommand:
-    """One setpoint for one vehicle. None means "not commanded" for that quantity.
+    """One setpoint for one vehicle. None means "not commanded" for that quantity, a NaN
+    component "not commanded" on that axis (a plane's altitude hold beside a horizontal velocity:
+    position (NaN, NaN, d), velocity (v_n, v_e, NaN)).
 
     The link layer turns this into SET_POSITION_TARGET_LOCAL_NED with the matching type_mask.
     """

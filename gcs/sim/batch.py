@@ -19,7 +19,7 @@ import numpy as np
 
 from gcs.mission.schema import Mission, Vehicle
 from gcs.mission.timeline import MissionTimeline
-from gcs.mission.vehicle_config import AIRBORNE_START_S, gps_spec, planner_context
+from gcs.mission.vehicle_config import AIRBORNE_START_S, airborne_fleet, gps_spec, planner_context
 from gcs.planners import make_planner
 from gcs.report import Trace, compute_metrics
 from gcs.sim.plane import SimPlaneVehicle
@@ -41,7 +41,7 @@ def make_vehicle(vehicle: Vehicle, mission: Mission, index: int) -> SimVehicle:
 def warmup_s(mission: Mission) -> float:
     """Simulated time from the vehicles' boot to the mission clock's t = 0: quads take off and
     hover; a fleet of planes only flies on for AIRBORNE_START_S, as over MAVLink."""
-    if all(v.type == "plane" for v in mission.vehicles):
+    if airborne_fleet(mission):
         return AIRBORNE_START_S
     return gps_spec(mission).fix_delay_s + mission.takeoff_alt_m / CLIMB_MPS + HOVER_SETTLE_S
 

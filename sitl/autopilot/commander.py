@@ -7,7 +7,8 @@ ArduPilot do. What the parameters say is read from `self.settings` (sitl/autopil
 where PX4 and ArduPilot behave differently, `self.dialect` decides.
 
 Behaviour (PX4 commander/navigator and ArduCopter/ArduPlane modes, simplified where noted):
-- Boots disarmed in HOLD (ArduPilot: LOITER); arming needs a position fix, a landed vehicle, a
+- Boots disarmed in HOLD (ArduPilot: LOITER), or a plane booted in the air armed in POSCTL
+  (CRUISE), flying on; arming needs a position fix, a landed vehicle, a
   battery above its low level and a position inside the geofence.
 - TAKEOFF climbs over the takeoff point, then PX4 holds (HOLD); ArduCopter takes off inside
   GUIDED/LOITER and stays in that mode; ArduPlane's TAKEOFF mode ends in LOITER.
@@ -236,7 +237,18 @@ class Autopilot:
             self.say(SEV_INFO, f"Mode {self.mode_name()}{': ' + reason if reason else ''}")
 
     def _hold_here(self) -> None:
+        if self.vehicle == "plane" and self.mode is FlightMode.POSCTL:  # a plane cannot stop: fly on
+            self._hold_target = self.airframe.course_hold()
+            return
         self._hold_target = hold_position(self._position(), self._yaw())
+
+    def boot_in_flight(self, course_rad: float) -> None:
+        """A plane booted in the air (sitl --airborne): armed, in POSCTL (ArduPlane: CRUISE) flying
+        on along `course_rad`, holding its altitude, until told otherwise."""
+        self.armed = True
+        self._took_off_since_arming = True
+        self._set_mode(FlightMode.POSCTL, "booted in flight")
+        self._hold_target = self.airframe.course_hold(course_rad)
 
     # ------------------------------------------------------------------ commands
     def arm(self) -> int:
