@@ -23,7 +23,7 @@ from gcs.mission.loader import load_mission, parse_mission
 from gcs.obstacles import Prism
 from gcs.planners.base import PlannerStepInfo
 from gcs.runner import MissionRunner, RunOptions
-from gcs.web.dashboard import Dashboard, prism_mesh_enu
+from gcs.web.dashboard import DART_VERTICES_M, PLANE_VERTICES_M, Dashboard, prism_mesh_enu
 from mavproto.codec import MAV, new_mavlink
 from mavproto.modes import FlightMode, px4_custom_mode
 from vehicles.frames import ned_to_geodetic, rotation_matrix_from_quat
@@ -183,6 +183,7 @@ class HeadlessClient:
         self.ws = ws
         self.scene: dict[str, dict] = {}
         self.gui: dict[str, dict] = {}
+        self.camera: dict[str, object] = {}  # the initial view the server asks for (position, far, ...)
         self.replayed = False
 
     def node(self, name: str) -> dict:
@@ -210,6 +211,8 @@ class HeadlessClient:
                 (node["props"] if key in node["props"] else node)[key] = value
         elif kind == "GuiRemoveMessage":
             self.gui.pop(m["uuid"], None)
+        elif kind.startswith("SetCamera") and m.get("initial"):
+            self.camera.update({k: v for k, v in m.items() if k not in ("type", "initial")})
         elif "props" in m and "name" in m:
             self.node(m["name"]).update(m)
         elif "props" in m and "uuid" in m:
@@ -722,6 +725,104 @@ def test_groups_after_a_split_recolour_the_fleet_and_mark_their_targets():
                 np.testing.assert_allclose(
                     client.scene["/groups/0"]["position"], enu(leader_ned_m), atol=1e-5
                 )
+        finally:
+            dashboard.stop()
+
+    asyncio.run(scenario())
+
+
+# ---------------------------------------------------------------------------------------------
+# A plane fleet on a 10 km route (Zhu 2017's waypoints A, B, C): plane glyphs, a scene to scale
+
+
+def zhu_route_mission():
+    """Three 6-DOF planes (uav1 leads) over Zhu 2017's route A(0, 0, 100) B(9600, 6400, 500)
+    C(0, 6400, 400), flown here by pair_mpc (any planner that flies planes draws the same): the
+    leader's headings are the legs' courses at 39 m/s (A-B 11.5 km in 296 s, B-C 9.6 km)."""
+    data = yaml.safe_load((MISSION.parent / "zhao_ch3_heading_step.yaml").read_text())
+    data["takeoff_alt_m"] = 100.0
+    data["duration_s"] = 540.0
+    data["vehicles"] = [
+        {"id": vid, "type": "plane", "plane_model": "6dof", "spawn_ned_m": spawn}
+        for vid, spawn in (
+            ("uav1", [0.0, 0.0, 0.0]),
+            ("uav2", [-40.0, -40.0, 0.0]),
+            ("uav3", [-40.0, 40.0, 0.0]),
+        )
+    ]
+    data["formations"] = {
+        "vee": {"slots_m": {"uav1": [0, 0, 0], "uav2": [-40, -40, 0], "uav3": [-40, 40, 0]}}
+    }
+    data["events"] = [{"type": "formation", "t_s": 0, "formation": "vee"}]
+    data["leader"] = {
+        "type": "vehicle",
+        "vehicle": "uav1",
+        "waypoints": [
+            {"t_s": 0, "ned_m": [0.0, 0.0, -100.0]},
+            {"t_s": 296, "ned_m": [9600.0, 6400.0, -500.0]},
+            {"t_s": 540, "ned_m": [0.0, 6400.0, -400.0]},
+        ],
+        "heading": [{"t_s": 0, "yaw_rad": math.atan2(6400.0, 9600.0)}, {"t_s": 296, "yaw_rad": math.pi}],
+        "speed_mps": 39.0,
+    }
+    data["planner"].update(max_speed_mps=45.0, min_speed_mps=30.0)
+    return parse_mission(yaml.safe_dump(data), "zhu route test mission")
+
+
+def test_a_plane_fleet_is_drawn_as_planes_in_a_scene_scaled_to_its_10_km_route():
+    runner, _ = make_runner(zhu_route_mission())
+
+    async def scenario() -> None:
+        dashboard = Dashboard(runner, port=free_port())
+        try:
+            async with viewer(dashboard) as client:
+                scene = client.scene
+                assert scene["/fleet/uav1"]["visible"]
+                for vid in runner.ids:
+                    vertices, faces = mesh_of(scene[f"/fleet/{vid}/body"])
+                    np.testing.assert_allclose(vertices, PLANE_VERTICES_M)  # a plane, not the quads' dart
+                    span_m, length_m = np.ptp(vertices[:, 1]), np.ptp(vertices[:, 0])
+                    assert span_m > length_m > 1.5  # wings across, nose to tail along x (forward)
+                    scale = scene[f"/fleet/{vid}/body"]["props"]["scale"]
+                    assert np.min(scale) > 50.0  # 74x: the 2.4 m wing drawn 177 m across over 11 km
+                grid = next(node for node in scene.values() if node["type"] == "GridMessage")["props"]
+                # The route spans 9.6 km north and 6.4 km east: the grid covers it, in 100 m cells.
+                assert grid["width"] >= 6400.0 and grid["height"] >= 9600.0
+                center = np.asarray(next(n for n in scene.values() if n["type"] == "GridMessage")["position"])
+                for corner in ([0.0, 0.0], [9600.0, 6400.0], [0.0, 6400.0]):  # (north, east)
+                    e, n = corner[1] - center[0], corner[0] - center[1]
+                    assert abs(e) <= grid["width"] / 2 and abs(n) <= grid["height"] / 2
+                assert (grid["cell_size"], grid["section_size"]) == (100.0, 1000.0)
+                # The view starts kilometres off, looking at the route's middle, with the whole
+                # route inside its far plane (viser's default far plane is 1 km).
+                position, look_at = (
+                    np.asarray(client.camera["position"]),
+                    np.asarray(client.camera["look_at"]),
+                )
+                assert np.linalg.norm(position - look_at) > 5000.0
+                assert np.linalg.norm(look_at[:2] - (3200.0, 4800.0)) < 800.0
+                for corner_enu in ((0.0, 0.0, 100.0), (6400.0, 9600.0, 500.0), (6400.0, 0.0, 400.0)):
+                    assert np.linalg.norm(np.asarray(corner_enu) - position) < client.camera["far"]
+                assert client.camera["near"] < 0.01 * client.camera["far"]
+        finally:
+            dashboard.stop()
+
+    asyncio.run(scenario())
+
+
+def test_a_quad_scene_of_tens_of_metres_keeps_metre_cells_and_true_sizes(fleet):
+    runner, _ = fleet
+
+    async def scenario() -> None:
+        dashboard = Dashboard(runner, port=free_port())
+        try:
+            async with viewer(dashboard) as client:
+                scene = client.scene
+                grid = next(node for node in scene.values() if node["type"] == "GridMessage")["props"]
+                assert (grid["cell_size"], grid["section_size"]) == (1.0, 10.0)
+                vertices, _ = mesh_of(scene["/fleet/uav1/body"])
+                np.testing.assert_allclose(vertices, DART_VERTICES_M)
+                assert np.max(scene["/fleet/uav1/body"]["props"]["scale"]) == 1.0
         finally:
             dashboard.stop()
 

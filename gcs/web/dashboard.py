@@ -8,7 +8,8 @@ almost nothing to keep on screen.
 
 Scene tree:
   /ground               grid sized to the mission (and its obstacles)
-  /fleet/<id>           vehicle position (estimate); children: body (attitude, nose = heading), label
+  /fleet/<id>           vehicle position (estimate); children: body (attitude, nose = heading: a
+                        dart for a quad, a plane-shaped mesh for a plane), label
   /trails/<id>          last TRAIL_WINDOW_S simulated seconds of positions, as line segments
   /plans/<id>           the trajectory the planner predicts for the vehicle (runner.planner_info.
                         predicted_ned_m, shared NED frame like the fleet), assigned every refresh
@@ -26,6 +27,16 @@ Scene tree:
   /groups/<k>           group k's target (a wireframe cube) with a label naming its leader; one
                         node per possible group (at most one per vehicle), created at start and
                         shown while the mission has that many groups
+
+Scale: the scene spans what the mission names (`scene_extent_ned_m`: the leader's path, the
+spawns, the obstacles, where airborne planes fly before t = 0 and where a leader flown on
+heading/speed commands goes), from a few metres to a 10 km route. The grid's cells and sections
+are powers of ten of that span (sections about a fifth to a half of it, ten cells each), the
+initial camera stands off by the span with its far plane beyond it, and every marker (bodies,
+slots, the leader, group targets, label offsets) is drawn `marker_scale(span)` times its size:
+1 up to a 150 m scene, then span / 150, so a 2.4 m plane glyph is some 10 px across on an 800 px
+view of a 10 km mission instead of a speck (the quads' scenes of tens of metres keep their true
+size).
 
 Colours: while the fleet flies as one group every vehicle has its own colour (PALETTE_RGB);
 after a split each vehicle, its slot, trail and plan take its group's colour (GROUP_PALETTE_RGB),
@@ -51,6 +62,7 @@ from collections import deque
 import numpy as np
 import viser
 
+from gcs.mission.vehicle_config import AIRBORNE_START_S, boots_in_flight, plane_params
 from gcs.runner import HEARTBEAT_TIMEOUT_S, MissionRunner
 from vehicles.frames import ned_to_enu, quat_from_euler, quat_ned_frd_to_enu_flu
 
@@ -94,6 +106,34 @@ DART_VERTICES_M = np.array(
     [(0.6, 0.0, 0.0), (-0.4, 0.35, 0.0), (-0.4, -0.35, 0.0), (-0.3, 0.0, 0.15)], dtype=np.float32
 )
 DART_FACES = np.array([(0, 1, 2), (0, 3, 1), (0, 2, 3), (1, 3, 2)], dtype=np.uint32)
+
+# A plane in the body frame (FLU), 2 m long and 2.4 m across the wing (the trainer's size, the
+# Aerosonde's within a few tens of cm): fuselage (a double cone about a ring at 0.2 m), the wing,
+# the tailplane and the fin (which shows which side is up). Flat parts are single triangles pairs,
+# drawn double-sided.
+PLANE_VERTICES_M = np.array(
+    [
+        (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0),  # 0 nose, 1 tail
+        (0.2, 0.09, 0.0), (0.2, 0.0, 0.09), (0.2, -0.09, 0.0), (0.2, 0.0, -0.09),  # 2-5 the ring
+        (0.35, 0.0, 0.0), (-0.05, 0.0, 0.0),  # 6, 7 wing root: leading, trailing edge
+        (0.15, 1.2, 0.0), (-0.1, 1.2, 0.0), (0.15, -1.2, 0.0), (-0.1, -1.2, 0.0),  # 8-11 wing tips
+        (-0.75, 0.0, 0.0), (-0.85, 0.45, 0.0), (-1.0, 0.45, 0.0),  # 12-14 tailplane, left
+        (-0.85, -0.45, 0.0), (-1.0, -0.45, 0.0),  # 15, 16 tailplane, right
+        (-0.9, 0.0, 0.4), (-1.0, 0.0, 0.4),  # 17, 18 fin top
+    ],
+    dtype=np.float32,
+)  # fmt: skip
+PLANE_FACES = np.array(
+    [
+        (0, 2, 3), (0, 3, 4), (0, 4, 5), (0, 5, 2),  # fuselage, front cone
+        (1, 3, 2), (1, 4, 3), (1, 5, 4), (1, 2, 5),  # rear cone
+        (6, 8, 9), (6, 9, 7), (6, 11, 10), (6, 7, 11),  # wing
+        (12, 13, 14), (12, 14, 1), (12, 16, 15), (12, 1, 16),  # tailplane
+        (12, 17, 18), (12, 18, 1),  # fin
+    ],
+    dtype=np.uint32,
+)  # fmt: skip
+MARKER_TRUE_SIZE_SPAN_M = 150.0  # scenes up to this span draw markers at their true size
 
 
 def _segments(points_enu_m: np.ndarray) -> np.ndarray:
@@ -151,6 +191,54 @@ def _finite_rows(points) -> np.ndarray:
     return a[np.all(np.isfinite(a), axis=1)]
 
 
+def scene_extent_ned_m(runner: MissionRunner) -> np.ndarray:
+    """The points the scene must hold, (K, 3) NED: the leader's path, the spawns, the obstacles'
+    footprints; for planes booted in flight their straight flight before t = 0 (AIRBORNE_START_S
+    at cruise on the spawn heading); for a leader flown on heading/speed commands (pair_mpc) its
+    commanded courses at its speed over the mission, from where it is at t = 0."""
+    mission, timeline = runner.mission, runner.timeline
+    points = [np.asarray(timeline.leader_path_ned_m(), dtype=float).reshape(-1, 3)]
+    points.append(np.array([v.spawn_ned_m for v in mission.vehicles], dtype=float))
+    for o in timeline.obstacles:
+        ne = np.asarray(o.shape.footprint_ne_m(), dtype=float)
+        points.append(np.column_stack([ne, np.full(len(ne), -o.shape.alt_max_m)]))
+    starts = {}
+    for v in mission.vehicles:
+        start = np.array(v.spawn_ned_m, dtype=float)
+        if boots_in_flight(mission, v):
+            run_m = AIRBORNE_START_S * plane_params(v).cruise_airspeed_mps
+            start += (
+                run_m * math.cos(v.spawn_yaw_rad),
+                run_m * math.sin(v.spawn_yaw_rad),
+                -mission.takeoff_alt_m,
+            )
+            points.append(start.reshape(1, 3))
+        starts[v.id] = start
+    leader = mission.leader
+    if leader.type == "vehicle" and leader.heading and leader.speed_mps is not None:
+        times = [h.t_s for h in leader.heading] + [mission.duration_s]
+        p = starts[leader.vehicle].copy()
+        path = [p.copy()]
+        for h, t0, t1 in zip(leader.heading, times[:-1], times[1:], strict=True):
+            run_m = leader.speed_mps * max(0.0, min(t1, mission.duration_s) - t0)
+            p += (run_m * math.cos(h.yaw_rad), run_m * math.sin(h.yaw_rad), 0.0)
+            path.append(p.copy())
+        points.append(np.array(path))
+    return np.vstack(points)
+
+
+def nice_grid(span_m: float) -> tuple[float, float]:
+    """(cell, section) sizes for a grid over `span_m`: the section the power of ten at most half
+    the span (at least 10 m), ten cells to a section."""
+    section = 10.0 ** max(1, math.floor(math.log10(max(span_m, 1.0) / 2.0)))
+    return section / 10.0, section
+
+
+def marker_scale(span_m: float) -> float:
+    """How many times its true size a marker is drawn in a scene of `span_m` (module docstring)."""
+    return max(1.0, span_m / MARKER_TRUE_SIZE_SPAN_M)
+
+
 def _group_key(groups) -> tuple:
     return tuple((g.leader_id, tuple(g.member_ids)) for g in groups)
 
@@ -199,38 +287,49 @@ class Dashboard:
     def _build_scene(self) -> None:
         scene, mission = self.server.scene, self.runner.mission
         waypoints_enu_m = ned_to_enu(self.runner.timeline.leader_path_ned_m())
-        spawns_enu_m = ned_to_enu([v.spawn_ned_m for v in mission.vehicles])
-        footprints_enu_m = [_ne_to_enu(o.shape.footprint_ne_m(), 0.0) for o in self.runner.timeline.obstacles]
-        known = np.vstack([waypoints_enu_m, spawns_enu_m, *footprints_enu_m])
-        low, high = known.min(axis=0) - GRID_MARGIN_M, known.max(axis=0) + GRID_MARGIN_M
+        known = ned_to_enu(scene_extent_ned_m(self.runner))
+        extent = known.max(axis=0) - known.min(axis=0)
+        margin = max(GRID_MARGIN_M, 0.05 * float(max(extent[0], extent[1])))
+        low, high = known.min(axis=0) - margin, known.max(axis=0) + margin
         center = (low + high) / 2
+        span = float(max(high[0] - low[0], high[1] - low[1]))
+        cell_m, section_m = nice_grid(span)
+        self.span_m, self.scale = span, marker_scale(span)
+        k = self.scale
         scene.add_grid(
             "/ground",
             width=float(high[0] - low[0]),
             height=float(high[1] - low[1]),
-            cell_size=1.0,
-            section_size=10.0,
+            cell_size=cell_m,
+            section_size=section_m,
+            fade_distance=3.0 * span,  # the grid stays drawn out to the far side of the mission
             position=(float(center[0]), float(center[1]), 0.0),
         )
-        # Start the view above and south of the mission area, looking at its middle.
-        span = float(max(high[0] - low[0], high[1] - low[1]))
-        self.server.initial_camera.look_at = (float(center[0]), float(center[1]), 0.0)
-        self.server.initial_camera.position = (float(center[0]), float(center[1]) - 0.6 * span, 0.5 * span)
+        # Start the view above and south of the mission area, looking at its middle; the far plane
+        # beyond the far corner of the grid, the near one in proportion (depth precision).
+        camera = self.server.initial_camera
+        camera.look_at = (float(center[0]), float(center[1]), 0.0)
+        camera.position = (float(center[0]), float(center[1]) - 0.6 * span, 0.5 * span)
+        camera.far = max(1000.0, 4.0 * span)
+        camera.near = max(0.01, 1e-4 * span)
         scene.add_line_segments(
             "/leader/path", _segments(waypoints_enu_m), LEADER_RGB, thickness=2.0, thickness_units="screen"
         )
-        self._leader = scene.add_icosphere("/leader/position", radius=0.4, color=LEADER_RGB)
+        self._leader = scene.add_icosphere("/leader/position", radius=0.4 * k, color=LEADER_RGB)
         leader_vehicle = self.runner.timeline.leader_vehicle  # None: a virtual leader
         leader_text = "leader" if leader_vehicle is None else f"{leader_vehicle} target"
-        scene.add_label("/leader/position/label", leader_text, position=(0.0, 0.0, 0.6))
+        scene.add_label("/leader/position/label", leader_text, position=(0.0, 0.0, 0.6 * k))
         self._vehicles, self._bodies, self._trail_lines, self._slots, self._plans = {}, {}, {}, {}, {}
-        for vid in self.runner.ids:
+        for vid, vehicle in zip(self.runner.ids, mission.vehicles, strict=True):
             color = self._color(vid)
             self._vehicles[vid] = scene.add_frame(f"/fleet/{vid}", show_axes=False, visible=False)
-            self._bodies[vid] = scene.add_mesh_simple(
-                f"/fleet/{vid}/body", DART_VERTICES_M, DART_FACES, color=color, side="double"
+            vertices, faces = (
+                (PLANE_VERTICES_M, PLANE_FACES) if vehicle.type == "plane" else (DART_VERTICES_M, DART_FACES)
             )
-            scene.add_label(f"/fleet/{vid}/label", vid, position=(0.0, 0.0, 0.7))
+            self._bodies[vid] = scene.add_mesh_simple(
+                f"/fleet/{vid}/body", vertices, faces, color=color, side="double", scale=k
+            )
+            scene.add_label(f"/fleet/{vid}/label", vid, position=(0.0, 0.0, 0.7 * k))
             self._trail_lines[vid] = scene.add_line_segments(
                 f"/trails/{vid}",
                 np.zeros((1, 2, 3)),
@@ -249,24 +348,26 @@ class Dashboard:
             )
             # Wireframe: a slot is a place to be, not a thing; same colour as its vehicle.
             self._slots[vid] = scene.add_icosphere(
-                f"/slots/{vid}", radius=0.5, color=color, subdivisions=1, wireframe=True
+                f"/slots/{vid}", radius=0.5 * k, color=color, subdivisions=1, wireframe=True
             )
         self._obstacle_nodes = [self._add_obstacle(o) for o in self.runner.timeline.obstacles]
         # At most one group per vehicle: every marker exists from the start, unused ones hidden.
         self._group_markers, self._group_labels = [], []
-        for k in range(len(self.runner.ids)):
-            color = GROUP_PALETTE_RGB[k % len(GROUP_PALETTE_RGB)]
+        for g in range(len(self.runner.ids)):
+            color = GROUP_PALETTE_RGB[g % len(GROUP_PALETTE_RGB)]
             self._group_markers.append(
                 scene.add_box(
-                    f"/groups/{k}",
+                    f"/groups/{g}",
                     color=color,
-                    dimensions=(GROUP_MARKER_M,) * 3,
+                    dimensions=(GROUP_MARKER_M * k,) * 3,
                     wireframe=True,
                     visible=False,
                 )
             )
             self._group_labels.append(
-                scene.add_label(f"/groups/{k}/label", f"group {k + 1}", position=(0.0, 0.0, GROUP_MARKER_M))
+                scene.add_label(
+                    f"/groups/{g}/label", f"group {g + 1}", position=(0.0, 0.0, GROUP_MARKER_M * k)
+                )
             )
 
     def _add_obstacle(self, obstacle):
