@@ -2,13 +2,16 @@
 # Start SITL vehicles in the background, print their endpoints, stop them with --stop.
 #
 #   scripts/launch_fleet.sh MISSION.yaml [--clock lockstep|wall] [--speedup K] [--base-port P] [--qgc]
-#   scripts/launch_fleet.sh -n N [--vehicle quad|plane] [--dialect px4|ardupilot] [--clock wall|lockstep]
-#                           [--speedup K] [--base-port P] [--qgc]
+#   scripts/launch_fleet.sh -n N [--vehicle quad|plane] [--plane-model low_order|6dof] [--dialect px4|ardupilot]
+#                           [--clock wall|lockstep] [--speedup K] [--base-port P] [--qgc]
 #   scripts/launch_fleet.sh --stop
 #
 # Vehicle k (0-based) is sysid k+1 and streams to UDP 127.0.0.1:(base+k), base 14540 like PX4
-# SITL; --qgc also streams every vehicle to 14550 for QGroundControl. With a mission the clock is
-# lockstep: the vehicles wait (simulated time stands still) until the GCS flies them with
+# SITL; --qgc also streams every vehicle to 14550 for QGroundControl. A mission's planes are the
+# ones `gcs run` would start: their plane_model, in flight at takeoff_alt_m (plane_start:
+# airborne) or on the ground (runway); -n N --vehicle plane starts N on the ground. With a
+# mission the clock is lockstep: the vehicles wait (simulated time stands still) until the GCS
+# flies them with
 #   python -m gcs run MISSION.yaml --attach
 # With -n the clock is wall (MAVSDK, QGroundControl and MAVProxy fly them at --speedup); fly a
 # wall-clock fleet with `gcs run ... --attach --clock wall --speedup K`. State (pids, logs, each
@@ -19,7 +22,7 @@ source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
 FLEET_DIR="${FLEET_DIR:-$PWD/.fleet}"
 PIDS="$FLEET_DIR/pids"
 
-usage() { sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
+usage() { sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
 
 stop_fleet() {
   if [ ! -f "$PIDS" ]; then echo "launch_fleet: no fleet running (no $PIDS)"; return 0; fi
@@ -34,13 +37,14 @@ stop_fleet() {
   rm -f "$PIDS"
 }
 
-mission="" count="" vehicle="quad" dialect="px4" speedup="1" base="14540" qgc="" clock=""
+mission="" count="" vehicle="quad" plane_model="low_order" dialect="px4" speedup="1" base="14540" qgc="" clock=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --stop) stop_fleet; exit 0 ;;
     -h|--help) usage 0 ;;
     -n) count="${2:?-n needs a number}"; shift 2 ;;
     --vehicle) vehicle="${2:?--vehicle needs quad or plane}"; shift 2 ;;
+    --plane-model) plane_model="${2:?--plane-model needs low_order or 6dof}"; shift 2 ;;
     --dialect) dialect="${2:?--dialect needs px4 or ardupilot}"; shift 2 ;;
     --speedup) speedup="${2:?--speedup needs a number}"; shift 2 ;;
     --clock) clock="${2:?--clock needs lockstep or wall}"; shift 2 ;;
@@ -64,17 +68,19 @@ if [ -n "$mission" ]; then
   names="$("$PY" -c 'import sys; from gcs.mission.loader import load_mission; print("\n".join(load_mission(sys.argv[1]).vehicle_ids))' "$mission")"
 else
   case "$count" in ''|*[!0-9]*) echo "launch_fleet: -n needs a positive number" >&2; exit 2 ;; esac
-  commands="$("$PY" - "$count" "$vehicle" "$speedup" "$base" "$qgc" "$dialect" "$FLEET_DIR" "$clock" <<'PYEOF'
+  commands="$("$PY" - "$count" "$vehicle" "$speedup" "$base" "$qgc" "$dialect" "$FLEET_DIR" "$clock" "$plane_model" <<'PYEOF'
 import shlex, sys
 from vehicles.frames import GeoPoint, ned_to_geodetic
 n, vehicle, speedup, base, qgc = int(sys.argv[1]), sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5]
-dialect, state_root, clock = sys.argv[6], sys.argv[7], sys.argv[8]
+dialect, state_root, clock, plane_model = sys.argv[6], sys.argv[7], sys.argv[8], sys.argv[9]
 home0 = GeoPoint(47.397742, 8.545594, 488.0)
 for k in range(n):
     h = ned_to_geodetic([0.0, 5.0 * k, 0.0], home0)
     argv = [sys.executable, "-m", "sitl", "--vehicle", vehicle, "--sysid", str(k + 1), "--speedup", speedup,
             f"--home={h.lat_deg:.9f},{h.lon_deg:.9f},{h.alt_m:.3f}", "--out", f"127.0.0.1:{base + k}",
             "--dialect", dialect, "--state-dir", f"{state_root}/vehicle{k + 1}"]
+    if vehicle == "plane":
+        argv += ["--plane-model", plane_model]
     if clock == "lockstep":
         argv += ["--lockstep"]
     if qgc:

@@ -162,3 +162,59 @@ def test_airborne_boot_is_for_planes_and_follows_plane_start():
     assert argv[argv.index("--airborne") + 1] == "40"
     runway = parse_mission(yaml.safe_dump(heading_step(plane_start="runway")))
     assert "--airborne" not in sitl_argv(runway, 0, 14540, None)
+
+
+# ---------------------------------------------------------------------------------------------
+# 6-DOF planes in formation in the batch simulator
+
+
+def six_dof_pair(dialect: str = "px4", **changes) -> dict:
+    """zhao_ch3_heading_step.yaml flown by two 6-DOF Aerosondes (Zhu 2017's airframe), at 100 m.
+
+    Scaled as the mission file scales the thesis, now from 15 m/s to the Aerosonde's 39 m/s
+    cruise (x 2.6): separations 39 m, bounds 19.5 m, speed moves 3.9 m/s per step; the MPC's
+    first-order time constants are the NDI plane's, measured as the mission file measures the
+    trainer's (in-process, speed 39 -> 40 / 38 m/s: tau_v = 2.0 s; course 5 - 20 deg: 63 % at
+    0.80 - 1.18 s, a lag then a 0.46 s rise: tau_psi = 0.8 s); heading moves at most 0.05 rad per
+    0.2 s (0.25 rad/s: g tan 45 deg / 39 m/s, its bank limit); speeds kept within [30, 45] m/s,
+    inside its 22 - 47 m/s envelope. Criteria: the thesis's 0.1 m x 19.5 (2 m -> 39 m) = 1.95 m,
+    at least half the nominal 55 m apart. All project choices but the thesis's geometry."""
+    data = heading_step(takeoff_alt_m=100.0, **changes)
+    data["vehicles"] = [
+        {"id": vid, "type": "plane", "plane_model": "6dof", "dialect": dialect, "spawn_ned_m": spawn}
+        for vid, spawn in (("lead", [0.0, 0.0, 0.0]), ("wing", [-39.0, -39.0, 0.0]))
+    ]
+    data["formations"] = {"pair": {"slots_m": {"lead": [0.0, 0.0, 0.0], "wing": [-39.0, -39.0, 0.0]}}}
+    data["leader"]["speed_mps"] = 39.0
+    data["planner"].update(
+        tau_v_s=2.0,
+        tau_psi_s=0.8,
+        max_delta_speed_mps=3.9,
+        max_delta_heading_rad=0.05,
+        min_separation_x_m=19.5,
+        min_separation_y_m=19.5,
+        max_speed_mps=45.0,
+        min_speed_mps=30.0,
+    )
+    data["criteria"].update(min_separation_m=27.5, slot_error_max_m=1.95, slot_error_rms_max_m=1.3)
+    return data
+
+
+def test_six_dof_planes_start_airborne_and_hold_the_pair_through_the_60_degree_turn_in_the_batch():
+    from gcs.sim.batch import simulate
+
+    mission = parse_mission(yaml.safe_dump(six_dof_pair(), sort_keys=False))
+    trace, metrics = simulate(mission)
+    crit = metrics["criteria"]
+    assert all(c["held"] for c in crit.values()), crit
+    assert crit["slot_error_max_m"]["value"] < 0.5  # measured 0.26 m (0.16 m RMS) after 35 s
+    assert crit["min_separation_m"]["value"] > 50.0  # measured 55.0 m: the turn opens the pair
+    assert metrics["planner_fallbacks"]["total"] == 0
+    # t = 0: 10 s after their airborne boot, 390 m on at 39 m/s, 100 m up: the 6-DOF's cruise.
+    np.testing.assert_allclose(
+        trace.truth_ned_m[0], [[390.0, 0.0, -100.0], [351.0, -39.0, -100.0]], atol=1e-6
+    )
+    np.testing.assert_allclose(trace.truth_velocity_ned_mps[0][:, 0], 39.0, atol=1e-6)
+    lead_vn, lead_ve, _ = trace.truth_velocity_ned_mps[-1][0]
+    assert math.degrees(math.atan2(lead_ve, lead_vn)) == pytest.approx(60.0, abs=1.0)  # the turn flown
+    assert max(metrics["max_speed_mps"].values()) < 47.0  # within the Aerosonde's envelope

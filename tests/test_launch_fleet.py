@@ -236,3 +236,62 @@ def test_run_refuses_a_lockstep_fleet_left_waiting_on_its_clock_ports(tmp_path):
         stale.wait(timeout=10)
     assert r.returncode == 2
     assert "already talking" in r.stdout and "uav2" in r.stdout
+
+
+def six_dof_pair_mission(tmp_path, **changes) -> str:
+    """Zhao's heading step flown by two 6-DOF Aerosondes of the ArduPilot dialect, airborne at 100
+    m: the case scaled from 15 m/s to their 39 m/s cruise (lengths x 2.6) with the NDI plane's
+    measured time constants (tests/test_fixed_wing_fleets.py::six_dof_pair)."""
+    from test_fixed_wing_fleets import six_dof_pair
+
+    data = six_dof_pair(dialect="ardupilot", **changes)
+    path = tmp_path / "six_dof_pair.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return str(path)
+
+
+def test_launch_fleet_starts_a_mission_of_planes_in_flight_and_attach_flies_them(tmp_path):
+    # What gcs run would start: the mission's plane_model and the airborne start (sitl_argv).
+    mission = six_dof_pair_mission(tmp_path, duration_s=20.0)
+    base = free_udp_ports(2)
+    env = dict(os.environ, FLEET_DIR=str(tmp_path / "fleet"))
+    started = subprocess.run(
+        ["scripts/launch_fleet.sh", mission, "--base-port", str(base)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert started.returncode == 0, started.stderr
+    for name in ("lead", "wing"):
+        log = (tmp_path / "fleet" / f"{name}.log").read_text()
+        assert "plane ardupilot 6dof airborne at 100 m lockstep" in log, log
+    report_path = tmp_path / "planes.json"
+    try:
+        run = subprocess.run(
+            [sys.executable, "-m", "gcs", "run", mission, "--attach", "--headless", "--base-port", str(base),
+             "--report", str(report_path)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )  # fmt: skip
+    finally:
+        stopped = subprocess.run(
+            ["scripts/launch_fleet.sh", "--stop"], capture_output=True, text=True, env=env
+        )
+    assert stopped.stdout.count("stopped") == 2
+    assert vehicle_processes_streaming_to(base, 2) == []
+    assert run.returncode in (0, 1), run.stdout + run.stderr  # the run itself did not fail
+    report = json.loads(report_path.read_text())
+    assert report["error"] is None and report["clock"]["deterministic"]
+    start = report["plane_start"]
+    assert start["mode"] == "airborne" and start["formation_after_boot_s"] == 10.0
+    assert start["handed_back_to_rtl"] == ["lead", "wing"]  # ArduPlane: RTL, not a landing
+    assert [v["mode"] for v in report["vehicles"]] == ["RTL", "RTL"] and all(
+        v["armed"] for v in report["vehicles"]
+    )
+    # Booted at 100 m, 39 m/s north (the Aerosonde's cruise): 390 m on at t = 0.
+    for vid, spawn in (("lead", (0.0, 0.0)), ("wing", (-39.0, -39.0))):
+        p, v = start["at_t0"][vid]["position_ned_m"], start["at_t0"][vid]["velocity_ned_mps"]
+        assert p == pytest.approx([spawn[0] + 390.0, spawn[1], -100.0], abs=0.05)
+        assert v == pytest.approx([39.0, 0.0, 0.0], abs=0.01)
