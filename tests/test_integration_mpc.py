@@ -14,6 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from conftest import free_udp_ports, vehicle_processes_streaming_to
@@ -26,7 +27,12 @@ def fly(mission: Path, tmp_path: Path, **changes) -> dict:
     """Fly a mission file (with top-level `changes`, e.g. a shorter duration_s) and return its report."""
     data = yaml.safe_load(mission.read_text())
     data.update(changes)
-    path = tmp_path / mission.name
+    return fly_data(data, tmp_path, mission.name)
+
+
+def fly_data(data: dict, tmp_path: Path, name: str = "mission.yaml") -> dict:
+    """Fly a mission given as data and return its report."""
+    path = tmp_path / name
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     n = len(data["vehicles"])
     base = free_udp_ports(n)
@@ -85,3 +91,28 @@ def test_mmpc_fleet_splits_into_two_groups_reaches_both_targets_and_rejoins(tmp_
     assert m["obstacle_violations"] == 0
     assert report["timing"]["planner_solve_ms"]["median"] < 1.0  # per-vehicle solve (issue budget: 1 ms)
     assert report["ok"] and report["_exit"] == 0, report["_output"]
+
+
+def test_three_planes_booted_in_flight_start_as_in_the_batch_simulator_and_hold_the_echelon(tmp_path):
+    # zhao_ch3_heading_step.yaml with a second wingman 15 m further back and left (an echelon:
+    # pair_mpc keeps every wingman on its slot behind-left of the leader), airborne (the default):
+    # the three planes boot at 40 m, 15 m/s, heading north, and t = 0 is 10 s later in both.
+    data = yaml.safe_load((MISSIONS / "zhao_ch3_heading_step.yaml").read_text())
+    data["vehicles"].append({"id": "wing2", "type": "plane", "spawn_ned_m": [-30.0, -30.0, 0.0]})
+    data["formations"]["pair"]["slots_m"]["wing2"] = [-30.0, -30.0, 0.0]
+    report = fly_data(data, tmp_path)
+    m = report["metrics"]
+    assert m["min_separation_m"] > 10.6 and m["collisions"] == 0
+    assert m["slot_error_max_m"] < 0.75 and m["slot_error_rms_m"] < 0.5  # claim 3 (x 7.5)
+    assert report["ok"] and report["_exit"] == 0, report["_output"]
+    start = report["plane_start"]
+    assert start["mode"] == "airborne" and start["formation_after_boot_s"] == 10.0
+    # The batch simulator's t = 0 (gcs/sim/batch.py): the same airborne boot, the same 10 s.
+    from gcs.mission.loader import parse_mission
+    from gcs.sim.batch import simulate
+
+    trace, _ = simulate(parse_mission(yaml.safe_dump(data, sort_keys=False)), duration_s=0.2)
+    for k, vid in enumerate(("lead", "wing", "wing2")):
+        p, v = start["at_t0"][vid]["position_ned_m"], start["at_t0"][vid]["velocity_ned_mps"]
+        np.testing.assert_allclose(p, trace.truth_ned_m[0][k], atol=0.05)  # measured < 4 mm
+        np.testing.assert_allclose(v, trace.truth_velocity_ned_mps[0][k], atol=0.01)
