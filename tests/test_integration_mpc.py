@@ -30,8 +30,9 @@ def fly(mission: Path, tmp_path: Path, **changes) -> dict:
     return fly_data(data, tmp_path, mission.name)
 
 
-def fly_data(data: dict, tmp_path: Path, name: str = "mission.yaml") -> dict:
-    """Fly a mission given as data and return its report."""
+def fly_data(data: dict, tmp_path: Path, name: str = "mission.yaml", landed: bool = True) -> dict:
+    """Fly a mission given as data and return its report (`landed`: every vehicle must end landed
+    and disarmed; ArduPlanes end in RTL instead)."""
     path = tmp_path / name
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     n = len(data["vehicles"])
@@ -46,7 +47,8 @@ def fly_data(data: dict, tmp_path: Path, name: str = "mission.yaml") -> dict:
     report = json.loads(report_path.read_text())
     assert vehicle_processes_streaming_to(base, n) == [], "the GCS left vehicle processes behind"
     assert report["error"] is None, run.stdout + run.stderr
-    assert all(not v["armed"] for v in report["vehicles"]), "every vehicle landed and disarmed"
+    if landed:
+        assert all(not v["armed"] for v in report["vehicles"]), "every vehicle landed and disarmed"
     report["_exit"] = run.returncode
     report["_output"] = run.stdout + run.stderr
     return report
@@ -116,3 +118,22 @@ def test_three_planes_booted_in_flight_start_as_in_the_batch_simulator_and_hold_
         p, v = start["at_t0"][vid]["position_ned_m"], start["at_t0"][vid]["velocity_ned_mps"]
         np.testing.assert_allclose(p, trace.truth_ned_m[0][k], atol=0.05)  # measured < 4 mm
         np.testing.assert_allclose(v, trace.truth_velocity_ned_mps[0][k], atol=0.01)
+
+
+def test_arduplanes_take_off_from_the_runway_fly_the_pair_and_are_handed_back_to_rtl(tmp_path):
+    # plane_start: runway in the ArduPilot dialect: NAV_TAKEOFF flies ArduPlane's TAKEOFF mode,
+    # which ends in LOITER; then GUIDED, the formation, and RTL at the end (ArduPlane lands only
+    # from a mission). 30 s of the heading step: the turn at 10 s and the pair held through it.
+    data = yaml.safe_load((MISSIONS / "zhao_ch3_heading_step.yaml").read_text())
+    data.update(plane_start="runway", duration_s=30.0)
+    data["criteria"] = {"min_separation_m": 10.0}
+    for v in data["vehicles"]:
+        v["dialect"] = "ardupilot"
+    report = fly_data(data, tmp_path, landed=False)
+    assert report["ok"] and report["_exit"] == 0, report["_output"]
+    assert report["phases"]["takeoff"]["sim_s"] > 10.0  # a ground roll and a climb to 40 m
+    assert report["plane_start"]["handed_back_to_rtl"] == ["lead", "wing"]
+    assert [v["mode"] for v in report["vehicles"]] == ["RTL", "RTL"]
+    texts = report["vehicles"][0]["status_texts"]
+    assert any("TAKEOFF" in t for t in texts) and any("GUIDED" in t for t in texts)
+    assert report["metrics"]["min_separation_m"] > 10.6
