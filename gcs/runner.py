@@ -776,11 +776,13 @@ class MissionRunner:
                 await self._wait_until(f"{vid} to return to launch", lambda: v.mode_is(FlightMode.RTL), 5.0)
                 self.handed_back.append(vid)
                 return
+            # From where it is (a plane's route may have climbed far above the take-off height).
+            height_m = self.mission.takeoff_alt_m
+            if v.position_ned_m is not None and v.home_offset_ned_m is not None:
+                height_m = max(height_m, float(v.home_offset_ned_m[2] - v.position_ned_m[2]))
             await self.links[vid].command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0)
             await self._wait_until(
-                f"{vid} to land and disarm",
-                lambda: not v.armed,
-                timeout_s=self.mission.takeoff_alt_m / 0.5 + 30.0,
+                f"{vid} to land and disarm", lambda: not v.armed, timeout_s=height_m / 0.5 + 30.0
             )
 
         self._land_now.clear()

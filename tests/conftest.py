@@ -51,6 +51,9 @@ SLOW_TESTS: dict[str, dict[str, float]] = {
         "test_sitl_mission_then_rtl_loiters_over_home_in_wind": 4.3,
         "test_sitl_launch_climb_out_to_100_m_loiter_and_glide_slope_landing": 3.9,
     },
+    "test_fixed_wing_fleets.py": {
+        "test_six_dof_planes_start_airborne_and_hold_the_pair_through_the_60_degree_turn_in_the_batch": 3.6,
+    },
     "test_cli.py": {
         "test_clock_and_speedup_values_that_make_no_sense_are_refused_with_the_accepted_ones": 3.9,
     },
