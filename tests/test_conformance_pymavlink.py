@@ -17,9 +17,10 @@ SPEEDUP = 5.0
 # Every mode the issue lists, by the name mavutil uses for it.
 MODES = {
     ("px4", "quad"): ["LOITER", "POSCTL", "OFFBOARD", "MISSION", "RTL", "LOITER", "TAKEOFF", "LAND"],
-    ("px4", "plane"): ["LOITER", "OFFBOARD", "MISSION", "RTL", "LOITER", "LAND"],  # TAKEOFF: to fly
+    ("px4", "plane"): ["LOITER", "OFFBOARD", "MISSION", "RTL", "POSCTL", "LOITER", "LAND"],  # TAKEOFF: to fly
     ("ardupilot", "quad"): ["LOITER", "GUIDED", "AUTO", "BRAKE", "POSHOLD", "RTL", "LOITER", "LAND"],
-    ("ardupilot", "plane"): ["LOITER", "GUIDED", "AUTO", "FBWA", "RTL", "LOITER"],  # TAKEOFF: to fly
+    # TAKEOFF: to fly
+    ("ardupilot", "plane"): ["LOITER", "GUIDED", "AUTO", "FBWA", "CRUISE", "RTL", "LOITER"],
 }
 
 
