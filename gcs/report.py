@@ -27,7 +27,8 @@ from the noisy estimates the planner used. Definitions:
   it; `obstacle_clearance_min_m` is the least horizontal distance from a vehicle centre to an
   obstacle at its height.
 - fallbacks: `planner_fallbacks` counts, by kind, every time a planner could not fly its new
-  plan (previous plan's tail, terminal law, hold).
+  plan (previous plan's tail, terminal law, hold); `planner_counters` sums what a planner counts
+  per step (dmpc_relative: `cost_checks`, `cost_increases` of its per-UAV optimal cost).
 - leader path, measured on the vehicle that holds the virtual leader's slot (Liao: UAV 2,
   p_fv = p_f2), whose target is the leader itself: `leader_path_deviation_max_m` is its largest
   distance to the polyline through the waypoints from the first steady window on (before that
@@ -81,6 +82,9 @@ class Trace:
     solve_ms: list[float] = field(default_factory=list)
     # Planner fallbacks over the run, by kind (gcs.planners.base.FALLBACK_KINDS).
     fallbacks: dict[str, int] = field(default_factory=dict)
+    # What a planner counts per step in its PlannerStepInfo.extra["_counters"] (e.g. dmpc_relative's
+    # cost checks and cost increases), summed over the run.
+    planner_counters: dict[str, int] = field(default_factory=dict)
 
     def count_fallbacks(self, step_fallbacks: dict[str, str]) -> None:
         for kind in step_fallbacks.values():
@@ -92,6 +96,9 @@ class Trace:
         if info.solve_ms > 0:
             self.solve_ms.append(info.solve_ms)
         self.count_fallbacks(info.fallbacks)
+        counters = info.extra.get("_counters") if isinstance(info.extra, dict) else None
+        for name, count in (counters or {}).items():
+            self.planner_counters[name] = self.planner_counters.get(name, 0) + int(count)
 
     def add(self, t_s: float, positions_ned_m: np.ndarray, velocities_ned_mps: np.ndarray) -> None:
         self.t_s.append(float(t_s))
@@ -333,6 +340,7 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     )
     metrics["planner_fallbacks"] = {**dict.fromkeys(FALLBACK_KINDS, 0), **trace.fallbacks}
     metrics["planner_fallbacks"]["total"] = sum(trace.fallbacks.values())
+    metrics["planner_counters"] = dict(trace.planner_counters)
     metrics["criteria"] = evaluate_criteria(metrics, mission, timeline)
     return metrics
 

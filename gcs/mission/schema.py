@@ -561,11 +561,12 @@ def _check_planner_fleet(planner: Any, leader: Any, vehicles: Any, events: Any):
                 )
 
 
-def _check_planner(planner: Any, ids: list[str] | None):
+def _check_planner(planner: Any, ids: list[str] | None, leader: Any = None):
     planner = _map(planner)
     kind = planner.get("type")
     if kind in PLANNERS:
         yield from planner_config(kind).mission_problems(planner, ids)
+        yield from planner_config(kind).fleet_problems(planner, _map(leader), ids)
 
 
 def _check_split(event: Mapping, k: int, ids: list[str] | None):
@@ -752,7 +753,7 @@ def cross_field_problems(data: Mapping) -> list[tuple[Loc, str]]:
         *_check_vehicles(data.get("vehicles")),
         *_check_formations(formations, ids),
         *_check_leader(data.get("leader"), ids),
-        *_check_planner(data.get("planner"), ids),
+        *_check_planner(data.get("planner"), ids, data.get("leader")),
         *_check_planner_fleet(
             data.get("planner"), data.get("leader"), data.get("vehicles"), data.get("events")
         ),

@@ -37,6 +37,10 @@ PLANNERS = {
         "gcs.planners.central_mpc.config:CentralMpcConfig",
         "gcs.planners.central_mpc.planner:CentralMpcPlanner",
     ),
+    "dmpc_relative": (  # DMPC from relative information (seed 001, 2022)
+        "gcs.planners.dmpc_relative.config:DmpcRelativeConfig",
+        "gcs.planners.dmpc_relative.planner:DmpcRelativePlanner",
+    ),
 }
 
 

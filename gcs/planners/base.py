@@ -170,6 +170,13 @@ class PlannerConfig(Strict):
         paths from the mission root. `planner` is the raw mapping (it may be malformed)."""
         return iter(())
 
+    @classmethod
+    def fleet_problems(cls, planner: Mapping, leader: Mapping, vehicle_ids: list[str] | None) -> Problems:
+        """Problems that need the planner section, the mission's `leader:` and the vehicle ids
+        together (e.g. a directed graph every follower must be reachable in from the leader).
+        Raw mappings, as for mission_problems."""
+        return iter(())
+
 
 @dataclass(frozen=True, slots=True)
 class Limits:
