@@ -54,6 +54,16 @@ SLOW_TESTS: dict[str, dict[str, float]] = {
     "test_cli.py": {
         "test_clock_and_speedup_values_that_make_no_sense_are_refused_with_the_accepted_ones": 3.9,
     },
+    # batch flights of the five dmpc2022 missions, each flown once per module (whichever test
+    # reads a flight first pays it: 2.4-6 s each, the limits test all five when run alone)
+    "test_dmpc_relative.py": {
+        "test_case1_distances_converge_after_about_the_papers_4_3_s": 3.0,
+        "test_case2_converges_slower_than_case1_at_the_speed_its_radius_sets": 5.9,
+        "test_case3_saturates_at_20_mps_its_tracking_error_grows_and_the_distances_still_converge": 2.9,
+        "test_case4_the_same_algorithm_flies_eight_uavs": 5.9,
+        "test_case1_with_quads_meets_its_criteria": 2.4,
+        "test_one_qp_per_uav_every_step_for_200_steps_within_every_limit": 17.0,
+    },
 }
 
 _sitl_callables: dict[str, set[str]] = {}

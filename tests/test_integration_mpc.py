@@ -85,3 +85,16 @@ def test_mmpc_fleet_splits_into_two_groups_reaches_both_targets_and_rejoins(tmp_
     assert m["obstacle_violations"] == 0
     assert report["timing"]["planner_solve_ms"]["median"] < 1.0  # per-vehicle solve (issue budget: 1 ms)
     assert report["ok"] and report["_exit"] == 0, report["_output"]
+
+
+def test_dmpc_relative_quads_form_the_case1_diamond_on_relative_measurements(tmp_path):
+    # Seed 001 (DMPC from relative information, 2022) Case 1 flown by four quads over MAVLink: the
+    # leader on its line, each follower on the relative states of its sensing-graph neighbours.
+    # Measured 4.9 s to settle (batch simulator: 3.7 s; the paper: about 4.3 s, +- 1 s here).
+    report = fly(MISSIONS / "dmpc2022_case1_straight_quads.yaml", tmp_path)
+    m = report["metrics"]
+    assert m["truth_source"] == "SIM_STATE"
+    assert 3.3 <= m["pair_distance_settle_s"] <= 5.3
+    assert m["planner_fallbacks"]["total"] == 0
+    assert m["planner_counters"]["cost_checks"] == 4 * 199  # the per-UAV cost check, every step
+    assert report["ok"] and report["_exit"] == 0, report["_output"]

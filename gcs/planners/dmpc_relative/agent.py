@@ -50,6 +50,7 @@ class Agent:
         self._plan_nu: np.ndarray | None = None  # u - a_ref of that plan
         self._plan_states: np.ndarray | None = None
         self._plan_age = 0  # steps since that plan was made
+        self._plan_duals: np.ndarray | None = None  # its QP multipliers
         self._last_cost: float | None = None  # J* of the previous step (None: no solve then)
         self.cost_checks = 0
         self.cost_increases = 0
@@ -60,7 +61,10 @@ class Agent:
         if x0 is None or refs is None:
             return self._fallback(x0, refs, ref_accels, "no state" if x0 is None else "no reference")
         warm, candidate_cost = self._candidate(x0, refs, ref_accels)
-        sol = self.qp.solve(x0, refs, ref_accels, self.u_prev, yaw_rad, warm)
+        duals = None
+        if warm is not None and self._plan_duals is not None:
+            duals = self.qp.shift_duals(self._plan_duals)
+        sol = self.qp.solve(x0, refs, ref_accels, self.u_prev, yaw_rad, warm, duals)
         if not sol.ok or sol.inputs is None or sol.states is None:
             out = self._fallback(x0, refs, ref_accels, sol.status)
             out.solve_ms = sol.solve_ms
@@ -81,6 +85,7 @@ class Agent:
         self._last_cost = sol.cost
         self._plan_inputs, self._plan_states, self._plan_age = sol.inputs, sol.states, 0
         self._plan_nu = sol.inputs - ref_accels
+        self._plan_duals = sol.duals
         self.u_prev = sol.inputs[0].copy()
         return AgentStep(sol.inputs[0].copy(), None, sol.solve_ms, sol.states[1:, :3].copy(), info)
 

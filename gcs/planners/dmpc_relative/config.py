@@ -45,7 +45,7 @@ class DmpcRelativeConfig(PlannerConfig):
         10.0, description="Q on the position error (lost in the paper; the note's Q = diag(10, 1))"
     )
     velocity_weight: Positive = Field(4.0, description="Q on the velocity error (project choice, tuned)")
-    input_weight: Positive = Field(1.0, description="R on the virtual input (project choice, tuned)")
+    input_weight: Positive = Field(2.0, description="R on the virtual input (project choice, tuned)")
     terminal_k1: Positive = Field(
         1.5, description="k1 of the backstepping terminal law (Theorem 1; any k1 > 0 is stable)"
     )

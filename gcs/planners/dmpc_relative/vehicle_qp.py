@@ -42,6 +42,7 @@ class QpSolution:
     states: np.ndarray | None = None  # (N + 1, 6): x_0 .. x_N
     inputs: np.ndarray | None = None  # (N, 3): u_0 .. u_{N-1}
     cost: float = math.nan  # J above at the optimum
+    duals: np.ndarray | None = None  # OSQP's y at the optimum (rows in this QP's order)
 
 
 class _Triplets:
@@ -163,9 +164,11 @@ class VehicleQp:
         u_prev: np.ndarray,
         yaw_rad: float = 0.0,
         warm: np.ndarray | None = None,
+        warm_duals: np.ndarray | None = None,
     ) -> QpSolution:
         """Optimal plan from state x0 (6) for references refs (N + 1, 6) and ref_accels (N, 3),
-        with u_prev the input applied last; warm: a starting z (the shifted previous plan)."""
+        with u_prev the input applied last; warm: a starting z (the shifted previous plan) and
+        warm_duals its rows' multipliers (shift_duals of the previous ones)."""
         n, env, model = self.n, self.env, self.model
         x0 = np.asarray(x0, float)
         lo, hi = np.empty(self.n_rows), np.empty(self.n_rows)
@@ -193,7 +196,7 @@ class VehicleQp:
             q[self._u(k) : self._u(k) + NU] = -2.0 * model.r @ ref_accels[k]
         self.qp.update(q=q, l=lo, u=hi)
         if warm is not None:
-            self.qp.warm_start(warm)
+            self.qp.warm_start(warm, warm_duals)
         res = self.qp.solve()
         if not res.ok or res.x is None:
             return QpSolution(False, res.status, res.solve_ms, res.iterations)
@@ -202,7 +205,19 @@ class VehicleQp:
         states = np.vstack([x0, z[: NX * n].reshape(n, NX)])
         inputs = z[NX * n :].reshape(n, NU)
         cost = plan_cost(model, states, inputs, refs, ref_accels)
-        return QpSolution(True, res.status, res.solve_ms, res.iterations, states, inputs, cost)
+        return QpSolution(True, res.status, res.solve_ms, res.iterations, states, inputs, cost, res.y)
+
+    def shift_duals(self, y: np.ndarray) -> np.ndarray:
+        """The multipliers of a plan one step on: every per-step block of rows moved one step
+        earlier, the last step's repeated (the warm start's dual half)."""
+        out = np.array(y, dtype=float)
+        blocks = [(self.dyn, NX), (self.ubox, NU), (self.du, NU), (self.vbox, NU)]
+        if self.plane is not None:
+            blocks += [(self.speed_rows, 5), (self.accel_rows, 3)]
+        for rows, per in blocks:
+            block = out[rows].reshape(self.n, per)
+            out[rows] = np.vstack([block[1:], block[-1:]]).ravel()
+        return out
 
     def pack(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """z of a plan (states x_0..x_N, inputs u_0..u_{N-1}), e.g. a warm start."""
