@@ -59,7 +59,8 @@ events:
   - {type: formation, t_s: 0, formation: diamond}
 
 criteria:
-  pair_distance_settle_max_s: 5.3  # paper 4.3 s + our 1 s window (measured 4.4 s in the batch simulator)
+  # paper 4.3 s + our 1 s window; measured 3.7 s in the batch simulator, 4.9 s over MAVLink (lockstep)
+  pair_distance_settle_max_s: 5.3
   max_speed_max_mps: 12.5    # the quads' MPC_XY_VEL_MAX (12 m/s) + overshoot
   min_separation_m: 15.0     # our choice
   planner_fallbacks_max: 0

@@ -71,7 +71,7 @@ events:
 
 criteria:
   # The paper gives no number ("slower than in straight flight"). Our limit: the distances settled by
-  # three quarters of the run; measured 10.1 s (the follower of a follower closes its last metre while
+  # three quarters of the run; measured 9.4 s (the follower of a follower closes its last metre while
   # the fleet accelerates toward the airspeed limit).
   pair_distance_settle_max_s: 15.0
   max_speed_max_mps: 20.0    # the saturation: never above the 20 m/s limit (measured 19.8 m/s)

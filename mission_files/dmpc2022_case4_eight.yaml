@@ -86,7 +86,7 @@ events:
   - {type: formation, t_s: 0, formation: double_diamond}
 
 criteria:
-  # The paper gives no number ("relatively quickly"). Our limit: three quarters of the run; measured 9.3 s.
+  # The paper gives no number ("relatively quickly"). Our limit: three quarters of the run; measured 9.1 s.
   pair_distance_settle_max_s: 15.0
   max_speed_max_mps: 20.0    # paper's velocity limit; our plane's FW_AIRSPD_MAX
   min_separation_m: 15.0     # our choice

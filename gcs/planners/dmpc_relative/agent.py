@@ -17,6 +17,7 @@ references.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,6 +59,7 @@ class Agent:
     def step(self, x0: np.ndarray | None, yaw_rad: float, refs, ref_accels) -> AgentStep:
         """One sample: x0 its own state [p; v] (None: unknown), refs (N + 1, 6) and ref_accels
         (N, 3) what it tracks (None: nothing known to track)."""
+        t0 = time.perf_counter()
         if x0 is None or refs is None:
             return self._fallback(x0, refs, ref_accels, "no state" if x0 is None else "no reference")
         warm, candidate_cost = self._candidate(x0, refs, ref_accels)
@@ -72,6 +74,7 @@ class Agent:
         info: dict = {
             "status": sol.status,
             "iterations": sol.iterations,
+            "solve_ms": sol.solve_ms,
             "cost": sol.cost,
             "candidate_cost": candidate_cost,
             "input_mps2": sol.inputs[0].tolist(),
@@ -87,6 +90,7 @@ class Agent:
         self._plan_nu = sol.inputs - ref_accels
         self._plan_duals = sol.duals
         self.u_prev = sol.inputs[0].copy()
+        info["agent_ms"] = (time.perf_counter() - t0) * 1e3  # the whole step: bounds, rows, solve, check
         return AgentStep(sol.inputs[0].copy(), None, sol.solve_ms, sol.states[1:, :3].copy(), info)
 
     def _candidate(self, x0, refs, ref_accels) -> tuple[np.ndarray | None, float]:

@@ -141,6 +141,15 @@ class VehicleQp:
         self.n_rows = row
         a_mat, self._where = trip.csc(row, self.n_var)
         self._coo_vals = np.array(trip.vals)
+        # The plane rows' entries as arrays: COO index, which direction (t, n, c0..c3), axis, scale.
+        order = ["t", "n", "c0", "c1", "c2", "c3"]
+        entries = self._dir_entries
+        self._dir_index = np.array([e[0] for e in entries], dtype=int)
+        self._dir_which = np.array([order.index(e[1]) for e in entries], dtype=int)
+        self._dir_axis = np.array([e[3] for e in entries], dtype=int)
+        tau_v = self.plane.tau_airspeed_s if self.plane is not None else 1.0
+        self._dir_scale = np.array([1.0 / tau_v if e[2] == 2 else 1.0 for e in entries])
+        self._last_dirs: np.ndarray | None = None
         # Cost: 1/2 z'Hz + q'z with H = 2 blockdiag(Q .. Q, P, R .. R).
         blocks = [model.q] * (n - 1) + [model.p] + [model.r] * n
         hess = 2.0 * sp.block_diag(blocks, format="csc")
@@ -188,12 +197,10 @@ class VehicleQp:
         lo[self.vbox], hi[self.vbox] = vlo.ravel(), vhi.ravel()
         if self.plane is not None:
             self._plane_rows(v0, yaw_rad, lo, hi)
-        q = np.zeros(self.n_var)
-        for k in range(1, n + 1):
-            w = model.p if k == n else model.q
-            q[self._x(k) : self._x(k) + NX] = -2.0 * w @ refs[k]
-        for k in range(n):
-            q[self._u(k) : self._u(k) + NU] = -2.0 * model.r @ ref_accels[k]
+        q = np.empty(self.n_var)
+        q[: NX * (n - 1)] = (-2.0 * refs[1:n] @ model.q.T).ravel()
+        q[NX * (n - 1) : NX * n] = -2.0 * model.p @ refs[n]
+        q[NX * n :] = (-2.0 * ref_accels @ model.r.T).ravel()
         self.qp.update(q=q, l=lo, u=hi)
         if warm is not None:
             self.qp.warm_start(warm, warm_duals)
@@ -235,13 +242,14 @@ class VehicleQp:
         assert pe is not None
         t, nrm = course_axes(v0, yaw_rad)
         cuts = speed_cut_directions(t)
-        dirs = {"t": t, "n": nrm, **{f"c{m}": d for m, d in enumerate(cuts)}}
-        vals = self._coo_vals
-        for j, which, scale, axis in self._dir_entries:
-            vals[j] = dirs[which][axis] / (pe.tau_airspeed_s if scale == 2 else 1.0)
-        data = np.empty_like(vals)
-        data[self._where] = vals
-        self.qp.update(Ax=data)
+        dirs = np.array([t, nrm, *cuts])
+        if self._last_dirs is None or not np.array_equal(dirs, self._last_dirs):
+            vals = self._coo_vals
+            vals[self._dir_index] = dirs[self._dir_which, self._dir_axis] * self._dir_scale
+            data = np.empty_like(vals)
+            data[self._where] = vals
+            self.qp.update(Ax=data)
+            self._last_dirs = dirs
         n = self.n
         steps = np.arange(1, n + 1)[:, None]
         s0 = np.array([t @ v0, *(d @ v0 for d in cuts)])
@@ -271,10 +279,10 @@ def plan_cost(
 ) -> float:
     """J of a plan (module docstring), the k = 0 stage included."""
     n = len(inputs)
-    cost = 0.0
-    for k in range(n):
-        cost += model.stage_cost(states[k] - refs[k], inputs[k] - ref_accels[k])
-    return cost + model.terminal_cost(states[n] - refs[n])
+    e = states[:n] - refs[:n]
+    nu = inputs - ref_accels
+    stages = np.einsum("ki,ij,kj->", e, model.q, e) + np.einsum("ki,ij,kj->", nu, model.r, nu)
+    return float(stages) + model.terminal_cost(states[n] - refs[n])
 
 
 def rollout(model: ErrorModel, x0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
