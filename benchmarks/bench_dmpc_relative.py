@@ -111,14 +111,19 @@ def main() -> None:
         f"{'mission':30s} {'UAVs':>4s} {'solves':>6s} {'solve med':>9s} {'p95':>6s} {'max':>6s} "
         f"{'UAV med':>7s} {'p95':>6s} {'cold':>6s} {'iters':>5s} {'step med':>8s} {'p95':>6s}  (ms)"
     )
+    summary = []
     for name in MISSIONS:
         mission, solve, agent, cold, step, its, _ = run(name, 5.0 if args.quick else None)
+        if name != "dmpc2022_case1_straight_quads":
+            summary.append(f"solve_ms_median_{len(mission.vehicles)} {np.median(solve):.3f} "
+                           f"p95 {np.percentile(solve, 95):.3f}")  # fmt: skip
         print(
             f"{name:30s} {len(mission.vehicles):4d} {len(solve):6d} {np.median(solve):9.3f} "
             f"{np.percentile(solve, 95):6.3f} {solve.max():6.3f} {np.median(agent):7.3f} "
             f"{np.percentile(agent, 95):6.3f} {np.median(cold):6.3f} {np.median(its):5.0f} "
             f"{np.median(step):8.3f} {np.percentile(step, 95):6.3f}"
         )
+    print(" ".join(summary))
 
 
 if __name__ == "__main__":

@@ -152,6 +152,8 @@ def main() -> None:
         print(f"{stem:36s} {str(ok):6s} {wall_s:7.1f} {sim_s:6.1f}")
     if not args.keep:
         print(f"(reports in {out_dir})")
+    ok = sum(1 for _, good, _, _ in summary if good)
+    print(f"missions {len(summary)} ok {ok} wall_s {sum(w for _, _, w, _ in summary):.1f}")
 
 
 if __name__ == "__main__":

@@ -67,7 +67,7 @@ events:
 
 criteria:
   # The paper gives no number: slower than Case 1 (tests/test_dmpc_relative.py compares the two).
-  # Our limit: 8 s, half-way between Case 1's and the run's end; measured 4.6 s (Case 1: 4.4 s).
+  # Our limit: 8 s (our choice, the first 40 % of the run); measured 4.6 s (Case 1: 4.4 s).
   pair_distance_settle_max_s: 8.0
   max_speed_max_mps: 20.0    # paper's velocity limit; our plane's FW_AIRSPD_MAX
   min_separation_m: 15.0     # our choice
