@@ -69,7 +69,6 @@ class DmpcRelativePlanner(Planner):
         self.rate_hz = float(config.rate_hz)
         self.dt_s = config.sample_time_s
         self.vehicle_ids = context.vehicle_ids
-        self.kinds = {v.id: v.kind for v in context.vehicles}
         timeline = context.timeline
         leader = getattr(timeline, "leader_vehicle", None)
         self.leader_id: str = leader if leader in self.vehicle_ids else self.vehicle_ids[0]
