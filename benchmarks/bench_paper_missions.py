@@ -29,6 +29,11 @@ from bench_mission_wall import run_mission, trimmed_copy
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ROOT / "mission_files"
 QUICK_DURATION_S = 30.0
+# What the papers' claims are about, printed for every mission besides its criteria.
+CLAIM_METRICS = (
+    "pair_distance_settle_s", "formation_error_settle_s", "max_speed_fleet_mps",
+    "leader_tracking_error_m", "slot_error_rms_m", "min_separation_m", "planner_counters",
+)  # fmt: skip
 
 
 def resolve(name: str) -> Path:
@@ -88,7 +93,10 @@ def main() -> int:
             f"({sim_s / wall_s:.1f}x the whole process), error {report.get('error')}"
             + (", processes left behind (ended)" if leftovers else "")
         )
-        criteria = (report.get("metrics") or {}).get("criteria") or {}
+        metrics = report.get("metrics") or {}
+        shown = {k: metrics[k] for k in CLAIM_METRICS if k in metrics}
+        print("    " + ", ".join(f"{k} {_value(v)}" for k, v in shown.items()))
+        criteria = metrics.get("criteria") or {}
         for name, c in criteria.items():
             mark = "held  " if c.get("held") else "FAILED"
             print(f"    {mark} {name}: {_value(c.get('value'))} (limit {_value(c.get('limit'))})")

@@ -41,6 +41,10 @@ PLANNERS = {
         "gcs.planners.leader_follower_smc.config:LeaderFollowerSmcConfig",
         "gcs.planners.leader_follower_smc.planner:LeaderFollowerSmcPlanner",
     ),
+    "dmpc_relative": (  # DMPC from relative information (seed 001, 2022)
+        "gcs.planners.dmpc_relative.config:DmpcRelativeConfig",
+        "gcs.planners.dmpc_relative.planner:DmpcRelativePlanner",
+    ),
 }
 
 
