@@ -7,11 +7,8 @@ plane and the Hummingbird quad with their onboard loops). Case 1 with quads also
 (tests/test_integration_mpc.py).
 
 The plane missions are written for planes that boot in flight and fly on for 10 s before t = 0
-(`plane_start: airborne`, AIRBORNE_START_S = 10 s, with issue 13's plane work): the leader is then
-where its trajectory starts. Where the batch simulator flies them on for longer before t = 0, the
-whole scenario moves with the fleet (every plane flies north at cruise until t = 0), so the
-trajectory is moved by the same distance (`as_batch_flies_it`); each plane test checks the leader
-starts on its line.
+(`plane_start: airborne`, AIRBORNE_START_S), as both the batch simulator and the SITL start them:
+the leader is then where its trajectory starts (each plane test checks it).
 """
 
 from __future__ import annotations
@@ -29,7 +26,7 @@ import yaml
 from gcs.mission.loader import MissionError, load_mission, parse_mission
 from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
-from gcs.mission.vehicle_config import gps_spec, planner_context
+from gcs.mission.vehicle_config import planner_context
 from gcs.planners import make_planner
 from gcs.planners.base import FormationReference, VehicleObservation
 from gcs.planners.dmpc_relative.agent import Agent
@@ -43,35 +40,11 @@ from vehicles.fixed_wing import FixedWingParams
 
 MISSIONS = Path(__file__).resolve().parents[1] / "mission_files"
 CASES = ("case1_straight", "case2_turn", "case3_spiral", "case4_eight", "case1_straight_quads")
-PLANE_FLY_ON_S = 10.0  # what the plane missions are written for (module docstring)
 TOL = 1e-4  # OSQP's eps (1e-5) with polishing: limits hold to this
 
 
 # ---------------------------------------------------------------------------------------------
 # Helpers
-
-
-def batch_warmup_s(mission: Mission) -> float:
-    """Simulated time from the vehicles' boot to t = 0 in the batch simulator."""
-    warmup = getattr(batch, "warmup_s", None)
-    if warmup is not None:
-        return float(warmup(mission))
-    return gps_spec(mission).fix_delay_s + mission.takeoff_alt_m / batch.CLIMB_MPS + batch.HOVER_SETTLE_S
-
-
-def as_batch_flies_it(mission: Mission) -> Mission:
-    """The plane mission with its trajectory moved along with the fleet's longer fly-on (module
-    docstring); quads take off and hover, nothing to move."""
-    if any(v.type != "plane" for v in mission.vehicles):
-        return mission
-    (yaw,) = {v.spawn_yaw_rad for v in mission.vehicles}  # they all fly on along one course
-    extra_m = FixedWingParams().cruise_airspeed_mps * (batch_warmup_s(mission) - PLANE_FLY_ON_S)
-    data = mission.model_dump()
-    trajectory = data["leader"]["trajectory"]
-    key = "start_ned_m" if trajectory["type"] == "line" else "center_ned_m"
-    n, e, d = trajectory[key]
-    trajectory[key] = [n + extra_m * math.cos(yaw), e + extra_m * math.sin(yaw), d]
-    return Mission.model_validate(data)
 
 
 class Recorder:
@@ -118,7 +91,7 @@ class Flight:
 @functools.cache
 def flight(case: str) -> Flight:
     """One batch flight of a mission file (cached: several tests read each)."""
-    mission = as_batch_flies_it(load_mission(MISSIONS / f"dmpc2022_{case}.yaml"))
+    mission = load_mission(MISSIONS / f"dmpc2022_{case}.yaml")
     built: list[Recorder] = []
 
     def recording(context, config):
@@ -522,7 +495,7 @@ def test_the_default_graph_is_the_notes_tree_and_reaches_everyone():
 def _check_plane_start(f: Flight) -> None:
     """The plane missions' premise (module docstring): the leader starts on its trajectory."""
     if f.mission.vehicles[0].type == "plane":
-        assert f.leader_error_m()[0] < 0.5, "the leader does not start on its line: see as_batch_flies_it"
+        assert f.leader_error_m()[0] < 0.5, "the leader does not start on its line (the airborne start)"
 
 
 def _failed(f: Flight) -> dict:
