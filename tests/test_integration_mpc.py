@@ -150,3 +150,17 @@ def test_dmpc_relative_quads_form_the_case1_diamond_on_relative_measurements(tmp
     assert m["planner_fallbacks"]["total"] == 0
     assert m["planner_counters"]["cost_checks"] == 4 * 199  # the per-UAV cost check, every step
     assert report["ok"] and report["_exit"] == 0, report["_output"]
+
+
+def test_dmpc_relative_planes_form_the_case1_diamond_over_mavlink(tmp_path):
+    # Seed 001's own UAVs are fixed-wing: Case 1 on four low-order planes booted in flight
+    # (plane_start: airborne, as in the batch simulator), 200 steps of 0.1 s over MAVLink in
+    # lockstep. Measured 4.5 s to settle (batch 4.4 s; the paper: about 4.3 s, +- 1 s here), the
+    # leader's optimal cost never increasing.
+    report = fly(MISSIONS / "dmpc2022_case1_straight.yaml", tmp_path)
+    m = report["metrics"]
+    assert report["plane_start"]["mode"] == "airborne"
+    assert 3.3 <= m["pair_distance_settle_s"] <= 5.3
+    assert max(m["max_speed_mps"].values()) <= 20.0  # |v| <= 20 m/s
+    assert m["planner_fallbacks"]["total"] == 0
+    assert report["ok"] and report["_exit"] == 0, report["_output"]
