@@ -7,7 +7,8 @@ from the noisy estimates the planner used. Definitions:
 - separation: distance between two vehicles; the minimum is taken over the closest approach of
   the straight segments between samples, so a pass between two samples is not missed.
 - shape error of a pair (i, j) at time t: the desired relative position is p*_i - p*_j (slots
-  of the formation active at t, rotated with the leader's yaw). Reported as
+  of the formation active at t, rotated with the leader's yaw; with `leader.formation_frame:
+  course`, with the course over the ground the leading vehicle flew at t). Reported as
   distance error |d_ij - d*_ij| (3-D), horizontal distance error |dh_ij - dh*_ij| and vertical
   error |dz_ij - dz*_ij|, like the paper's Fig. 5 (inter-vehicle distances and heights).
 - steady state: the windows where the reference has been constant for `steady_state_settle_s`
@@ -167,8 +168,15 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     index_of = {vid: i for i, vid in enumerate(ids)}
     group_of = np.empty(n, dtype=int)
     leading = np.zeros((len(t), n), dtype=bool)  # vehicle leaders of their group at that sample
+    lead = timeline.leader_vehicle
+    course_of = ids.index(lead) if timeline.course_frame and lead is not None else None
     for k, tk in enumerate(t):
-        ref = timeline.reference(tk)  # one reference per sample: slots, groups and leader from it
+        # One reference per sample: slots, groups and leader from it; a course-frame formation's
+        # slots turn with the course its leader flew (unknown once it is lost: the a-priori one).
+        yaw = None
+        if course_of is not None and np.all(np.isfinite(vel[k, course_of, :2])):
+            yaw = math.atan2(vel[k, course_of, 1], vel[k, course_of, 0])
+        ref = timeline.reference(tk, yaw)
         slot_stack[k] = np.stack([ref.slots_ned_m[v] for v in ids])
         for gi, g in enumerate(ref.groups):
             if g.leader_id is None:  # virtual leader: the slot offset from the leader itself

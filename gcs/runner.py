@@ -576,9 +576,10 @@ class MissionRunner:
         for vid, cmd in commands.items():
             if vid in self.lost:
                 continue
-            home = self.fleet[vid].home_offset_ned_m
+            v = self.fleet[vid]
+            home = v.home_offset_ned_m
             assert home is not None, "setpoints follow the home wait"
-            self.links[vid].send_setpoint(cmd, home)
+            self.links[vid].send_setpoint(cmd, home, dialect=v.codec.dialect if v.codec else "px4")
         self.last_commands = dict(commands)
 
     def _observations(self, now_s: float) -> dict[str, VehicleObservation]:

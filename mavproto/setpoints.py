@@ -38,3 +38,23 @@ def type_mask_for(
     if not has_yaw_rate:
         mask |= IGNORE_YAW_RATE
     return mask
+
+
+# ---------------------------------------------------------------------------------------------
+# Attitude orders of a fixed-wing (pitch, heading, airspeed): SET_ATTITUDE_TARGET's type_mask
+# (ATTITUDE_TARGET_TYPEMASK, a set bit ignores the field) and the speed/heading commands that go
+# with it. Which message carries what in each dialect: sitl/autopilot/attitude_orders.py.
+ATT_IGNORE_ROLL_RATE, ATT_IGNORE_PITCH_RATE, ATT_IGNORE_YAW_RATE = 1, 2, 4
+ATT_IGNORE_THROTTLE, ATT_IGNORE_ATTITUDE = 64, 128
+ATT_IGNORE_RATES = ATT_IGNORE_ROLL_RATE | ATT_IGNORE_PITCH_RATE | ATT_IGNORE_YAW_RATE
+# PX4: the attitude (pitch and, on our planes, yaw as the heading order), no rates, no thrust.
+MASK_ATTITUDE_PX4 = ATT_IGNORE_RATES | ATT_IGNORE_THROTTLE  # 71
+# ArduPlane: the quaternion ignored as a whole, the pitch-rate bit clear: "pitch only" (ArduPlane
+# reads the cleared rate bits as the Euler angles of q to force; its GCS_Mavlink.cpp).
+MASK_PITCH_ONLY_ARDUPLANE = (
+    ATT_IGNORE_ATTITUDE | ATT_IGNORE_THROTTLE | ATT_IGNORE_ROLL_RATE | ATT_IGNORE_YAW_RATE
+)  # 197
+# ArduPlane's GUIDED commands (ardupilotmega MAV_CMD), with their SPEED_TYPE / HEADING_TYPE.
+MAV_CMD_GUIDED_CHANGE_SPEED, MAV_CMD_GUIDED_CHANGE_HEADING = 43000, 43002
+SPEED_TYPE_AIRSPEED = 0
+HEADING_TYPE_COURSE_OVER_GROUND, HEADING_TYPE_HEADING, HEADING_TYPE_DEFAULT = 0, 1, 2

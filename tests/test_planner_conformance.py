@@ -46,6 +46,9 @@ def small_mission(kind: str, obstacle: bool = False) -> Mission:
         leader = {"type": "vehicle", "vehicle": IDS[0]}
         if kind == "pair_mpc":
             leader |= {"heading": [{"t_s": 0, "yaw_rad": 0.0}], "speed_mps": 15.0}
+        elif kind == "consensus":  # a path to follow (gcs/mission/route.py)
+            route = [[0.0, 0.0, -alt_m], [2000.0, 0.0, -alt_m]]
+            leader |= {"trajectory": {"type": "route", "speed_mps": 15.0, "waypoints_ned_m": route}}
         else:
             leader |= {"waypoints": [{"t_s": 0, "ned_m": [20.0, 0.0, -alt_m]}]}
     else:
@@ -103,8 +106,10 @@ def check_commands(planner, commands, expected_ids) -> None:
     for vid, cmd in commands.items():
         assert isinstance(cmd, SetpointCommand), f"{vid}: {type(cmd).__name__} is not a SetpointCommand"
         vectors = [cmd.position_ned_m, cmd.velocity_ned_mps, cmd.acceleration_ned_mps2]
-        scalars = [cmd.yaw_rad, cmd.yaw_rate_radps]
-        assert any(v is not None for v in vectors), f"{vid}: commands no position, velocity or acceleration"
+        scalars = [cmd.yaw_rad, cmd.yaw_rate_radps, cmd.pitch_rad, cmd.airspeed_mps]
+        assert any(v is not None for v in vectors) or cmd.is_attitude_order, (
+            f"{vid}: commands no position, velocity, acceleration or attitude orders"
+        )
         for v in vectors:
             if v is not None:
                 assert np.shape(v) == (3,) and np.all(np.isfinite(v)), f"{vid}: {v!r}"
@@ -118,7 +123,10 @@ def check_commands(planner, commands, expected_ids) -> None:
 
 
 def same_setpoint(a: SetpointCommand, b: SetpointCommand) -> bool:
-    fields = ("position_ned_m", "velocity_ned_mps", "acceleration_ned_mps2", "yaw_rad", "yaw_rate_radps")
+    fields = (
+        "position_ned_m", "velocity_ned_mps", "acceleration_ned_mps2", "yaw_rad", "yaw_rate_radps",
+        "pitch_rad", "airspeed_mps",
+    )  # fmt: skip
     for name in fields:
         x, y = getattr(a, name), getattr(b, name)
         if (x is None) != (y is None) or (x is not None and not np.array_equal(x, y)):

@@ -162,7 +162,8 @@ class FixedWingCommand:
     """What the plane's speed/heading/climb autopilot is asked to hold.
 
     Non-finite values mean "keep": a NaN airspeed holds the current airspeed (within limits), a
-    NaN heading the current heading, a NaN climb rate level flight.
+    NaN heading the current heading, a NaN climb rate level flight. A finite pitch_rad replaces
+    the climb rate.
     """
 
     airspeed_mps: float = NAN
@@ -170,6 +171,10 @@ class FixedWingCommand:
     climb_rate_mps: float = 0.0  # up positive, air-relative
     throttle_idle: bool = False  # thrust 0: landing flare and roll-out
     on_ground_takeoff: bool = False  # on the ground: full-thrust take-off roll, lift off at rotation speed
+    # A pitch order (rad) instead of the climb rate: the 6-DOF's NDI flies it as its pitch order
+    # theta_d (Zhu 2017's formation orders); the low-order model reads it as the flight path
+    # pitch - alpha (vehicles/simulated_plane.py). NaN: fly climb_rate_mps.
+    pitch_rad: float = NAN
 
 
 # Not frozen: built every physics step (or position-loop step), and a frozen dataclass costs 1.7 us

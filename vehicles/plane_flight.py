@@ -7,6 +7,11 @@ rules (ArduPlane's GUIDED), since a plane can neither hover nor stop:
 - position + velocity (a "fly to": the commander's mission legs, RTL, reposition): a course
   straight at the point at the speed of the velocity, climbing or sinking to its altitude
   (`pursuit_setpoint`);
+- attitude orders (Setpoint.is_attitude_order: pitch, heading = yaw_rad, airspeed; Zhu 2017's
+  formation orders, sent as SET_ATTITUDE_TARGET + speed/heading commands, sitl/autopilot/
+  attitude_orders.py): straight to the flight control as a FixedWingCommand with the pitch order
+  (`attitude_command`); a NaN pitch holds the altitude where the pitch orders stopped, a NaN heading
+  flies on with wings level, a NaN airspeed holds the airspeed;
 - anything else goes to FixedWingGuidance as it is (vehicles/control/fixed_wing_guidance.py:
   position only -> loiter about it; velocity only -> course, climb and airspeed; nothing -> hold).
 The guidance flies within the plane's current envelope (`sim.params`) on the current loiter
@@ -57,15 +62,26 @@ class PlaneFlight:
         """The speed/heading/climb command that flies `sp` (in the plane's own NED frame) now."""
         sim = self.sim
         self.guidance_for(sim.params)
+        attitude = sp.is_attitude_order()
+        if attitude and math.isfinite(sp.pitch_rad):
+            return attitude_command(sp, 0.0)  # the guidance has nothing to add
         est = sim.estimate()
-        return self.guidance.update(
-            est.position_ned_m,
-            est.velocity_ned_mps,
-            sim.state.heading_rad,
-            sim.airspeed_mps,
-            pursuit_setpoint(sp, est.position_ned_m),
-            dt_s,
+        flown = _ALTITUDE_HOLD if attitude else pursuit_setpoint(sp, est.position_ned_m)
+        command = self.guidance.update(
+            est.position_ned_m, est.velocity_ned_mps, sim.state.heading_rad, sim.airspeed_mps, flown, dt_s
         )
+        if attitude:
+            return attitude_command(sp, command.climb_rate_mps)
+        return command
+
+
+_ALTITUDE_HOLD = Setpoint()  # the guidance holds the altitude where this began (and loiters)
+
+
+def attitude_command(sp: Setpoint, hold_climb_mps: float) -> FixedWingCommand:
+    """Attitude orders as the flight control's command: pitch, heading and airspeed as given
+    (NaN: hold); without a pitch order the climb rate that holds the altitude."""
+    return FixedWingCommand(sp.airspeed_mps, sp.yaw_rad, hold_climb_mps, pitch_rad=sp.pitch_rad)
 
 
 def pursuit_setpoint(sp: Setpoint, position_ned_m) -> Setpoint:

@@ -16,7 +16,7 @@ the truth.
 Two plane models, chosen with `model=` (both take the same FixedWingCommand, so the guidance and
 the autopilot above do not know which flies):
 - LowOrderPlaneModel (default): vehicles/fixed_wing.py, Zhao 2012's first-order speed/heading
-  plane with its limits.
+  plane with its limits (a pitch order becomes the climb rate of its flight path: pitch_as_climb).
 - SixDofPlaneModel: the rigid-body Aerosonde of vehicles/fixed_wing_6dof.py flown by the NDI of
   vehicles/control/fixed_wing_ndi.py (Zhu 2017). The NDI runs at 100 Hz (every 4th 400 Hz physics
   step, controls held in between, like an autopilot's control loop over a faster plant): the
@@ -46,10 +46,25 @@ class LowOrderPlaneModel:
     kind = "low_order"
 
     def step(self, state, command: FixedWingCommand, wind_ned_mps, dt_s: float, params: FixedWingParams):
+        if math.isfinite(command.pitch_rad):
+            command = pitch_as_climb(state, command)
         return fixed_wing.step(state, command, wind_ned_mps, dt_s, params)
 
     def throttle_fraction(self, state, params: FixedWingParams) -> float:
         return state.thrust_n / params.max_thrust_n
+
+
+def pitch_as_climb(state: FixedWingState, command: FixedWingCommand) -> FixedWingCommand:
+    """A pitch order on the low-order model, which has no pitch dynamics: the climb rate of the
+    flight path it gives, V sin(theta_c - alpha), with the model's own angle of attack (its pitch
+    is flight path + alpha, vehicles/fixed_wing.py)."""
+    v = state.airspeed_mps
+    gamma = math.asin(max(-1.0, min(1.0, state.climb_rate_mps / v))) if v > 1.0 else 0.0
+    alpha = state.pitch_rad - gamma
+    climb = v * math.sin(command.pitch_rad - alpha)
+    return FixedWingCommand(
+        command.airspeed_mps, command.heading_rad, climb, command.throttle_idle, command.on_ground_takeoff
+    )
 
 
 class SixDofPlaneModel:

@@ -25,6 +25,7 @@ import numpy as np
 from gcs.clock import Clock, LockstepClock
 from gcs.fleet import MESSAGE_IDS_LATEST_ONLY, MESSAGE_IDS_USED
 from gcs.frames import command_in_home_frame
+from gcs.link.attitude_orders import attitude_order_messages
 from gcs.planners.base import SetpointCommand
 from mavproto import fastcodec
 from mavproto.codec import BUNDLE_MAX_BYTES, MAV, DatagramParser, new_mavlink
@@ -285,9 +286,15 @@ class VehicleLink(asyncio.DatagramProtocol):
             raise CommandFailed(self.vehicle_id, what, f"rejected (the vehicle kept {echoed:g})")
 
     def send_setpoint(
-        self, cmd: SetpointCommand, home_offset_ned_m: np.ndarray, time_boot_ms: int = 0
+        self, cmd: SetpointCommand, home_offset_ned_m: np.ndarray, time_boot_ms: int = 0, dialect: str = "px4"
     ) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED from a planner command in the shared frame."""
+        """SET_POSITION_TARGET_LOCAL_NED from a planner command in the shared frame; a plane's
+        attitude orders as its dialect takes them (gcs/link/attitude_orders.py)."""
+        if cmd.is_attitude_order:
+            if self.transport is not None and self.peer is not None:
+                for msg in attitude_order_messages(self.mav, cmd, dialect, self.sysid, time_boot_ms):
+                    self._queue(fastcodec.pack(self.mav, msg))
+            return
         cmd = command_in_home_frame(cmd, home_offset_ned_m)
         has_pos, has_vel, has_acc = (
             cmd.position_ned_m is not None,

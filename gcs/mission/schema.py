@@ -192,6 +192,12 @@ class VehicleLeader(_Strict):
         default_factory=list, description="heading commands, each from its time on"
     )
     speed_mps: Positive | None = Field(None, description="commanded speed of the leader (pair_mpc)")
+    formation_frame: Literal["heading", "course"] = Field(
+        "heading",
+        description="what the formation frame turns with: heading, the leader's heading commands; "
+        "course, the leading vehicle's own course over the ground (a formation following a path, "
+        "Zhu 2017: the report measures the slots in it; before a flight, the trajectory's course)",
+    )
 
     @model_validator(mode="after")
     def _one_path(self) -> VehicleLeader:

@@ -79,6 +79,9 @@ class MissionTimeline:
         self._slot_of = leader.slot_of if leader.type == "virtual" else leader.vehicle
         self._linear = leader.type == "virtual" and leader.motion == "linear"
         self.trajectory = leader.trajectory  # gcs.mission.trajectories, or None
+        # The formation frame turns with the leading vehicle's course (the report uses the
+        # course it flew; a priori, here, the trajectory's).
+        self.course_frame = leader.type == "vehicle" and leader.formation_frame == "course"
         if self.trajectory is not None:  # the path is a function of time; no waypoint switches
             self._wp_times_s = [0.0]
             self._wp_ned_m = [self.trajectory.position_ned_m(0.0)]
@@ -167,6 +170,10 @@ class MissionTimeline:
         return np.zeros(3)
 
     def leader_yaw_rad(self, t_s: float) -> float:
+        if self.course_frame and self.trajectory is not None:
+            v = self.trajectory.velocity_ned_mps(t_s)
+            if math.hypot(v[0], v[1]) > 0.0:
+                return math.atan2(v[1], v[0])
         k = _active(self._yaw_times_s, t_s)
         yaw_rad, rate_radps = self._yaw[k]
         start_s = self._yaw_times_s[k]
@@ -186,10 +193,11 @@ class MissionTimeline:
         return self._groupings[_active(self._grouping_times_s, t_s)]
 
     # ------------------------------------------------------------------ the reference
-    def reference(self, t_s: float) -> FormationReference:
+    def reference(self, t_s: float, yaw_rad: float | None = None) -> FormationReference:
         """Slots rotated into NED by the leader's yaw: the formation frame turns with the
-        leader (psi_f = psi_v, gamma_f = 0; Liao 2014, docs/methods/liao2014_potential_field.md §3.5)."""
-        yaw_rad = self.leader_yaw_rad(t_s)
+        leader (psi_f = psi_v, gamma_f = 0; Liao 2014, docs/methods/liao2014_potential_field.md §3.5).
+        `yaw_rad`: the frame's yaw instead (the report: the course a course-frame leader flew)."""
+        yaw_rad = self.leader_yaw_rad(t_s) if yaw_rad is None else wrap_angle_rad(yaw_rad)
         name = self.formation_name(t_s)
         rotation = yaw_rotation(yaw_rad)
         leader_position = self.leader_position_ned_m(t_s)

@@ -4,7 +4,8 @@ The papers' leaders fly closed-form paths rather than waypoints: a straight line
 fixed or growing radius (DMPC relative sensing 2022, cases 1-4), a helix (Chen & Deng 2023,
 x = 3 cos t, y = 3 sin t, z = 2 + 0.5 t) and a figure eight. Each shape gives the position,
 velocity and acceleration at t (mission seconds, t = 0 when the formation starts) in the shared
-NED frame, analytically, so planners can feed them forward. Pure functions, no I/O.
+NED frame, analytically, so planners can feed them forward. Pure functions, no I/O. A
+predefined path of straight legs and a circle (Zhu 2017) is `route` (gcs/mission/route.py).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 from pydantic import Field
 
 from gcs.mission.fields import NonNegative, Positive, Strict, Vec3
+from gcs.mission.route import RouteTrajectory
 
 
 class LineTrajectory(Strict):
@@ -131,4 +133,6 @@ class EightTrajectory(Strict):
         return x * u + y * v
 
 
-Trajectory = Annotated[LineTrajectory | CircleTrajectory | EightTrajectory, Field(discriminator="type")]
+Trajectory = Annotated[
+    LineTrajectory | CircleTrajectory | EightTrajectory | RouteTrajectory, Field(discriminator="type")
+]

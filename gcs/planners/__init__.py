@@ -37,6 +37,10 @@ PLANNERS = {
         "gcs.planners.central_mpc.config:CentralMpcConfig",
         "gcs.planners.central_mpc.planner:CentralMpcPlanner",
     ),
+    "consensus": (  # Zhu 2017
+        "gcs.planners.consensus.config:ConsensusConfig",
+        "gcs.planners.consensus.planner:ConsensusPlanner",
+    ),
 }
 
 

@@ -101,6 +101,10 @@ class SetpointCommand:
     """One setpoint for one vehicle. None means "not commanded" for that quantity.
 
     The link layer turns this into SET_POSITION_TARGET_LOCAL_NED with the matching type_mask.
+    A fixed-wing's attitude orders (Zhu 2017's formation orders) are pitch_rad, yaw_rad (the
+    heading to turn to) and airspeed_mps, with no position or velocity: the link sends them as
+    SET_ATTITUDE_TARGET with the speed/heading commands of the vehicle's dialect
+    (gcs/link/attitude_orders.py).
     """
 
     position_ned_m: np.ndarray | None = None
@@ -108,6 +112,14 @@ class SetpointCommand:
     acceleration_ned_mps2: np.ndarray | None = None
     yaw_rad: float | None = None
     yaw_rate_radps: float | None = None
+    pitch_rad: float | None = None
+    airspeed_mps: float | None = None
+
+    @property
+    def is_attitude_order(self) -> bool:
+        return (self.pitch_rad is not None or self.airspeed_mps is not None) and (
+            self.position_ned_m is None and self.velocity_ned_mps is None
+        )
 
 
 @dataclass(slots=True)

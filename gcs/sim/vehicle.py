@@ -42,6 +42,8 @@ def to_setpoint(cmd: SetpointCommand, home_ned_m: np.ndarray) -> Setpoint:
         acceleration_ned_mps2=_vector(own.acceleration_ned_mps2),
         yaw_rad=_scalar(own.yaw_rad),
         yaw_rate_radps=_scalar(own.yaw_rate_radps),
+        pitch_rad=_scalar(own.pitch_rad),
+        airspeed_mps=_scalar(own.airspeed_mps),
     )
 
 

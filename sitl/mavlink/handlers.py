@@ -25,8 +25,11 @@ from mavproto.setpoints import (
     IGNORE_VZ,
     IGNORE_YAW,
     IGNORE_YAW_RATE,
+    MAV_CMD_GUIDED_CHANGE_HEADING,
+    MAV_CMD_GUIDED_CHANGE_SPEED,
 )
 from sitl.autopilot import commander as cmdr
+from sitl.autopilot.attitude_orders import AttitudeOrders
 from sitl.autopilot.commander import Autopilot
 from sitl.autopilot.mission_items import LOCATION_ALT_MAX_M
 from sitl.autopilot.params import ParamError, ParamTable
@@ -60,6 +63,7 @@ class MessageHandler:
         self.compid = compid
         self._warned: set[str] = set()
         self.missions = missions  # sitl.mavlink.mission_protocol.MissionServer
+        self.attitude_orders = AttitudeOrders(autopilot)
         self._dispatch = {
             "HEARTBEAT": self._heartbeat,
             "REQUEST_DATA_STREAM": self._request_data_stream,
@@ -68,6 +72,7 @@ class MessageHandler:
             "SET_MODE": self._set_mode_msg,
             "SET_POSITION_TARGET_LOCAL_NED": self._set_position_target_local,
             "SET_POSITION_TARGET_GLOBAL_INT": self._set_position_target_global,
+            "SET_ATTITUDE_TARGET": self._set_attitude_target,
             "PARAM_REQUEST_LIST": self._param_request_list,
             "PARAM_REQUEST_READ": self._param_request_read,
             "PARAM_SET": self._param_set,
@@ -154,7 +159,14 @@ class MessageHandler:
         if command == MAV.MAV_CMD_DO_REPOSITION:
             return self._reposition(p, frame), followups
         if command == MAV.MAV_CMD_DO_CHANGE_SPEED:
-            return ap.change_speed(p[1]), followups
+            result = ap.change_speed(p[1])
+            if result == cmdr.ACCEPTED:
+                self.attitude_orders.change_speed()
+            return result, followups
+        if command == MAV_CMD_GUIDED_CHANGE_HEADING and ap.dialect == "ardupilot":
+            return self.attitude_orders.guided_change_heading(p[0], p[1]), followups
+        if command == MAV_CMD_GUIDED_CHANGE_SPEED and ap.dialect == "ardupilot":
+            return self.attitude_orders.guided_change_speed(p[0], p[1]), followups
         if command == MAV.MAV_CMD_MISSION_START:
             first = int(p[0]) if math.isfinite(p[0]) and p[0] > 0 else None
             return ap.start_mission(first), followups
@@ -299,6 +311,15 @@ class MessageHandler:
         sp = self._decode_setpoint(msg, pos)
         if sp is not None:
             self.ap.set_offboard_setpoint(sp)
+
+    def _set_attitude_target(self, msg, reply: Reply) -> None:
+        """A plane's pitch / heading orders (sitl/autopilot/attitude_orders.py)."""
+        refused, notes = self.attitude_orders.attitude_target(msg.q, msg.type_mask)
+        if refused is not None:
+            self.telemetry.error_counts.rejected_setpoints += 1
+            self._warn_once(f"att:{refused}", f"Attitude target ignored: {refused}")
+        for note in notes:
+            self._warn_once(f"att:{note}", f"Attitude target: {note}")
 
     def _decode_setpoint(self, msg, pos) -> Setpoint | None:
         """Setpoint from the masked fields; `pos` already has NaN where the mask ignores it."""

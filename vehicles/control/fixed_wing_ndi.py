@@ -55,6 +55,10 @@ Outer layer: a vehicles.fixed_wing.FixedWingCommand (what the guidance produces)
   exact kinematic relation at beta = 0) and is clipped to [-25, +30] deg. Feeding alpha_n (not
   the measured alpha) keeps the flight-path loop first order (gamma lags with the short period)
   instead of an underdamped loop;
+- pitch order (command.pitch_rad finite, Zhu 2017's formation orders from the GCS): theta_d is
+  that pitch, clipped to [-25, +30] deg, and the climb-rate law above stands by (its integrator
+  reset); bank and airspeed as above. Nothing protects the airspeed then: a pitch the thrust
+  cannot sustain bleeds speed, as it would on the paper's aircraft;
 - throttle_idle: throttle 0 (the speed then bleeds along the energy equation);
 - on the ground: with on_ground_takeoff the launcher is fired and the motor runs at full
   throttle; otherwise everything neutral (a belly lander does not taxi).
@@ -263,7 +267,6 @@ class FixedWingNdi:
             if command.on_ground_takeoff and not command.throttle_idle:
                 return Controls(0.0, 0.0, 0.0, 1.0, True)
             return Controls()
-        a = self.airframe
         g = self.gains
         grav = GRAVITY_MPS2
         va = state.airspeed_mps
@@ -292,7 +295,35 @@ class FixedWingNdi:
         psi_dot_d = -rate_max if psi_dot_d < -rate_max else rate_max if psi_dot_d > rate_max else psi_dot_d
         phi_d = math.atan(v * psi_dot_d / grav)
 
-        # Climb -> flight path -> pitch.
+        idle = command.throttle_idle
+        pitch = command.pitch_rad
+        if _isfinite(pitch):
+            # A pitch order (Zhu 2017's formation orders): the attitude loop's theta_d as given,
+            # within the pitch limits; the flight-path law and its integrator stand by.
+            theta_d = min(max(pitch, _MIN_PITCH_RAD), _MAX_PITCH_RAD)
+            self.gamma_integral_rad = 0.0
+        else:
+            theta_d = self._flight_path_pitch(state, command, perf, v, v_d, phi, dt_s)
+        p_d, q_d, r_d = self._attitude_rates(state, phi, theta, phi_d, theta_d, None)
+        da, de, dr = self.rate_loop(state, p_d, q_d, r_d)
+        throttle = 0.0 if idle else self.velocity_loop(state, v_d)
+        self.last_orders = (phi_d, theta_d, v_d, psi_dot_d)
+        return Controls(da, de, dr, throttle)
+
+    def _flight_path_pitch(
+        self,
+        state: SixDofState,
+        command: FixedWingCommand,
+        perf: FixedWingParams,
+        v: float,
+        v_d: float,
+        phi: float,
+        dt_s: float,
+    ) -> float:
+        """Climb -> flight path -> pitch order theta_d (module docstring: the outer layer)."""
+        a = self.airframe
+        g = self.gains
+        va = state.airspeed_mps
         climb = command.climb_rate_mps
         if not _isfinite(climb):
             climb = 0.0
@@ -348,9 +379,4 @@ class FixedWingNdi:
             i = self.gamma_integral_rad + g.ki_gamma * err * dt_s
             m = g.max_gamma_integral_rad
             self.gamma_integral_rad = -m if i < -m else m if i > m else i
-
-        p_d, q_d, r_d = self._attitude_rates(state, phi, theta, phi_d, theta_d, None)
-        da, de, dr = self.rate_loop(state, p_d, q_d, r_d)
-        throttle = 0.0 if idle else self.velocity_loop(state, v_d)
-        self.last_orders = (phi_d, theta_d, v_d, psi_dot_d)
-        return Controls(da, de, dr, throttle)
+        return theta_d

@@ -4,6 +4,11 @@ A setpoint component that is not commanded is NaN (as in PX4's trajectory_setpoi
 type covers position, velocity, position+velocity, velocity+acceleration and acceleration
 setpoints per axis. Yaw: a finite `yaw_rad` is tracked; otherwise a finite `yaw_rate_radps`
 is followed; otherwise the heading is held.
+
+A fixed-wing also takes attitude orders (Zhu 2017's formation orders, docs/methods/
+zhu2017_consensus.md): a finite `pitch_rad` or `airspeed_mps` with no horizontal position or
+velocity is "fly this pitch, this heading (`yaw_rad`) and this airspeed" (`is_attitude_order`;
+a NaN pitch holds the altitude, a NaN heading the heading). Multicopters never get one.
 """
 
 from __future__ import annotations
@@ -24,6 +29,15 @@ class Setpoint:
     acceleration_ned_mps2: tuple[float, float, float] = NAN3
     yaw_rad: float = NAN
     yaw_rate_radps: float = NAN
+    pitch_rad: float = NAN  # a fixed-wing's pitch order (attitude orders only)
+    airspeed_mps: float = NAN  # a fixed-wing's airspeed order (attitude orders only)
+
+    def is_attitude_order(self) -> bool:
+        """A fixed-wing's pitch / heading / airspeed orders (module docstring)."""
+        if not (math.isfinite(self.pitch_rad) or math.isfinite(self.airspeed_mps)):
+            return False
+        p, v = self.position_ned_m, self.velocity_ned_mps
+        return not (math.isfinite(p[0]) or math.isfinite(p[1]) or math.isfinite(v[0]) or math.isfinite(v[1]))
 
     def is_trackable(self) -> bool:
         """Every axis has a position, velocity or acceleration to follow."""
