@@ -80,6 +80,10 @@ events:
   - {type: formation, t_s: 0, formation: triangle}
 
 criteria:
+  # Slot errors: U2 and U3 against U1 (the leader), in U1's course frame, from 600 s on (ours: the
+  # paper's "formation keeping in 600 s").
+  steady_state_settle_s: 600
+  slot_error_max_m: 0.5              # ours
   pair_distance_settle_max_s: 600    # "the team achieves formation keeping in 600 s" (paper)
   formation_error_settle_max_s: 600  # "the errors ... approach 0 within 600 s" (paper)
   max_speed_max_mps: 47.0            # V_max (paper)

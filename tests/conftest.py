@@ -51,6 +51,15 @@ SLOW_TESTS: dict[str, dict[str, float]] = {
         "test_sitl_mission_then_rtl_loiters_over_home_in_wind": 4.3,
         "test_sitl_launch_climb_out_to_100_m_loiter_and_glide_slope_landing": 3.9,
     },
+    "test_consensus.py": {
+        # these share the module's 1000 s flight on the 6-DOF (whichever runs first pays it)
+        "test_claim2_the_planner_orders_pitch_heading_and_airspeed_only": 33.5,
+        "test_claim5_the_formation_holds_by_600_s_and_through_the_turns": 33.5,
+        "test_claim6_the_laggard_chases_faster_than_v_ref_early_but_never_above_47": 33.5,
+        "test_claim7_on_the_circle_the_outer_plane_flies_faster": 33.5,
+        "test_claim8_every_turn_shows_a_transient_that_decays": 33.5,
+        "test_claim9_in_the_second_lap_the_formation_tracks_the_circle": 33.5,
+    },
     "test_cli.py": {
         "test_clock_and_speedup_values_that_make_no_sense_are_refused_with_the_accepted_ones": 3.9,
     },

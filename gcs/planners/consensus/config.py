@@ -67,7 +67,7 @@ class ConsensusConfig(PlannerConfig):
     vertical_kd_rad_per_mps: NonNegative = Field(0.01, description="k_D of (13) (ours)")
     # Flat guidance (15): psi_ref = psi_path - (kp dd + ki int dd + kd dd'), dd > 0 right of the path.
     lateral_kp_rad_per_m: NonNegative = Field(0.004, description="k_P of (15) (ours)")
-    lateral_ki_rad_per_m_s: NonNegative = Field(0.00005, description="k_I of (15) (ours)")
+    lateral_ki_rad_per_m_s: NonNegative = Field(0.0002, description="k_I of (15) (ours)")
     lateral_kd_rad_per_mps: NonNegative = Field(0.01, description="k_D of (15) (ours)")
     integral_zone_m: Positive = Field(
         5.0, description="the PIDs integrate only this close to the path (anti-windup, ours)"
@@ -78,7 +78,9 @@ class ConsensusConfig(PlannerConfig):
     # Orders = reference state + lead x formation-keeping rate of (10)-(12) (method note 3.3).
     speed_lead_s: Positive = Field(2.0, description="1 / omega_V of the NDI speed loop (ours)")
     heading_lead_s: Positive = Field(
-        0.95, description="the NDI's course lag: 1 / omega_psi + 1 / omega_phi = 0.75 + 0.2 s (ours)"
+        0.85,
+        description="the NDI's course lag, between 1 / omega_psi = 0.75 s and that + 1 / omega_phi "
+        "= 0.95 s (ours: the smallest cross-track error on the 500 m turns)",
     )
     pitch_lead_s: Positive = Field(0.5, description="pitch -> flight path lag at cruise (ours)")
     min_airspeed_mps: Positive = Field(25.0, description="airspeed order floor (ours)")

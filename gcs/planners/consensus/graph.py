@@ -6,8 +6,9 @@ a_ii = 0. Missions write edges as [from, to] = [U_j, U_i]. The Laplacian is L = 
 in-degrees). Second-order consensus (9) on one axis, stacked positions and velocities, is
 x' = Gamma x with Gamma = [[0, I], [-L, -gamma L]]; it converges (every rho_iF -> a common value,
 every velocity -> a common value) iff Gamma has exactly two zero eigenvalues and all others in
-the open left half-plane, which needs a directed spanning tree (Ren & Beard 2007). Pure
-computation (numpy), no state.
+the open left half-plane, which needs a directed spanning tree (Ren & Beard 2007); Gamma's
+eigenvalues are the roots of mu^2 + gamma lambda mu + lambda = 0 for each eigenvalue lambda of L.
+Pure computation (numpy), no state.
 """
 
 from __future__ import annotations
@@ -49,19 +50,34 @@ def consensus_matrix(a: np.ndarray, gamma_s: float) -> np.ndarray:
 
 
 def consensus_eigenvalues(a: np.ndarray, gamma_s: float) -> np.ndarray:
-    return np.linalg.eigvals(consensus_matrix(a, gamma_s))
+    """The 2n eigenvalues of Gamma: for each eigenvalue lambda of L, the two roots of
+    mu^2 + gamma lambda mu + lambda = 0 (det(mu^2 I + gamma mu L + L) = 0). Computed this way
+    rather than by eig(Gamma): Gamma's zero eigenvalue is a 2 x 2 Jordan block, which numerical
+    eigensolvers split into +-1e-8 (the sign of it meaningless)."""
+    out = []
+    for lam in np.linalg.eigvals(laplacian(a)).astype(complex):
+        root = np.sqrt((gamma_s * lam) ** 2 - 4.0 * lam)
+        out += [0.5 * (-gamma_s * lam + root), 0.5 * (-gamma_s * lam - root)]
+    return np.array(out)
 
 
 def converges(a: np.ndarray, gamma_s: float) -> tuple[bool, float]:
-    """(whether (9) reaches consensus, the largest real part among the non-zero eigenvalues).
+    """(whether (9) reaches consensus, the largest real part of Gamma's other eigenvalues).
 
-    Consensus: exactly two eigenvalues at 0 (the common position and velocity), all others with
-    a negative real part."""
-    eig = consensus_eigenvalues(a, gamma_s)
-    zero = np.abs(eig) < ZERO_EIGENVALUE_TOLERANCE * max(1.0, float(np.abs(a).sum()))
-    others = eig[~zero]
+    Consensus: L has a simple zero eigenvalue (there is a directed spanning tree), which gives
+    Gamma's two zero eigenvalues (the common position and velocity), and every other eigenvalue
+    of Gamma has a negative real part."""
+    lam = np.linalg.eigvals(laplacian(a)).astype(complex)
+    scale = max(1.0, float(np.abs(a).sum()))
+    order = np.argsort(np.abs(lam))
+    if abs(lam[order[0]]) > ZERO_EIGENVALUE_TOLERANCE * scale or (
+        len(lam) > 1 and abs(lam[order[1]]) <= ZERO_EIGENVALUE_TOLERANCE * scale
+    ):
+        return False, 0.0  # no spanning tree: a repeated zero eigenvalue of L
+    others = consensus_eigenvalues(a, gamma_s)
+    others = np.delete(others, [2 * order[0], 2 * order[0] + 1])
     worst = float(others.real.max()) if others.size else -np.inf
-    return bool(zero.sum() == 2 and worst < 0.0), worst
+    return worst < 0.0, worst
 
 
 def reached_from(root: str, edges: Iterable[tuple[str, str]]) -> set[str]:
