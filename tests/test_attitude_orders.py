@@ -23,7 +23,11 @@ from mavproto.modes import FlightMode, codec_for
 from sitl.autopilot import commander as cmdr
 from sitl.autopilot.attitude_orders import AttitudeOrders
 from sitl.vehicle_process import VehicleConfig, build_autopilot
+from vehicles.control.setpoint import Setpoint
+from vehicles.fixed_wing import FixedWingParams, state_in_flight
 from vehicles.frames import euler_from_quat, quat_from_euler
+from vehicles.plane_flight import PlaneFlight
+from vehicles.simulated_plane import SimulatedPlane
 
 M = mavutil.mavlink
 RATE_HZ = 400
@@ -191,3 +195,23 @@ def test_a_pymavlink_script_flies_a_6dof_plane_on_pitch_heading_and_airspeed(dia
         assert hud.climb > 2.0  # pitch 3 deg at 43 m/s: about 2.3 m/s up
     finally:
         v.close()
+
+
+def test_the_low_order_plane_flies_a_pitch_order_as_its_flight_path():
+    """The batch simulator's default plane (no pitch dynamics): the pitch order becomes the climb
+    of the flight path it gives, V sin(theta - alpha); heading and airspeed as ordered."""
+    params = FixedWingParams()
+    plane = SimulatedPlane(params, state_in_flight((0.0, 0.0, -50.0), 0.0, 15.0, params))
+    flight = PlaneFlight(plane)
+    order = Setpoint(yaw_rad=1.0, pitch_rad=0.15, airspeed_mps=17.0)
+    for _ in range(int(40.0 * RATE_HZ)):
+        plane.advance(flight.command(order, 1.0 / RATE_HZ), 1.0 / RATE_HZ)
+    s = plane.state
+    assert s.heading_rad == pytest.approx(1.0, abs=1e-3) and s.airspeed_mps == pytest.approx(17.0, abs=0.05)
+    assert s.pitch_rad == pytest.approx(0.15, abs=0.01)  # the model's pitch: flight path + alpha
+    assert s.climb_rate_mps > 1.0
+    level = Setpoint(yaw_rad=1.0, airspeed_mps=17.0)  # no pitch order: the altitude is held
+    alt = -s.position_ned_m[2]
+    for _ in range(int(30.0 * RATE_HZ)):
+        plane.advance(flight.command(level, 1.0 / RATE_HZ), 1.0 / RATE_HZ)
+    assert -plane.state.position_ned_m[2] == pytest.approx(alt, abs=3.0)
