@@ -1,7 +1,7 @@
 """A fixed-wing's attitude orders over MAVLink: pitch, heading and airspeed, as each dialect takes them.
 
 Zhu 2017's formation control hands the flight control three orders (pitch, yaw, airspeed; docs/
-methods/zhu2017_consensus.md). No autopilot takes exactly these in one message; each dialect
+methods/zhu2017_consensus.md section 6). No autopilot takes exactly these in one message; each dialect
 gets them the way its real autopilot comes closest (both read on plane SITLs only):
 
 ArduPilot (ArduPlane GUIDED, read as ArduPlane's GCS_Mavlink.cpp reads it):

@@ -1,6 +1,6 @@
 """The consensus planner's parameters: the one declaration (Zhu 2017, where the paper gives them).
 
-Method note: docs/methods/zhu2017_consensus.md (section 3: the laws; "Parameters": every value
+Method note: docs/methods/zhu2017_consensus.md (section 2: the laws; section 4: every value
 with its source). The paper's simulation gives V_ref = 39 m/s, V_max = 47 m/s, the 0.2 s step,
 gamma > 1 and c = 0.2; every gain it lost (Fig. 4's graph, a_ij, the PID gains) is our choice,
 marked so in its description.

@@ -1,6 +1,6 @@
 """Zhu 2017's formation keeping: coordination variables, second-order consensus (9), orders (10)-(12).
 
-Method note: docs/methods/zhu2017_consensus.md sections 1.1, 2.1 and 3.1-3.2 (forms
+Method note: docs/methods/zhu2017_consensus.md section 2 (forms
 reconstructed from the prose; the paper's equations are lost):
 - (1) position coordination variable rho_iF = P_i + r_iF, r_iF the vector from U_i to its
   formation reference point: minus its slot, turned from the formation frame (x forward, y

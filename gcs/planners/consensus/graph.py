@@ -1,9 +1,9 @@
 """Zhu 2017's directed communication graph and the convergence condition of its consensus.
 
-Method note: docs/methods/zhu2017_consensus.md sections 1 and 3.1. An edge e_ij runs from U_j to
-U_i: U_i receives U_j's position and velocity (its coordination variables), with weight a_ij > 0;
-a_ii = 0. Missions write edges as [from, to] = [U_j, U_i]. The Laplacian is L = D - A (D the
-in-degrees). Second-order consensus (9) on one axis, stacked positions and velocities, is
+Method note: docs/methods/zhu2017_consensus.md sections 1 and 2 (Convergence). An edge e_ij
+runs from U_j to U_i: U_i receives U_j's position and velocity (its coordination variables),
+with weight a_ij > 0; a_ii = 0. Missions write edges as [from, to] = [U_j, U_i]. The Laplacian
+is L = D - A (D the in-degrees). Second-order consensus (9) on one axis, stacked positions and velocities, is
 x' = Gamma x with Gamma = [[0, I], [-L, -gamma L]]; it converges (every rho_iF -> a common value,
 every velocity -> a common value) iff Gamma has exactly two zero eigenvalues and all others in
 the open left half-plane, which needs a directed spanning tree (Ren & Beard 2007); Gamma's

@@ -1,6 +1,6 @@
 """Zhu 2017's path guidance: the tracking orders that enter the consensus as reference states.
 
-Method note: docs/methods/zhu2017_consensus.md section 3.3, eqs. (13), (15), (17) (their forms
+Method note: docs/methods/zhu2017_consensus.md section 2, eqs. (13), (15), (17) (their forms
 are reconstructions: the paper's equations are lost, its prose survives):
 - vertical (13): theta_ref = gamma_path - (k_P dz + k_I int dz dt + k_D dz'), dz the height above
   the plane's offset path (positive above, the paper's sign); gamma_path, the path's own climb
@@ -13,8 +13,8 @@ are reconstructions: the paper's equations are lost, its prose survives):
 - speed (17): V_i_ref = V_ref on a line and V_ref R_i / R on the circle and on a turn's arc
   (R_i = R - lambda y: the outer plane faster), i.e. V_ref (1 - kappa y) with kappa = lambda / R.
 The integrators run only near the path and while their PID output is not at its limit
-(anti-windup). Per-plane state: the
-two integrators and the segment of the path it flies (`PathFollower`).
+(anti-windup). Per-plane state: the two integrators and the piece of the path it flies
+(`PathFollower`).
 """
 
 from __future__ import annotations

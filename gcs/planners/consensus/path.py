@@ -1,6 +1,6 @@
 """The predefined flight path as the guidance reads it: where a point is on a line, arc or circle.
 
-Method note: docs/methods/zhu2017_consensus.md section 3.3 and its implementation notes. The
+Method note: docs/methods/zhu2017_consensus.md sections 2 and 7 (implementation notes). The
 path is the mission's route (gcs/mission/route.py: lines, the turn arcs Zhu treats "as part of a
 circle", the final circle). A plane flies its own offset path: the formation's path shifted by
 its slot's lateral offset y (right positive) and down offset; on an arc or the circle its radius

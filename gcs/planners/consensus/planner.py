@@ -8,7 +8,7 @@ Method note: docs/methods/zhu2017_consensus.md. Every step, for each plane it he
    formation keeping (consensus.py): the consensus acceleration (9) from the neighbours it hears
    in the directed graph, and its rates (10)-(12);
 3. the formation control orders (14), (16), (17): each reference state plus the flight control's
-   time constant times the formation-keeping rate, chi_c = chi_ref + T_chi chi'_d (method note 3.3:
+   time constant times the formation-keeping rate, chi_c = chi_ref + T_chi chi'_d (method note section 2:
    the reference-state consensus of Ren & Beard with weight 1 / T_chi), limited to the envelope.
 The orders go out as SetpointCommand(pitch_rad, yaw_rad = heading, airspeed_mps): attitude orders,
 which the GCS sends as SET_ATTITUDE_TARGET + speed/heading commands (gcs/link/attitude_orders.py)
