@@ -45,6 +45,10 @@ PLANNERS = {
         "gcs.planners.dmpc_relative.config:DmpcRelativeConfig",
         "gcs.planners.dmpc_relative.planner:DmpcRelativePlanner",
     ),
+    "consensus": (  # Zhu 2017
+        "gcs.planners.consensus.config:ConsensusConfig",
+        "gcs.planners.consensus.planner:ConsensusPlanner",
+    ),
 }
 
 
