@@ -48,7 +48,9 @@ from the noisy estimates the planner used. Definitions:
 - collisions: pairs that come closer than COLLISION_DISTANCE_M (two rotor discs touching).
 - leader tracking: with a `leader.trajectory`, `leader_tracking_error_m` (max, rms, final) is the
   distance of the vehicle that should be on it (the vehicle leader, or the one on a virtual
-  leader's slot) from the trajectory at each sample.
+  leader's slot) from the trajectory at each sample (the timetable), and
+  `leader_path_deviation_max_m` its largest distance from the trajectory's path (where it goes,
+  whenever it gets there: what a path-following planner such as `consensus` is judged by).
 - lost vehicles: from the moment a vehicle's link is lost its samples are NaN (what it does is
   not known); it counts in no metric from then on, `vehicles_lost` names it and the criterion
   `no_vehicle_lost` fails.
@@ -323,9 +325,14 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
         metrics["leader_tracking_error_m"] = {
             "max": float(gap.max()), "rms": float(np.sqrt(np.mean(gap**2))), "final": float(gap[-1]),
         }  # fmt: skip
+        metrics["leader_path_deviation_max_m"] = _trajectory_path_deviation_m(
+            pos[alive[:, tracker], tracker], timeline
+        )
     else:
         metrics["leader_tracking_error_m"] = {"max": math.nan, "rms": math.nan, "final": math.nan}
-    if slot_vehicle is not None and leader.waypoints and (after & alive[:, slot_vehicle]).any():
+    if "leader_path_deviation_max_m" in metrics:
+        pass  # a trajectory's path, above
+    elif slot_vehicle is not None and leader.waypoints and (after & alive[:, slot_vehicle]).any():
         on_leader_slot = pos[:, slot_vehicle, :]
         waypoints = np.array([w.ned_m for w in leader.waypoints], dtype=float)
         metrics["leader_path_deviation_max_m"] = max(
@@ -351,6 +358,16 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     metrics["planner_counters"] = dict(trace.planner_counters)
     metrics["criteria"] = evaluate_criteria(metrics, mission, timeline)
     return metrics
+
+
+def _trajectory_path_deviation_m(positions_ned_m: np.ndarray, timeline: MissionTimeline) -> float:
+    """The largest distance from the leader's trajectory taken as a path (where it goes, not when):
+    a path-following leader ahead of or behind the timetable is still on it. The path is sampled
+    over 1.5 x the mission (a leader ahead of its timetable) and the positions thinned to 2000."""
+    times = np.linspace(0.0, 1.5 * timeline.duration_s, 4000)
+    path = np.array([timeline.trajectory.position_ned_m(float(tk)) for tk in times])
+    step = max(1, len(positions_ned_m) // 2000)
+    return max(_point_to_polyline_m(p, path) for p in positions_ned_m[::step])
 
 
 def _settle_time_s(t: np.ndarray, inside: np.ndarray) -> float:

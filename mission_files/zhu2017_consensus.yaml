@@ -5,9 +5,8 @@
 # about A. Method note: docs/methods/zhu2017_consensus.md (what the paper gives, what we chose).
 #
 # The planes are the 6-DOF Aerosonde with Zhu's NDI flight control (vehicles/fixed_wing_6dof.py,
-# vehicles/control/fixed_wing_ndi.py: cruise 39 m/s, V_max 47 m/s, the paper's figures). They
-# need `plane_model: 6dof` on every vehicle (the per-vehicle field is being added to the schema;
-# until it is on main, tests/test_consensus.py flies this file's fleet on the 6-DOF itself).
+# vehicles/control/fixed_wing_ndi.py: cruise 39 m/s, V_max 47 m/s, the paper's figures):
+# `plane_model: 6dof` on every vehicle, booted in flight (`plane_start: airborne`, the default).
 # Nothing is noisy: the paper's simulation has no sensor noise and no wind.
 name: zhu2017_consensus
 description: >
@@ -29,9 +28,9 @@ vehicles:
   # the one that "pursues the other two with high speed during the first 300 s". The planes start
   # airborne at takeoff_alt_m above their spawn point (the spawn's down shifts the start
   # altitude: 100, 96, 90 m), at cruise airspeed (39 m/s) on spawn_yaw_rad.
-  - {id: uav1, type: plane, dialect: px4, spawn_ned_m: [0.0, 0.0, 0.0], spawn_yaw_rad: 0.5236}
-  - {id: uav2, type: plane, dialect: px4, spawn_ned_m: [-30.0, 20.0, 4.0], spawn_yaw_rad: 0.8727}
-  - {id: uav3, type: plane, dialect: ardupilot, spawn_ned_m: [-80.0, -40.0, 10.0], spawn_yaw_rad: 0.0}
+  - {id: uav1, type: plane, plane_model: 6dof, dialect: px4, spawn_ned_m: [0.0, 0.0, 0.0], spawn_yaw_rad: 0.5236}
+  - {id: uav2, type: plane, plane_model: 6dof, dialect: px4, spawn_ned_m: [-30.0, 20.0, 4.0], spawn_yaw_rad: 0.8727}
+  - {id: uav3, type: plane, plane_model: 6dof, dialect: ardupilot, spawn_ned_m: [-80.0, -40.0, 10.0], spawn_yaw_rad: 0.0}
 
 formations:
   # "An equilateral triangle with side length 4 m; U2 and U3 fly 4 m lower than U1" (paper). Both

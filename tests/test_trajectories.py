@@ -83,3 +83,20 @@ def test_a_leader_with_both_waypoints_and_a_trajectory_is_refused():
         parse_mission(text)
     with pytest.raises(MissionError, match="trajectory"):
         parse_mission(MISSION.format(leader="  {type: virtual, trajectory: {type: spiral}}"))
+
+
+def test_a_leader_ahead_of_its_timetable_is_still_on_its_path():
+    from gcs.report import Trace, compute_metrics
+
+    text = MISSION.format(
+        leader="  {type: virtual, slot_of: a, trajectory: "
+        "{type: line, start_ned_m: [0, 0, -5], constant_velocity_ned_mps: [2, 0, 0]}}"
+    )
+    mission = parse_mission(text)
+    trace = Trace(mission.vehicle_ids)
+    for t in np.arange(0.0, 20.01, 0.5):
+        a = np.array([2.0 * (t + 5.0), 0.3, -5.0])  # 10 m ahead of the timetable, 0.3 m aside
+        trace.add(t, np.stack([a, a + [-3.0, 0.0, 0.0]]), np.zeros((2, 3)))
+    m = compute_metrics(trace, mission)
+    assert m["leader_tracking_error_m"]["max"] == pytest.approx(math.hypot(10.0, 0.3))
+    assert m["leader_path_deviation_max_m"] == pytest.approx(0.3, abs=1e-6)
