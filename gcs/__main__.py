@@ -65,6 +65,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--dashboard-port", type=int, default=8080, help="dashboard HTTP port (next free one if taken)"
     )
+    run.add_argument(
+        "--dashboard-host",
+        default="127.0.0.1",
+        help="address the dashboard listens on (default 127.0.0.1; beyond loopback a token is required)",
+    )
+    run.add_argument(
+        "--dashboard-token",
+        help="token the dashboard's URL must carry (default: a random one beyond loopback, none on loopback)",
+    )
     run.add_argument("--log-dir", help="where vehicle logs go (default runs/<mission>-<time>)")
     run.add_argument(
         "--operator", action="store_true", help="wait for the dashboard's Arm / Take off / Start buttons"
@@ -182,6 +191,12 @@ def _run(mission, args, speedup: float | None) -> int:
     if args.operator and args.headless:
         print("gcs: --operator needs the dashboard (drop --headless)", file=sys.stderr)
         return 2
+    if args.dashboard_token is not None:
+        from gcs.web.access import check_token
+
+        if (problem := check_token(args.dashboard_token)) is not None:
+            print(f"gcs: {problem}", file=sys.stderr)
+            return 2
 
     async def go() -> dict:
         runner = MissionRunner(mission, options)
@@ -189,7 +204,9 @@ def _run(mission, args, speedup: float | None) -> int:
         if not args.headless:
             from gcs.web.dashboard import Dashboard
 
-            dashboard = Dashboard(runner, port=args.dashboard_port)
+            dashboard = Dashboard(
+                runner, port=args.dashboard_port, host=args.dashboard_host, token=args.dashboard_token
+            )
             print(f"gcs: dashboard at {dashboard.url}", flush=True)
         try:
             report = await runner.run()

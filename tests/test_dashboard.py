@@ -253,12 +253,23 @@ class HeadlessClient:
         return rows[0]
 
 
+def own_origin(dashboard: Dashboard) -> str:
+    """The Origin a browser showing the dashboard's page sends."""
+    return dashboard.url.split("/")[0] + "//" + dashboard.url.split("/")[2]
+
+
+def connect(url: str, origin: str | None, **kwargs):
+    return websockets.connect(
+        url, subprotocols=["viser-v" + viser.__version__], max_size=None, origin=origin, **kwargs
+    )
+
+
 @contextlib.asynccontextmanager
 async def viewer(dashboard: Dashboard):
     """A connected client that has received the replay. It is closed before the test stops the
     server: both ends run in the test's thread, so an open socket would stall the close handshake."""
     url = dashboard.url.replace("http://", "ws://")
-    async with websockets.connect(url, subprotocols=["viser-v" + viser.__version__], max_size=None) as ws:
+    async with connect(url, origin=own_origin(dashboard)) as ws:
         client = HeadlessClient(ws)
         await client.until(lambda: client.replayed, "the end of its replay")
         yield client

@@ -64,6 +64,7 @@ import viser
 
 from gcs.mission.vehicle_config import AIRBORNE_START_S, boots_in_flight, plane_params
 from gcs.runner import HEARTBEAT_TIMEOUT_S, MissionRunner
+from gcs.web.access import DashboardAccess, guarded_serve, is_loopback, new_token
 from vehicles.frames import ned_to_enu, quat_from_euler, quat_ned_frd_to_enu_flu
 
 REFRESH_PERIOD_WALL_S = 0.1
@@ -252,16 +253,25 @@ class Dashboard:
 
     Create it inside the running asyncio loop that runs the mission: the fleet buttons hand
     their requests to that loop. `refresh()` may be called from any thread.
+    Access (gcs.web.access): only the page's own Origin may open the websocket; beyond loopback a
+    token is required (`token`, or a random one), and `url` carries it (http://host:port/<token>/).
     """
 
-    def __init__(self, runner: MissionRunner, port: int = 8080, host: str = "127.0.0.1") -> None:
+    def __init__(
+        self, runner: MissionRunner, port: int = 8080, host: str = "127.0.0.1", token: str | None = None
+    ) -> None:
         self.runner = runner
         try:
             self._loop: asyncio.AbstractEventLoop | None = asyncio.get_running_loop()
         except RuntimeError:
             self._loop = None  # no loop (tests): buttons call runner.request directly
-        self.server = viser.ViserServer(host=host, port=port, label="formation GCS", verbose=False)
-        self.url = f"http://{host}:{self.server.get_port()}"
+        if token is None and not is_loopback(host):
+            token = new_token()
+        self.access = DashboardAccess(host, token)
+        with guarded_serve(self.access):
+            self.server = viser.ViserServer(host=host, port=port, label="formation GCS", verbose=False)
+        self.access.port = self.server.get_port()
+        self.url = f"http://{host}:{self.access.port}" + (self.access.page_path() if token else "")
         self._lock = threading.Lock()  # refresh() runs from the thread and from callers
         self._trails: dict[str, deque] = {vid: deque(maxlen=TRAIL_MAX_POINTS) for vid in runner.ids}
         self._last_error = ""
