@@ -23,6 +23,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from gcs.mission.failsafe import Failsafe, failsafe_problems
 from gcs.mission.fields import (
     VEHICLE_ID_PATTERN,
     Loc,
@@ -444,6 +445,9 @@ class Mission(_Strict):
     events: list[Event]
     environment: Environment = Environment()
     criteria: Criteria = Criteria()
+    failsafe: Failsafe = Field(
+        Failsafe(), description="what each vehicle does by itself on GCS loss or low battery"
+    )
     on_vehicle_lost: Literal["continue", "abort"] = Field(
         "continue",
         description="a vehicle whose link is lost (or that drops out of the lockstep clock): the rest "
@@ -796,4 +800,5 @@ def cross_field_problems(data: Mapping) -> list[tuple[Loc, str]]:
         ),
         *_check_events(data.get("events"), names, duration_s, ids),
         *_check_obstacles(data),
+        *failsafe_problems(data),
     ]
