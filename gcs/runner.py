@@ -36,7 +36,7 @@ from gcs.fleet import Fleet
 from gcs.launcher import DEFAULT_BASE_PORT, FleetProcesses, start_fleet
 from gcs.link.lockstep_master import LockstepMaster
 from gcs.link.vehicle_link import CommandFailed, VehicleLink, open_link
-from gcs.mission.failsafe import failsafe_params
+from gcs.mission.failsafe import put_failsafe_on_board
 from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
 from gcs.mission.vehicle_config import (
@@ -492,8 +492,9 @@ class MissionRunner:
 
         async def params(vid: str) -> None:
             vehicle = self.mission.vehicles[self.ids.index(vid)]
-            for name, value in (limit_params(vehicle) | failsafe_params(self.mission, vehicle)).items():
+            for name, value in limit_params(vehicle).items():
                 await self.links[vid].set_param(name, value)
+            await put_failsafe_on_board(self.links[vid], self.mission, vehicle)  # orphan safety
             if not self.options.gcs_link:
                 for msg_id, rate_hz in QUIET_STREAMS_HZ.items():
                     await self.links[vid].command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz)

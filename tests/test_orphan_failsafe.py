@@ -5,12 +5,20 @@ returns, lands and disarms by itself (watched with pymavlink)."""
 from __future__ import annotations
 
 import math
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 import yaml
+from conftest import free_udp_ports, vehicle_processes_streaming_to
+from pymavlink import mavutil
 
+from gcs.launcher import start_fleet
 from gcs.mission.failsafe import failsafe_params
 from gcs.mission.loader import MissionError, load_mission, parse_mission
+from mavproto.modes import FlightMode, mode_codec
 from sitl.autopilot.param_sets import param_definitions
 from sitl.autopilot.params import ParamTable
 from sitl.autopilot.settings import Action, settings_from_params
@@ -93,3 +101,91 @@ def test_bad_failsafe_sections_are_refused_by_field(failsafe, path, expected):
 def test_shipped_missions_keep_the_defaults():
     assert load_mission(MISSION).failsafe.link_loss == "return"
     assert load_mission(PLANES).failsafe.low_battery == "land"
+
+
+# ---------------------------------------------------------------------------------------------
+# The GCS killed mid-flight.
+
+SPEEDUP = 10.0  # the vehicles' pace once their lockstep master (the GCS) is gone
+ORPHAN_FAILSAFE = {"link_loss": "return", "link_loss_timeout_s": 5, "return_alt_m": 7.0}
+
+
+def watch_until_all_disarmed(ports: list[int], deadline_wall_s: float) -> dict[int, dict]:
+    """Listen where the dead GCS listened; per sysid: the modes its heartbeats named (in order),
+    whether it is armed, its last height above home (GLOBAL_POSITION_INT) and position (NED)."""
+    links = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{p}", source_system=200) for p in ports]
+    seen: dict[int, dict] = {}
+    try:
+        while time.monotonic() < deadline_wall_s:
+            for link in links:
+                while (msg := link.recv_match(blocking=False)) is not None:
+                    state = seen.setdefault(
+                        msg.get_srcSystem(), {"modes": [], "armed": True, "up_m": math.nan, "ned_m": None}
+                    )
+                    kind = msg.get_type()
+                    if kind == "HEARTBEAT" and msg.type != mavutil.mavlink.MAV_TYPE_GCS:
+                        mode = mode_codec(msg.autopilot, msg.type).mode_from_custom_mode(msg.custom_mode)
+                        if not state["modes"] or state["modes"][-1] is not mode:
+                            state["modes"].append(mode)
+                        state["armed"] = bool(msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                    elif kind == "GLOBAL_POSITION_INT":
+                        state["up_m"] = msg.relative_alt / 1000.0
+                        state.setdefault("first_up_m", state["up_m"])
+                    elif kind == "LOCAL_POSITION_NED":
+                        state["ned_m"] = (msg.x, msg.y, msg.z)
+            if len(seen) == len(ports) and not any(s["armed"] for s in seen.values()):
+                return seen
+            time.sleep(0.02)
+        return seen
+    finally:
+        for link in links:
+            link.close()
+
+
+@pytest.mark.integration
+def test_a_fleet_whose_gcs_is_killed_returns_lands_and_disarms_by_itself(tmp_path):
+    data = mission_with(ORPHAN_FAILSAFE, dialects=("px4", "ardupilot", "px4"))
+    data["duration_s"] = 120.0
+    data["events"] = [e for e in data["events"] if e["t_s"] <= 120.0]
+    path = tmp_path / "orphan.yaml"
+    path.write_text(yaml.safe_dump(data))
+    mission = load_mission(path)
+    base = free_udp_ports(3)
+    # Started here, as scripts/launch_fleet.sh does: vehicles a GCS launches die with it.
+    fleet = start_fleet(mission, base, SPEEDUP, tmp_path / "fleet", lockstep=True)
+    gcs = None
+    try:
+        gcs = subprocess.Popen(
+            [sys.executable, "-m", "gcs", "run", str(path), "--attach", "--headless"]
+            + ["--speedup", f"{SPEEDUP:g}", "--base-port", str(base), "--log-dir", str(tmp_path / "run")],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        lines = []
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            line = gcs.stdout.readline()
+            lines.append(line)
+            if "phase: formation" in line or not line:
+                break
+        assert "phase: formation" in lines[-1], "".join(lines)
+        time.sleep(1.0)  # some 10 s into the formation: everyone airborne, streaming setpoints
+        gcs.send_signal(signal.SIGKILL)
+        gcs.wait(timeout=10)
+        seen = watch_until_all_disarmed([base + k for k in range(3)], time.monotonic() + 40.0)
+        assert sorted(seen) == [1, 2, 3], seen
+        for sysid, state in seen.items():
+            modes = state["modes"]
+            why = f"uav{sysid}: {state} | {fleet.log_tail(sysid - 1, 8)}"
+            # It was flying the formation when the GCS died, then returned on its own.
+            assert modes[0] is FlightMode.OFFBOARD and state["first_up_m"] > 3.0, why  # ArduCopter: GUIDED
+            assert FlightMode.RTL in modes, why
+            assert not state["armed"] and abs(state["up_m"]) < 0.5, why
+            assert math.hypot(*state["ned_m"][:2]) < 2.0, why  # landed at its home (its NED origin)
+    finally:
+        if gcs is not None and gcs.poll() is None:
+            gcs.kill()
+            gcs.wait()
+        fleet.stop()
+    assert not vehicle_processes_streaming_to(base, 3)

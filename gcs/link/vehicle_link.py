@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import struct
 import time
 from collections import deque
 from collections.abc import Callable
@@ -269,19 +270,25 @@ class VehicleLink(asyncio.DatagramProtocol):
         if result != MAV.MAV_RESULT_ACCEPTED:
             raise CommandFailed(self.vehicle_id, what, RESULT_NAMES.get(result, f"result {result}"))
 
-    async def set_param(self, name: str, value: float, timeout_s: float = 0.5, retries: int = 3) -> None:
-        """PARAM_SET (REAL32) and wait for the echo; raises CommandFailed if the value did not stick."""
+    async def set_param(
+        self, name: str, value: float, timeout_s: float = 0.5, retries: int = 3, int32_bytewise: bool = False
+    ) -> None:
+        """PARAM_SET (REAL32) and wait for the echo; raises CommandFailed if the value did not stick.
+        `int32_bytewise`: an INT32 parameter of a PX4 vehicle, whose value travels as the float
+        whose bytes are the integer's (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)."""
         what = f"PARAM_SET {name}={value:g}"
+        wire, kind = float(value), MAV.MAV_PARAM_TYPE_REAL32
+        if int32_bytewise:
+            wire, kind = struct.unpack("<f", struct.pack("<i", int(value)))[0], MAV.MAV_PARAM_TYPE_INT32
 
         def send(_attempt: int) -> None:
-            msg = self.mav.param_set_encode(
-                self.sysid, 1, name.encode(), float(value), MAV.MAV_PARAM_TYPE_REAL32
-            )
-            self.send(msg)
+            self.send(self.mav.param_set_encode(self.sysid, 1, name.encode(), wire, kind))
 
         echoed = await self._exchange(self._param_waiters, name, send, timeout_s, retries)
         if echoed is None:
             raise CommandFailed(self.vehicle_id, what, f"no PARAM_VALUE after {retries + 1} tries")
+        if int32_bytewise:
+            echoed = float(struct.unpack("<i", struct.pack("<f", echoed))[0])
         if not math.isclose(echoed, value, rel_tol=1e-6, abs_tol=1e-6):
             raise CommandFailed(self.vehicle_id, what, f"rejected (the vehicle kept {echoed:g})")
 

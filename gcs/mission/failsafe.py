@@ -40,6 +40,7 @@ from gcs.mission.fields import Strict as _Strict
 from gcs.mission.fields import as_map as _map
 
 if TYPE_CHECKING:
+    from gcs.link.vehicle_link import VehicleLink
     from gcs.mission.schema import Mission, Vehicle
 
 LinkLossAction = Literal["return", "land", "none"]
@@ -59,6 +60,8 @@ class Failsafe(_Strict):
     )
 
 
+# PX4's INT32 parameters among these: PX4 encodes integers bytewise in PARAM_SET / PARAM_VALUE.
+PX4_INT32 = frozenset({"NAV_DLL_ACT", "COM_DL_LOSS_T", "COM_LOW_BAT_ACT"})
 _PX4_DLL = {"return": 2, "land": 3, "none": 0}
 _PX4_BATTERY = {"land": 2, "return": 3, "warn": 0}
 _COPTER_GCS = {"return": 1, "land": 5, "none": 0}
@@ -122,3 +125,9 @@ def failsafe_problems(data: Mapping) -> list[tuple[Loc, str]]:
                 )
             )
     return problems
+
+
+async def put_failsafe_on_board(link: VehicleLink, mission: Mission, vehicle: Vehicle) -> None:
+    """Preflight: set `failsafe_params` on the vehicle (each echoed back, or CommandFailed)."""
+    for name, value in failsafe_params(mission, vehicle).items():
+        await link.set_param(name, value, int32_bytewise=vehicle.dialect == "px4" and name in PX4_INT32)
