@@ -364,8 +364,10 @@ def _trajectory_path_deviation_m(positions_ned_m: np.ndarray, timeline: MissionT
     """The largest distance from the leader's trajectory taken as a path (where it goes, not when):
     a path-following leader ahead of or behind the timetable is still on it. The path is sampled
     over 1.5 x the mission (a leader ahead of its timetable) and the positions thinned to 2000."""
+    trajectory = timeline.trajectory
+    assert trajectory is not None, "only a leader on a trajectory has a path to deviate from"
     times = np.linspace(0.0, 1.5 * timeline.duration_s, 4000)
-    path = np.array([timeline.trajectory.position_ned_m(float(tk)) for tk in times])
+    path = np.array([trajectory.position_ned_m(float(tk)) for tk in times])
     step = max(1, len(positions_ned_m) // 2000)
     return max(_point_to_polyline_m(p, path) for p in positions_ned_m[::step])
 
