@@ -37,6 +37,8 @@ class VehicleState:
     connected: bool = False
     last_heartbeat_s: float = -math.inf
     last_heartbeat_wall_s: float = -math.inf  # time.monotonic() of the last heartbeat
+    last_heard_s: float = -math.inf  # any message (gcs/link_health.py)
+    last_heard_wall_s: float = -math.inf
     autopilot: int = 0
     mav_type: int = 0
     mode: str = "UNKNOWN"
@@ -116,6 +118,8 @@ class Fleet:
     def update(self, vehicle_id: str, msg, now_s: float) -> None:
         v = self.vehicles[vehicle_id]
         v.messages += 1
+        v.last_heard_s = now_s
+        v.last_heard_wall_s = time.monotonic()
         kind = msg.get_type()
         handler = _HANDLERS.get(kind)
         if handler is not None:

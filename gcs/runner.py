@@ -14,8 +14,9 @@ warns when someone falls behind (the run is then not faithful to the mission).
 
 Failures are reported, never swallowed: a refused or unacknowledged command raises
 CommandFailed naming the vehicle and the command; the run then lands whoever is flying and
-writes a report with ok = false and the error. A vehicle whose link is lost is dropped: the
-others fly on (or the run aborts, with `on_vehicle_lost: abort`).
+writes a report with ok = false and the error. A vehicle whose link is lost, whose process died
+or which left OFFBOARD is dropped from the formation with its own failsafe and may rejoin
+(gcs/degradation.py, gcs/recovery.py); the others fly on while `min_vehicles` remain.
 """
 
 from __future__ import annotations
@@ -32,10 +33,12 @@ from pathlib import Path
 import numpy as np
 
 from gcs.clock import ClockFailed, LockstepClock, WallClock
+from gcs.degradation import Degradation, DegradationPolicy, how_it_ended
 from gcs.fleet import Fleet
 from gcs.launcher import DEFAULT_BASE_PORT, FleetProcesses, start_fleet
 from gcs.link.lockstep_master import LockstepMaster
 from gcs.link.vehicle_link import CommandFailed, VehicleLink, open_link
+from gcs.link_health import HEARTBEAT_TIMEOUT_S, link_silence
 from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
 from gcs.mission.vehicle_config import (
@@ -48,6 +51,7 @@ from gcs.mission.vehicle_config import (
 )
 from gcs.planners import make_planner
 from gcs.planners.base import Planner, PlannerStepInfo, SetpointCommand, VehicleObservation
+from gcs.recovery import PRE_OFFBOARD_STREAM_S, command_failsafe, rejoin
 from gcs.report import Trace, compute_metrics, criteria_held, timing_metrics
 from mavproto.codec import MAV
 from mavproto.lockstep import master_port_for
@@ -55,11 +59,6 @@ from mavproto.modes import FlightMode
 from mavproto.tlog import TlogWriter
 
 LANDED_STATE_IN_AIR = 2
-# MAVSDK's default: a vehicle silent this long has lost its link. Wall seconds, as for any GCS:
-# on the simulated clock a 0.6 s hiccup of a loaded machine at 5x would read as 3 s of silence
-# (the vehicles' own offboard-loss rules run on simulated time and show up in their mode).
-HEARTBEAT_TIMEOUT_S = 3.0
-PRE_OFFBOARD_STREAM_S = 1.0  # PX4 wants a setpoint stream before it accepts OFFBOARD
 STREAM_KEEPALIVE_S = 0.1  # simulated; re-send the last setpoints this often while a planner step runs
 HOME_TIMEOUT_S = 30.0  # simulated; the vehicles need a few seconds for their first fix
 HEARD_TIMEOUT_S = 10.0  # simulated; lockstep: a vehicle sends its first heartbeat in its first frame
@@ -166,8 +165,10 @@ class MissionRunner:
         self.planner_info: PlannerStepInfo | None = None  # the last step's plans and fallbacks (dashboard)
         self._fallbacks_logged: dict[str, int] = {}
         self.on_update: Callable[[], None] | None = None
-        self.lost: dict[str, tuple[float, str]] = {}  # vehicle -> (simulated time, why) once its link is lost
-        self._abort_for_lost: str = ""
+        m = mission
+        policy = DegradationPolicy(m.vehicle_failsafe, m.rejoin, m.min_vehicles, m.on_vehicle_lost == "abort")
+        self.degradation = Degradation(self.ids, policy)
+        self._recovering: dict[str, asyncio.Future] = {}  # failsafe or rejoin under way, per vehicle
         self._phase_marks: list[tuple[str, float, float, float]] = []  # (phase, sim s, wall s, GCS CPU s)
         self._latency = mission.planner.latency_s  # seconds, or "measured"
         self.unfaithful: list[str] = []  # wall clock: what fell behind, when
@@ -266,6 +267,8 @@ class MissionRunner:
                 error = error or str(err)
                 self._log(f"FAILED while landing: {err}")
             self.status.error = error
+            if error:
+                self.degradation.error(self.clock.now_s(), error)
             if heartbeat_task is not None:
                 heartbeat_task.cancel()
             self._mark_phase("done")
@@ -311,41 +314,42 @@ class MissionRunner:
         return out
 
     # ------------------------------------------------------------------ lost vehicles
+    @property
+    def lost(self) -> dict[str, tuple[float, str]]:
+        """Vehicles out of the formation now: id -> (simulated time, why)."""
+        return self.degradation.out
+
     def _on_vehicle_lost(self, vid: str, why: str) -> None:
-        """One vehicle's link is gone: fly on without it (the report names it), or abort."""
-        if vid in self.lost:
+        """One vehicle is out: its failsafe (in the background), the rest fly on (or abort)."""
+        v = self.fleet[vid]
+        action = self.degradation.drop(vid, self.clock.now_s(), why, v.position_ned_m, v.mode)
+        if action is None:
             return
-        self.lost[vid] = (self.clock.now_s(), why)
-        if self.mission.on_vehicle_lost == "abort":
-            self._abort_for_lost = f"{vid}: link lost ({why}); the mission says on_vehicle_lost: abort"
-            self._log(self._abort_for_lost)
-        else:
-            self._log(f"{vid}: link lost ({why}); flying on without it")
+        self._log(f"{vid}: {why}; out of the formation, failsafe {action}; flying on without it")
+        if self._armed_by_us and vid not in self._recovering:
+            self._recovering[vid] = asyncio.ensure_future(command_failsafe(self, vid, action))
         self._notify()
 
-    def _link_silence(self, v) -> str:
-        """Why a vehicle's link counts as lost, or "" (3 s without a heartbeat, as MAVSDK: on the
-        wall clock, or in lockstep on simulated time, where heartbeats come at fixed times)."""
-        if v.id in self.lost:
+    def _link_silence(self, v, raw: bool = False) -> str:
+        """Why a vehicle's link counts as lost, or "" (gcs/link_health.py: anything heard, and
+        the heartbeat at a longer timeout; wall seconds, or simulated ones in lockstep)."""
+        if v.id in self.lost and not raw:
             return self.lost[v.id][1]
+        if not v.connected or (raw and self.master is not None and bool(self.master.vehicles[v.id].lost)):
+            return ""
         if isinstance(self.clock, LockstepClock):
-            silent_s = self.clock.now_s() - v.last_heartbeat_s
-            unit = "simulated s"
-        else:
-            silent_s = time.monotonic() - v.last_heartbeat_wall_s
-            unit = "s"
-        if v.connected and silent_s > HEARTBEAT_TIMEOUT_S:
-            return f"no heartbeat for {silent_s:.1f} {unit}"
-        return ""
+            return link_silence(self.clock.now_s(), v.last_heard_s, v.last_heartbeat_s, "simulated s")
+        return link_silence(time.monotonic(), v.last_heard_wall_s, v.last_heartbeat_wall_s)
 
     def _check_links(self) -> None:
         for v in self.fleet:
             if v.id not in self.lost:
                 why = self._link_silence(v)
                 if why:
-                    self._on_vehicle_lost(v.id, why)
-        if self._abort_for_lost and self.status.phase != "landing":
-            raise MissionAborted(self._abort_for_lost)
+                    self._on_vehicle_lost(v.id, f"link lost ({why})")
+        problem = self.degradation.fleet_problem()
+        if problem and self.status.phase != "landing":
+            raise MissionAborted(problem)
 
     @property
     def flying_ids(self) -> list[str]:
@@ -407,7 +411,7 @@ class MissionRunner:
         for vid, result in zip(ids, results):
             if isinstance(result, BaseException):
                 self._check_links()
-                if vid in self.lost and self.mission.on_vehicle_lost == "continue":
+                if vid in self.lost and not self.degradation.fleet_problem():
                     continue
                 raise result
 
@@ -538,6 +542,9 @@ class MissionRunner:
             link = self.links[vid]
             if self._in_flight(vid):
                 return
+            # Armed again (a no-op when armed): on the ground it disarms itself after a while
+            # (COM_DISARM_PRFLT), which a lossy link's slow arming of the others can outlast.
+            await link.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
             if _arduplane(v):
                 # ArduPlane: NAV_TAKEOFF (param7 m above home) flies its TAKEOFF mode, then LOITER.
                 await link.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, alt)
@@ -621,7 +628,10 @@ class MissionRunner:
         base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_SAFETY_ARMED
         await self.links[vid].command(MAV.MAV_CMD_DO_SET_MODE, base, p2, p3)
         name = v.codec.name(v.codec.custom_mode(mode))
-        await self._wait_until(f"{vid}'s heartbeat to show {name}", lambda: v.mode_is(mode), timeout_s=3.0)
+        # The heartbeat says; on a lossy link several in a row may be lost (gcs/link_health.py).
+        await self._wait_until(
+            f"{vid}'s heartbeat to show {name}", lambda: v.mode_is(mode), HEARTBEAT_TIMEOUT_S
+        )
 
     async def _keep_streaming(self, commands: dict[str, SetpointCommand]) -> None:
         while True:
@@ -758,15 +768,28 @@ class MissionRunner:
         self._check_conflicts()
         self._check_links()
         for v in self.fleet:
+            task = self._recovering.get(v.id)
+            if task is not None and task.done():
+                del self._recovering[v.id]
             if v.id in self.lost:
-                continue
-            if not v.mode_is(FlightMode.OFFBOARD):
+                if (
+                    task is None
+                    and not self._link_silence(v, raw=True)
+                    and self.degradation.may_rejoin(v.id, v.armed)
+                ):
+                    self._recovering[v.id] = asyncio.ensure_future(rejoin(self, v.id))
+            elif not v.mode_is(FlightMode.OFFBOARD) and task is None:
                 last = v.status_texts[-1][2] if v.status_texts else ""
-                raise MissionAborted(f"{v.id} left offboard control (now {v.mode}; vehicle says: {last!r})")
+                self._on_vehicle_lost(v.id, f"left offboard control (now {v.mode}; vehicle says: {last!r})")
+        problem = self.degradation.fleet_problem()
+        if problem:
+            raise MissionAborted(problem)
 
     async def _land(self) -> None:
         self._set_phase("landing")
-        airborne = [vid for vid in self.flying_ids if self.fleet[vid].armed]
+        # Every vehicle last heard armed, those out of reach too: their land command retries
+        # until its backoff gives up (gcs/link/retry.py); the reachable ones must disarm.
+        airborne = [vid for vid in self.ids if self.fleet[vid].armed]
 
         async def land(vid: str) -> None:
             v = self.fleet[vid]
@@ -791,6 +814,8 @@ class MissionRunner:
         failed = [(vid, r) for vid, r in zip(airborne, results) if isinstance(r, BaseException)]
         for vid, err in failed:
             self._log(f"{vid}: could not be landed: {err}")
+            self.degradation.error(self.clock.now_s(), f"{vid}: could not be landed: {err}")
+        failed = [(vid, err) for vid, err in failed if vid not in self.lost]
         if failed:
             raise failed[0][1]
         if self.handed_back:
@@ -845,6 +870,10 @@ class MissionRunner:
                 for k, v in enumerate(self.fleet)
             ],
             "events": self.status.events,
+            "vehicle_outcomes": self.degradation.report(
+                {v.id: how_it_ended(v, v.id in self.lost, v.id in self.handed_back) for v in self.fleet}
+            ),
+            "errors": [{"sim_time_s": t, "error": e} for t, e in self.degradation.errors],
             "plane_start": self._plane_start_report(),
             "metrics": metrics,
             "timing": {

@@ -8,6 +8,7 @@ import pytest
 from conftest import free_udp_ports
 
 from gcs.clock import WallClock
+from gcs.link.retry import FIXED_4_TRIES
 from gcs.link.vehicle_link import CommandFailed, open_link
 from mavproto.codec import MAV, DatagramParser, new_mavlink
 
@@ -76,8 +77,8 @@ def test_a_lost_command_is_retried_and_the_retry_counts_up():
 def test_silence_and_refusals_raise_errors_naming_vehicle_and_command():
     async def silent(link):
         with pytest.raises(CommandFailed) as err:
-            await link.command(MAV.MAV_CMD_NAV_TAKEOFF, timeout_s=0.5, retries=3)
-        assert str(err.value) == "uav1: MAV_CMD_NAV_TAKEOFF failed: no COMMAND_ACK after 4 tries"
+            await link.command(MAV.MAV_CMD_NAV_TAKEOFF, backoff=FIXED_4_TRIES)
+        assert str(err.value) == "uav1: MAV_CMD_NAV_TAKEOFF failed: no COMMAND_ACK after 4 tries (2.0 s)"
 
     asyncio.run(with_link([], silent))
 

@@ -3,8 +3,9 @@
 The GCS binds one UDP port per vehicle and listens; the vehicle speaks first (heartbeat at
 boot) and the GCS answers to the address it heard from (pymavlink's udpin semantics).
 Commands wait for their COMMAND_ACK with retries (the MAVLink command protocol: `confirmation`
-counts the retries); parameters wait for the PARAM_VALUE echo. Both time out on the wall clock:
-a lost datagram is a matter of the network, whatever the simulated clock does.
+counts the retries); parameters wait for the PARAM_VALUE echo. Both time out on the wall clock
+with a backoff sized for lossy links (gcs/link/retry.py): a lost datagram is a matter of the
+network, whatever the simulated clock does.
 
 In lockstep (gcs/link/lockstep_master.py) what the vehicle sends is parsed as it arrives but
 acted on only when the master says the frame it belongs to is complete (`deliver`), and what
@@ -26,6 +27,7 @@ from gcs.clock import Clock, LockstepClock
 from gcs.fleet import MESSAGE_IDS_LATEST_ONLY, MESSAGE_IDS_USED
 from gcs.frames import command_in_home_frame
 from gcs.link.attitude_orders import attitude_order_messages
+from gcs.link.retry import LOSSY_LINK, Backoff
 from gcs.planners.base import SetpointCommand
 from mavproto import fastcodec
 from mavproto.codec import BUNDLE_MAX_BYTES, MAV, DatagramParser, new_mavlink
@@ -231,18 +233,18 @@ class VehicleLink(asyncio.DatagramProtocol):
             )
         )
 
-    async def _exchange(self, waiters: dict, key, send, timeout_s: float, retries: int):
-        """Send, wait for the matching reply (`timeout_s` wall seconds), resend on silence.
-        Returns the reply's value, or None when every try went unanswered."""
+    async def _exchange(self, waiters: dict, key, send, backoff: Backoff):
+        """Send, wait for the matching reply (the backoff's waits, wall seconds), resend on
+        silence. Returns the reply's value, or None when every try went unanswered."""
         loop = asyncio.get_running_loop()
-        for attempt in range(retries + 1):
+        for attempt, wait_s in enumerate(backoff.waits_s()):
             fut = loop.create_future()
             waiters[key] = fut
             sent_us = self.clock.now_us if isinstance(self.clock, LockstepClock) else 0
             send(attempt)
             try:
                 while True:
-                    done, _ = await asyncio.wait({fut}, timeout=timeout_s)
+                    done, _ = await asyncio.wait({fut}, timeout=wait_s)
                     if done:
                         return fut.result()
                     # In lockstep the vehicle answers in the frame after the send: until that
@@ -253,7 +255,7 @@ class VehicleLink(asyncio.DatagramProtocol):
                 waiters.pop(key, None)
         return None
 
-    async def command(self, command: int, *params: float, timeout_s: float = 0.5, retries: int = 3) -> None:
+    async def command(self, command: int, *params: float, backoff: Backoff = LOSSY_LINK) -> None:
         """COMMAND_LONG with retries (`confirmation` counts them); raises CommandFailed unless ACCEPTED."""
         p = list(params) + [0.0] * (7 - len(params))
         what = command_name(command)
@@ -261,15 +263,17 @@ class VehicleLink(asyncio.DatagramProtocol):
             raise CommandFailed(self.vehicle_id, what, "no link (the vehicle has not been heard)")
 
         def send(attempt: int) -> None:
-            self.send(self.mav.command_long_encode(self.sysid, 1, command, attempt, *p))
+            self.send(self.mav.command_long_encode(self.sysid, 1, command, min(attempt, 255), *p))
 
-        result = await self._exchange(self._ack_waiters, command, send, timeout_s, retries)
+        result = await self._exchange(self._ack_waiters, command, send, backoff)
         if result is None:
-            raise CommandFailed(self.vehicle_id, what, f"no COMMAND_ACK after {retries + 1} tries")
+            raise CommandFailed(
+                self.vehicle_id, what, f"no COMMAND_ACK after {backoff.tries} tries ({backoff.total_s:.1f} s)"
+            )
         if result != MAV.MAV_RESULT_ACCEPTED:
             raise CommandFailed(self.vehicle_id, what, RESULT_NAMES.get(result, f"result {result}"))
 
-    async def set_param(self, name: str, value: float, timeout_s: float = 0.5, retries: int = 3) -> None:
+    async def set_param(self, name: str, value: float, backoff: Backoff = LOSSY_LINK) -> None:
         """PARAM_SET (REAL32) and wait for the echo; raises CommandFailed if the value did not stick."""
         what = f"PARAM_SET {name}={value:g}"
 
@@ -279,9 +283,11 @@ class VehicleLink(asyncio.DatagramProtocol):
             )
             self.send(msg)
 
-        echoed = await self._exchange(self._param_waiters, name, send, timeout_s, retries)
+        echoed = await self._exchange(self._param_waiters, name, send, backoff)
         if echoed is None:
-            raise CommandFailed(self.vehicle_id, what, f"no PARAM_VALUE after {retries + 1} tries")
+            raise CommandFailed(
+                self.vehicle_id, what, f"no PARAM_VALUE after {backoff.tries} tries ({backoff.total_s:.1f} s)"
+            )
         if not math.isclose(echoed, value, rel_tol=1e-6, abs_tol=1e-6):
             raise CommandFailed(self.vehicle_id, what, f"rejected (the vehicle kept {echoed:g})")
 

@@ -449,6 +449,24 @@ class Mission(_Strict):
         description="a vehicle whose link is lost (or that drops out of the lockstep clock): the rest "
         "fly on without it (the report names it and the run is not ok), or the whole run aborts",
     )
+    # Per-vehicle degradation (gcs/degradation.py); the defaults are our choices.
+    vehicle_failsafe: Literal["hold", "land", "return"] = Field(
+        "land",
+        description="what a vehicle dropped from the formation (link lost, process dead, left OFFBOARD) is "
+        "told to do, if it can still be reached: hold where it is, land where it is (default: it comes down "
+        "out of the formation's way), or return to launch",
+    )
+    rejoin: bool = Field(
+        True,
+        description="a dropped vehicle whose link is healthy again and which still flies is put back in "
+        "OFFBOARD and into the formation (false: it stays out)",
+    )
+    min_vehicles: int = Field(
+        1,
+        ge=1,
+        description="the mission goes on while at least this many vehicles fly in the formation; below "
+        "that the fleet lands (default 1: fly on with whoever is left, as on_vehicle_lost: continue did)",
+    )
 
     @property
     def vehicle_ids(self) -> list[str]:
@@ -796,4 +814,12 @@ def cross_field_problems(data: Mapping) -> list[tuple[Loc, str]]:
         ),
         *_check_events(data.get("events"), names, duration_s, ids),
         *_check_obstacles(data),
+        *_check_min_vehicles(data.get("min_vehicles"), ids),
     ]
+
+
+def _check_min_vehicles(value, ids) -> list[tuple[Loc, str]]:
+    n = _num(value)
+    if n is None or ids is None or n <= len(ids):
+        return []
+    return [(("min_vehicles",), f"min_vehicles ({n:g}) is more than the mission's {len(ids)} vehicles")]

@@ -62,8 +62,9 @@ from collections import deque
 import numpy as np
 import viser
 
+from gcs.link_health import HEARTBEAT_TIMEOUT_S
 from gcs.mission.vehicle_config import AIRBORNE_START_S, boots_in_flight, plane_params
-from gcs.runner import HEARTBEAT_TIMEOUT_S, MissionRunner
+from gcs.runner import MissionRunner
 from vehicles.frames import ned_to_enu, quat_from_euler, quat_ned_frd_to_enu_flu
 
 REFRESH_PERIOD_WALL_S = 0.1

@@ -1,0 +1,59 @@
+"""Faults a user meets, over real MAVLink: a lossy link between the GCS and three PX4 quads
+(tests/lossy_proxy.py: each datagram dropped with probability p, seeded, and delayed, both
+ways), flown as a fleet launched by hand and `gcs run --attach --clock wall` (the issue
+measured at 1x wall time, where a lost heartbeat costs a real second).
+
+What they guard: link health from everything heard (gcs/link_health.py; a 3 s heartbeat rule
+dropped a vehicle at 20 % loss) and the lossy-link backoff of commands and parameters
+(gcs/link/retry.py; 4 x 0.5 s failed the preflight at 40 % loss).
+"""
+
+from __future__ import annotations
+
+import pytest
+from fault_flight import fly_through_proxy
+
+from gcs.mission.generated import grid_mission
+
+pytestmark = pytest.mark.integration
+
+
+def short_grid(name: str) -> dict:
+    """grid_mission(3) cut short: 3 m take-off, 10 s of formation (the leader waits 3.3 s, then
+    walks north at 2 m/s): the take-off, preflight and landing exchanges are what loss hits."""
+    data = grid_mission(3, duration_s=10.0, seed=3, name=name)
+    data["takeoff_alt_m"] = 3.0
+    for wp in data["leader"]["waypoints"]:
+        wp["ned_m"][2] = -3.0
+    return data
+
+
+def assert_landed_and_complete(report: dict) -> None:
+    assert report["error"] is None, report["_output"]
+    assert report["sim_duration_s"] == pytest.approx(10.0)
+    assert report["vehicles_lost"] == [], report["_output"]
+    assert all(not v["armed"] for v in report["vehicles"]), "every vehicle landed and disarmed"
+
+
+def dropped_share(report: dict) -> float:
+    sent = sum(c["down"] + c["up"] for c in report["_proxy_counts"])
+    return sum(c["down_dropped"] + c["up_dropped"] for c in report["_proxy_counts"]) / sent
+
+
+def test_three_quads_meet_their_criteria_through_20_percent_loss_and_100_ms_delay_at_1x(tmp_path):
+    report = fly_through_proxy(short_grid("loss20"), tmp_path, loss=0.2, delay_s=0.1, seed=1)
+    assert 0.17 < dropped_share(report) < 0.23  # the proxy did lose a fifth of everything
+    assert_landed_and_complete(report)
+    assert report["metrics"]["min_separation_m"] > 3.0
+    assert report["ok"] and report["_exit"] == 0, report["_output"]
+
+
+def test_three_quads_complete_the_mission_through_40_percent_loss(tmp_path):
+    # 2x on the wall clock, the delay halved in wall time (100 ms simulated): what loss does to a
+    # command exchange does not depend on the pace (one try in 0.36 gets through and back).
+    report = fly_through_proxy(short_grid("loss40"), tmp_path, loss=0.4, delay_s=0.05, seed=2, speedup=2.0)
+    assert 0.36 < dropped_share(report) < 0.44
+    assert_landed_and_complete(report)
+    m = report["metrics"]
+    assert m["collisions"] == 0 and m["min_separation_m"] > 3.0, m
+    print(f"40 % loss: formation error at the end {m['formation_error_final_m']:.3f} m")
