@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs.clock import ClockFailed, LockstepClock, WallClock
+from gcs.clock_report import clock_report
 from gcs.degradation import Degradation, DegradationPolicy, how_it_ended
 from gcs.fleet import Fleet
 from gcs.launcher import DEFAULT_BASE_PORT, FleetProcesses, start_fleet
@@ -906,43 +907,4 @@ class MissionRunner:
         return "lockstep, uncapped" if cap is None else f"lockstep, at most {cap:g}x"
 
     def _clock_report(self) -> dict:
-        """Which clock ran the run, and whether its outcome is a function of mission and seed."""
-        if isinstance(self.clock, WallClock):
-            return {
-                "mode": "wall",
-                "speedup": self.clock.speedup,
-                "deterministic": False,
-                "faithful": not self.unfaithful,
-                "behind": self.unfaithful,
-                "vehicle_lag_max_s": self.wall_lag_max_s,
-                "note": "on the wall clock the outcome depends on how busy the machine was; "
-                "use --clock lockstep for a run that repeats",
-            }
-        m = self.master
-        latency = (
-            {"model": "measured", "note": "each step's real solve time: depends on the machine"}
-            if self._latency == "measured"
-            else {"model": "fixed", "latency_s": float(self._latency)}
-        )
-        lost_by_timeout = bool(self.lost)
-        anomalies = {
-            "late_datagrams": m.late_datagrams if m else 0,
-            "stray_clock_datagrams": m.stray_datagrams if m else 0,
-            "grant_resends": m.grant_resends if m else 0,
-            "runaway_settles": self.clock.runaway_settles,
-        }
-        return {
-            "mode": "lockstep",
-            "speedup_cap": self.clock.speedup_cap,
-            "frames": m.frames if m else 0,
-            "planner_latency": latency,
-            "deterministic": (
-                self._latency != "measured"
-                and not lost_by_timeout
-                and not self.options.operator
-                and anomalies["late_datagrams"] == 0
-                and anomalies["runaway_settles"] == 0
-            ),
-            "faithful": True,
-            **anomalies,
-        }
+        return clock_report(self)
