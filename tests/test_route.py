@@ -73,7 +73,7 @@ def test_the_timetable_runs_at_its_speed_along_the_path():
         ({"waypoints_ned_m": [[0, 0, -100], [0.5, 0, -100], [987.72, 156.25, -100]]}, "no leg between them"),
         ({"waypoints_ned_m": [[0, 0, -100], [2000, 0, -100]]}, "the last waypoint must lie on the circle"),
         ({"waypoints_ned_m": [[5000, 0, -100], [987.72, 156.25, -120]]}, "off the circle's altitude"),
-        ({"turn_radius_m": -1.0}, "greater than or equal to 0"),
+        ({"turn_radius_m": -1.0}, r"must be within \[0, "),
     ],
 )
 def test_a_route_that_cannot_be_flown_is_refused(change, message):

@@ -42,13 +42,18 @@ import math
 import os
 from dataclasses import dataclass, fields
 from importlib import resources
-from pathlib import Path
 
 import yaml
 
 from vehicles.battery import BatteryParams
 from vehicles.quadcopter import InvalidQuadParams, QuadParams
-from vehicles.yaml_files import DuplicateKeyError, UnhashableKeyError, load_yaml
+from vehicles.yaml_files import (
+    MAX_YAML_BYTES,
+    DuplicateKeyError,
+    UnhashableKeyError,
+    load_yaml,
+    read_text_bounded,
+)
 
 MIN_THRUST_TO_WEIGHT = 1.3
 _SUFFIXES = (".yaml", ".yml")
@@ -155,12 +160,17 @@ def load_quad_airframe(name: str | os.PathLike) -> QuadAirframeSpec:
     elif name.endswith(_SUFFIXES) or "/" in name or os.sep in name:
         source = name
         try:
-            text = Path(name).read_text(encoding="utf-8")
+            # A regular file under the size limit: `airframe: /dev/zero` would otherwise read forever.
+            text = read_text_bounded(name, MAX_YAML_BYTES, regular_only=True)
         except FileNotFoundError:
             hint = f" (shipped airframes load by name: {', '.join(available)})" if available else ""
             raise AirframeError(source, None, f"no such airframe file{hint}") from None
-        except (OSError, UnicodeDecodeError) as e:
-            raise AirframeError(source, None, f"cannot read the file: {e}") from None
+        except UnicodeDecodeError as e:
+            message = f"cannot read the file: not UTF-8 text (byte {e.start})"
+            raise AirframeError(source, None, message) from None
+        except (OSError, ValueError) as e:
+            message = f"cannot read the file: {getattr(e, 'strerror', None) or e}"
+            raise AirframeError(source, None, message) from None
     else:
         raise AirframeError(
             f"airframe {name!r}",

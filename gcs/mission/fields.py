@@ -11,7 +11,7 @@ import math
 from collections.abc import Iterator, Mapping
 from typing import Annotated, Any
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StringConstraints
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, StringConstraints
 from pydantic_core import PydanticCustomError
 
 Loc = tuple[str | int, ...]
@@ -31,13 +31,76 @@ def fixed_length(n: int, what: str):
     return BeforeValidator(check)
 
 
-Vec3 = Annotated[tuple[float, float, float], fixed_length(3, "a list of 3 numbers [x, y, z]")]
+# ---------------------------------------------------------------------------------------------
+# Physical ranges: the one place that says how far, how high, how long and how fast a mission may
+# go. Limits no real user of a simulated formation flight reaches; a number beyond them is a typo
+# or a hostile file (takeoff_alt_m: 1e6 would make the takeoff wait some 23 days).
+MAX_RANGE_M = 100_000.0  # north/east of the origin, and any horizontal distance or radius: 100 km
+MAX_ALT_M = 10_000.0  # above (or below) the origin, takeoff altitude, obstacle heights: 10 km
+MAX_DURATION_S = 86_400.0  # mission times and durations: one day
+MAX_SPEED_MPS = 200.0  # speeds, velocities and winds (a fast plane's ~150 m/s, with margin)
+MAX_ANGLE_RAD = 1_000.0  # headings and phases (a yaw schedule may wind up: ~160 turns)
+MAX_RATE_RADPS = 50.0  # angular rates (an acrobatic quad's ~20 rad/s, with margin)
+MAX_RATE_HZ = 1_000.0  # sensor rates
+MAX_NUMBER = 1e9  # any other number in a mission file (a planner's gains and weights)
+MAX_ITEMS = 2_000  # entries of any list or mapping (waypoints, events, obstacles, slots, ...)
+MAX_NODES = 200_000  # values in a whole mission file (after expanding YAML aliases)
+# The file itself (vehicles/yaml_files.py, shared with airframe files): at most MAX_YAML_BYTES
+# (1 MiB), nested at most MAX_YAML_DEPTH (32) deep; an airframe file must be a regular file.
+
+
+def ranged(lo: float, hi: float, unit: str, what: str) -> AfterValidator:
+    """Refuse a number outside [lo, hi] with a message naming the limit (pydantic's own bound
+    check would only say 'less than or equal to 100000')."""
+
+    def check(value: float) -> float:
+        if not lo <= value <= hi:
+            message = f"{value:g} {unit} is out of range: {what} must be within [{lo:g}, {hi:g}] {unit}"
+            raise PydanticCustomError("out_of_range", message)
+        return value
+
+    return AfterValidator(check)
+
+
+def _bounded(lo: float, hi: float, unit: str, what: str, **gt_lt: float) -> Any:
+    """A float in [lo, hi] (also in the JSON Schema), with optional pydantic gt/lt on top."""
+    extra: dict[str, Any] = {"minimum": lo, "maximum": hi}
+    return Annotated[float, Field(json_schema_extra=extra, **gt_lt), ranged(lo, hi, unit, what)]  # type: ignore[arg-type]
+
+
+NORTH_EAST = _bounded(-MAX_RANGE_M, MAX_RANGE_M, "m", "a north/east coordinate (100 km of the origin)")
+DOWN = _bounded(-MAX_ALT_M, MAX_ALT_M, "m", "a down coordinate (10 km of the origin's altitude)")
+SPEED_COMPONENT = _bounded(-MAX_SPEED_MPS, MAX_SPEED_MPS, "m/s", "a velocity component")
+
+Vec3 = Annotated[
+    tuple[NORTH_EAST, NORTH_EAST, DOWN],  # type: ignore[valid-type]
+    fixed_length(3, "a list of 3 numbers [x, y, z]"),
+]  # a position or an offset in NED (or a slot [forward, right, down]), m
+VelocityNed = Annotated[
+    tuple[SPEED_COMPONENT, SPEED_COMPONENT, SPEED_COMPONENT],  # type: ignore[valid-type]
+    fixed_length(3, "a list of 3 numbers [north, east, down] in m/s"),
+]
 Edge = Annotated[tuple[str, str], fixed_length(2, "a pair of vehicle ids [id, id]")]
 VEHICLE_ID_PATTERN = r"^[a-z][a-z0-9_]*$"
 VehicleId = Annotated[str, StringConstraints(pattern=VEHICLE_ID_PATTERN)]
 Positive = Annotated[float, Field(gt=0)]
 Negative = Annotated[float, Field(lt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
+
+# Physical quantities (the limits above).
+Distance_m = _bounded(0.0, MAX_RANGE_M, "m", "a distance", gt=0)  # radii, tolerances, errors
+NonNegDistance_m = _bounded(0.0, MAX_RANGE_M, "m", "a distance")  # margins, noise sigmas
+Altitude_m = _bounded(-MAX_ALT_M, MAX_ALT_M, "m", "an altitude (10 km of the origin's)")
+Height_m = _bounded(0.0, MAX_ALT_M, "m", "a height", gt=0)  # takeoff altitude
+Time_s = _bounded(0.0, MAX_DURATION_S, "s", "a mission time (one day)")
+Duration_s = _bounded(0.0, MAX_DURATION_S, "s", "a duration (one day)", gt=0)
+Speed_mps = _bounded(0.0, MAX_SPEED_MPS, "m/s", "a speed", gt=0)
+SignedSpeed_mps = _bounded(-MAX_SPEED_MPS, MAX_SPEED_MPS, "m/s", "a speed")
+NonNegSpeed_mps = _bounded(0.0, MAX_SPEED_MPS, "m/s", "a speed")
+Angle_rad = _bounded(-MAX_ANGLE_RAD, MAX_ANGLE_RAD, "rad", "an angle")
+Rate_radps = _bounded(0.0, MAX_RATE_RADPS, "rad/s", "an angular rate", gt=0)
+SignedRate_radps = _bounded(-MAX_RATE_RADPS, MAX_RATE_RADPS, "rad/s", "an angular rate")
+Rate_hz = _bounded(0.0, MAX_RATE_HZ, "Hz", "a rate", gt=0)
 
 
 # Tags of discriminated unions show up in pydantic's error locations; the loader drops them from

@@ -20,9 +20,9 @@ from pydantic import ValidationError
 from pydantic_core import ErrorDetails
 from yaml.nodes import MappingNode, Node, SequenceNode
 
-from gcs.mission.fields import UNION_TAGS
+from gcs.mission.fields import MAX_ITEMS, MAX_NODES, MAX_NUMBER, UNION_TAGS
 from gcs.mission.schema import CROSS_FIELD_ERROR, Loc, Mission, cross_field_problems
-from vehicles.yaml_files import UniqueKeyLoader
+from vehicles.yaml_files import MAX_YAML_BYTES, UniqueKeyLoader, read_text_bounded
 
 FILE = "(file)"
 TOP_LEVEL = "(top level)"
@@ -42,28 +42,36 @@ def load_mission(path: str | os.PathLike) -> Mission:
     """Read and validate a mission file; raise MissionError listing every problem."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        # Bounded: at most MAX_YAML_BYTES + 1 bytes are read, whatever the file is.
+        text = read_text_bounded(path, MAX_YAML_BYTES, regular_only=False)
     except FileNotFoundError:
         raise MissionError([f"{FILE}: no such file: {path}"], str(path)) from None
     except UnicodeDecodeError as exc:
         raise MissionError([f"{FILE}: not UTF-8 text (byte {exc.start})"], str(path)) from None
-    except OSError as exc:
-        raise MissionError([f"{FILE}: cannot read {path}: {exc.strerror}"], str(path)) from None
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise MissionError([f"{FILE}: cannot read {path}: {reason}"], str(path)) from None
     return parse_mission(text, source=str(path))
 
 
 def parse_mission(text: str, source: str = "") -> Mission:
     """Validate mission YAML given as text (what load_mission does after reading the file)."""
-    loader = UniqueKeyLoader(text)
+    if len(text) > MAX_YAML_BYTES:
+        raise MissionError([f"{FILE}: larger than the {MAX_YAML_BYTES // 1024} KiB limit"], source)
+    loader = None
     try:
+        loader = UniqueKeyLoader(text)  # reads the whole text: a control character fails here
         root = loader.get_single_node()
         data = None if root is None else loader.construct_document(root)
     except yaml.MarkedYAMLError as exc:
         raise MissionError([_yaml_problem(exc)], source) from None
+    except yaml.reader.ReaderError as exc:
+        raise MissionError([_reader_problem(exc, text)], source) from None
     except yaml.YAMLError as exc:
         raise MissionError([f"{FILE}: YAML error: {exc}"], source) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
     if data is None:
         raise MissionError([f"{FILE}: the file is empty (no YAML document)"], source)
     if not isinstance(data, Mapping):
@@ -71,12 +79,59 @@ def parse_mission(text: str, source: str = "") -> Mission:
         raise MissionError(
             [f"{TOP_LEVEL}: a mission must be a mapping of fields (name: ...), got {kind}"], source
         )
+    oversized = _oversized(data)
+    if oversized:
+        # Too many entries or absurd numbers: refuse before validation, which would take their size.
+        raise MissionError(oversized, source)
     try:
         # Paths in the file (an airframe of the user's own) are relative to the file.
         base_dir = Path(source).parent if source else Path.cwd()
         return Mission.model_validate(data, context={"base_dir": base_dir})
     except ValidationError as exc:
         raise MissionError(_problems(exc, data, root), source) from None
+
+
+def _reader_problem(exc: yaml.reader.ReaderError, text: str) -> str:
+    """A character YAML does not allow (control characters, NUL from binary junk), with its line."""
+    position = exc.position if isinstance(exc.position, int) else 0
+    line = text.count("\n", 0, position) + 1
+    column = position - (text.rfind("\n", 0, position) + 1) + 1
+    code = exc.character if isinstance(exc.character, int) else ord(str(exc.character)[:1] or "?")
+    return (
+        f"{FILE}: character #x{code:02x} at line {line}, column {column} is not allowed in YAML "
+        "(control characters and binary data are not text)"
+    )
+
+
+def _oversized(data: Mapping) -> list[str]:
+    """Problems of size, found by one bounded walk: a list or mapping longer than MAX_ITEMS, a
+    number beyond MAX_NUMBER (whatever the field), more than MAX_NODES values in all (YAML
+    aliases can repeat a list exponentially without the file growing)."""
+    problems: list[str] = []
+    stack: list[tuple[Loc, Any]] = [((), data)]
+    seen = 0
+    while stack:
+        loc, value = stack.pop()
+        seen += 1
+        if seen > MAX_NODES:
+            return [f"{FILE}: more than {MAX_NODES} values (after expanding YAML aliases)"]
+        where = ".".join(map(str, loc)) or TOP_LEVEL
+        if isinstance(value, Mapping):
+            items: Any = value.items()
+        elif isinstance(value, list):
+            items = enumerate(value)
+        else:
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and abs(value) > MAX_NUMBER:
+                problems.append(
+                    f"{where}: {value:.6g} is beyond any number a mission holds (at most {MAX_NUMBER:g} "
+                    "in size; positions, times and speeds have tighter ranges)"
+                )
+            continue
+        if len(value) > MAX_ITEMS:
+            problems.append(f"{where}: {len(value)} entries; at most {MAX_ITEMS} are allowed")
+            continue
+        stack.extend(((*loc, k), v) for k, v in items)
+    return problems
 
 
 def mission_json_schema() -> dict:
@@ -94,7 +149,9 @@ def _yaml_problem(exc: yaml.MarkedYAMLError) -> str:
     where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
     context = f" ({exc.context})" if exc.context else ""
     # A constructor error (duplicate key, forbidden tag) is valid syntax but unusable YAML.
-    kind = "YAML error" if isinstance(exc, yaml.constructor.ConstructorError) else "YAML syntax error"
+    # So is nesting beyond MAX_YAML_DEPTH (a ComposerError).
+    unusable = (yaml.constructor.ConstructorError, yaml.composer.ComposerError)
+    kind = "YAML error" if isinstance(exc, unusable) else "YAML syntax error"
     return f"{FILE}: {kind}{where}: {exc.problem}{context}"
 
 
@@ -108,16 +165,16 @@ def _problems(exc: ValidationError, data: Mapping, root: Node | None) -> list[st
             found.append(_field_problem(err, data))
     # With field errors the model-level checks never ran; run them on the raw data instead.
     found.extend(cross if cross is not None else cross_field_problems(data))
-    lines = [_line_of(root, loc) for loc, _ in found]
+    keys: dict[int, dict[str, tuple[Node, Node]]] = {}  # the mappings' keys, indexed once
+    lines = [_line_of(root, loc, keys) for loc, _ in found]
     order = sorted(range(len(found)), key=lambda k: (lines[k] is None, lines[k] or 0, k))
-    problems: list[str] = []
+    problems: dict[str, None] = {}  # ordered set: a problem found twice is reported once
     for k in order:
         loc, message = found[k]
         text = f"{'.'.join(map(str, loc)) or TOP_LEVEL}: {message}"
         text += f" (line {lines[k]})" if lines[k] else ""
-        if text not in problems:
-            problems.append(text)
-    return problems
+        problems.setdefault(text)
+    return list(problems)
 
 
 def _field_problem(err: ErrorDetails, data: Mapping) -> tuple[Loc, str]:
@@ -211,12 +268,20 @@ def _resolve(node: dict, raw: Any, defs: dict) -> dict:
     return node
 
 
-def _line_of(root: Node | None, loc: Loc) -> int | None:
-    """1-based line of the deepest YAML node on `loc` (None if not even the first key exists)."""
+def _line_of(root: Node | None, loc: Loc, keys: dict[int, dict[str, tuple[Node, Node]]]) -> int | None:
+    """1-based line of the deepest YAML node on `loc` (None if not even the first key exists).
+
+    `keys` caches each mapping's key index (by node id): one problem per key of a 40k-key
+    mapping must not scan the mapping 40k times."""
     node, line = root, None
     for part in loc:
         if isinstance(node, MappingNode):
-            match = next(((k, v) for k, v in node.value if k.value == str(part)), None)
+            index = keys.get(id(node))
+            if index is None:
+                index = keys[id(node)] = {}
+                for k, v in node.value:
+                    index.setdefault(str(k.value), (k, v))  # the first, as the scan did
+            match = index.get(str(part))
             if match is None:
                 break
             line, node = match[0].start_mark.line + 1, match[1]

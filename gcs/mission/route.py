@@ -23,10 +23,10 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, NonNegativeFloat, model_validator
+from pydantic import Field, model_validator
 from pydantic_core import PydanticCustomError
 
-from gcs.mission.fields import Positive, Strict, Vec3
+from gcs.mission.fields import MAX_ITEMS, Distance_m, NonNegDistance_m, Speed_mps, Strict, Vec3
 
 ON_CIRCLE_TOLERANCE_M = 1.0
 MIN_LEG_M = 1.0
@@ -104,7 +104,7 @@ class RouteCircle(Strict):
     """The circle a route ends on: about center_ned_m (its down is the circle's altitude)."""
 
     center_ned_m: Vec3
-    radius_m: Positive
+    radius_m: Distance_m
     clockwise: bool = Field(description="seen from above (north to east); false: counter-clockwise")
 
     @property
@@ -117,9 +117,9 @@ class RouteTrajectory(Strict):
     """Legs through `waypoints_ned_m` joined by arcs, then (optionally) round `circle`, at `speed_mps`."""
 
     type: Literal["route"]
-    speed_mps: Positive = Field(description="speed along the path (the route's timetable)")
-    waypoints_ned_m: list[Vec3] = Field(min_length=2)
-    turn_radius_m: NonNegativeFloat = Field(
+    speed_mps: Speed_mps = Field(description="speed along the path (the route's timetable)")
+    waypoints_ned_m: list[Vec3] = Field(min_length=2, max_length=MAX_ITEMS)
+    turn_radius_m: NonNegDistance_m = Field(
         0.0, description="radius of the arcs that join the legs (0: sharp corners)"
     )
     circle: RouteCircle | None = None

@@ -24,13 +24,27 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from gcs.mission.fields import (
+    MAX_ITEMS,
+    MAX_RANGE_M,
     VEHICLE_ID_PATTERN,
+    Altitude_m,
+    Angle_rad,
+    Distance_m,
+    Duration_s,
+    Height_m,
     Loc,
-    NonNegative,
-    Positive,
+    NonNegDistance_m,
+    NonNegSpeed_mps,
+    Rate_hz,
+    Rate_radps,
+    SignedRate_radps,
+    Speed_mps,
+    Time_s,
     Vec3,
     VehicleId,
+    VelocityNed,
     fixed_length,
+    ranged,
 )
 from gcs.mission.fields import Strict as _Strict
 from gcs.mission.fields import as_map as _map
@@ -49,6 +63,7 @@ AVAILABLE_CONTROLLERS = tuple(CONTROLLERS)
 MAX_VEHICLES = 250  # sysids 1..250; 255 is the GCS
 MIN_SPACING_M = 1.0  # closer spawns/slots are certainly a typo (and a collision)
 CROSS_FIELD_ERROR = "mission_cross_field"
+MAX_OBSTACLE_CHECKS = 200_000  # target-in-obstacle checks (a few s); the shipped missions need < 1k
 # plane_start: airborne: the mission clock starts this long (simulated) after the planes boot in
 # flight, in the batch simulator and over MAVLink alike (the GCS needs ~6 s to connect, get every
 # home, set the streams and switch to OFFBOARD: the GPS's first fix alone takes 3 s).
@@ -65,7 +80,7 @@ class Origin(_Strict):
 
     lat_deg: float = Field(ge=-90, le=90)
     lon_deg: float = Field(ge=-180, le=180)
-    alt_m: float
+    alt_m: Altitude_m = Field(description="above mean sea level, m (within 10 km)")
 
     def geo_point(self) -> GeoPoint:
         return GeoPoint(self.lat_deg, self.lon_deg, self.alt_m)
@@ -74,10 +89,10 @@ class Origin(_Strict):
 class VehicleLimits(_Strict):
     """Per-vehicle dynamic limits; None means the vehicle model's default."""
 
-    max_speed_mps: Positive | None = None
+    max_speed_mps: Speed_mps | None = None
     max_tilt_rad: float | None = Field(None, gt=0, le=1.2)
-    max_tilt_rate_radps: Positive | None = None
-    max_yaw_rate_radps: Positive | None = None
+    max_tilt_rate_radps: Rate_radps | None = None
+    max_yaw_rate_radps: Rate_radps | None = None
 
 
 class Vehicle(_Strict):
@@ -103,7 +118,7 @@ class Vehicle(_Strict):
         "flown by NDI (Zhu 2017; 22/39/47 m/s)",
     )
     spawn_ned_m: Vec3 = Field(description="home position in the shared NED frame (d = 0: on the ground)")
-    spawn_yaw_rad: float = Field(
+    spawn_yaw_rad: Angle_rad = Field(
         0.0, description="heading at the start (a plane's course when it starts airborne)"
     )
     limits: VehicleLimits = VehicleLimits()
@@ -142,19 +157,20 @@ class Vehicle(_Strict):
 
 class Formation(_Strict):
     slots_m: dict[str, Vec3] = Field(
-        description="vehicle id -> slot [x_forward, y_right, z_down] in the formation frame"
+        max_length=MAX_ITEMS,
+        description="vehicle id -> slot [x_forward, y_right, z_down] in the formation frame",
     )
 
 
 class Waypoint(_Strict):
-    t_s: NonNegative
+    t_s: Time_s
     ned_m: Vec3
 
 
 class YawSegment(_Strict):
-    t_s: NonNegative
-    yaw_rad: float
-    rate_radps: float = 0.0
+    t_s: Time_s
+    yaw_rad: Angle_rad
+    rate_radps: SignedRate_radps = 0.0
 
 
 class VirtualLeader(_Strict):
@@ -172,11 +188,15 @@ class VirtualLeader(_Strict):
         description="steps: each waypoint is held from its time on (Liao's Table II); linear: the leader "
         "moves in a straight line at constant speed from each waypoint to the next (a wand moved by hand)",
     )
-    waypoints: list[Waypoint] = Field(default_factory=list, description="its path (or a trajectory)")
+    waypoints: list[Waypoint] = Field(
+        default_factory=list, max_length=MAX_ITEMS, description="its path (or a trajectory)"
+    )
     trajectory: Trajectory | None = Field(
         None, description="its path as a function of time instead of waypoints (gcs/mission/trajectories.py)"
     )
-    yaw: list[YawSegment] = Field(default_factory=lambda: [YawSegment(t_s=0.0, yaw_rad=0.0)], min_length=1)
+    yaw: list[YawSegment] = Field(
+        default_factory=lambda: [YawSegment(t_s=0.0, yaw_rad=0.0)], min_length=1, max_length=MAX_ITEMS
+    )
 
     @model_validator(mode="after")
     def _one_path(self) -> VirtualLeader:
@@ -188,8 +208,8 @@ class VirtualLeader(_Strict):
 
 
 class HeadingCommand(_Strict):
-    t_s: NonNegative
-    yaw_rad: float
+    t_s: Time_s
+    yaw_rad: Angle_rad
 
 
 class VehicleLeader(_Strict):
@@ -199,16 +219,18 @@ class VehicleLeader(_Strict):
 
     type: Literal["vehicle"]
     vehicle: str = Field(description="id of the leading vehicle")
-    waypoints: list[Waypoint] = Field(default_factory=list, description="targets, each from its time on")
+    waypoints: list[Waypoint] = Field(
+        default_factory=list, max_length=MAX_ITEMS, description="targets, each from its time on"
+    )
     trajectory: Trajectory | None = Field(
         None,
         description="the reference path it tracks, as a function of time (gcs/mission/trajectories.py); "
         "instead of waypoints",
     )
     heading: list[HeadingCommand] = Field(
-        default_factory=list, description="heading commands, each from its time on"
+        default_factory=list, max_length=MAX_ITEMS, description="heading commands, each from its time on"
     )
-    speed_mps: Positive | None = Field(None, description="commanded speed of the leader (pair_mpc)")
+    speed_mps: Speed_mps | None = Field(None, description="commanded speed of the leader (pair_mpc)")
     formation_frame: Literal["heading", "course"] = Field(
         "heading",
         description="what the formation frame turns with: heading, the leader's heading commands; "
@@ -238,20 +260,26 @@ else:
 # ---------------------------------------------------------------------------------------------
 # Obstacles
 
-AltRange = Annotated[tuple[float, float], _fixed_length(2, "a list of 2 numbers [alt_min, alt_max]")]
-Vec2 = Annotated[tuple[float, float], _fixed_length(2, "a list of 2 numbers [north, east]")]
+AltRange = Annotated[
+    tuple[Altitude_m, Altitude_m],  # type: ignore[valid-type]
+    _fixed_length(2, "a list of 2 numbers [alt_min, alt_max]"),
+]
+_NE = Annotated[
+    float, ranged(-MAX_RANGE_M, MAX_RANGE_M, "m", "a north/east coordinate (100 km of the origin)")
+]
+Vec2 = Annotated[tuple[_NE, _NE], _fixed_length(2, "a list of 2 numbers [north, east]")]
 
 
 class _Obstacle(_Strict):
     id: FormationName
     alt_range_m: AltRange = Field(description="[bottom, top] altitude above the mission origin, m")
-    appears_s: NonNegative = Field(
-        0.0, description="pop-up time on the mission clock (0: there from the start)"
-    )
+    appears_s: Time_s = Field(0.0, description="pop-up time on the mission clock (0: there from the start)")
     sensed: bool = Field(
         False, description="a small/pop-up obstacle the vehicles only see within the planner's sensor range"
     )
-    margin_m: NonNegative = Field(0.3, description="planners inflate it by this (vehicle radius + safety)")
+    margin_m: NonNegDistance_m = Field(
+        0.3, description="planners inflate it by this (vehicle radius + safety)"
+    )
 
     @field_validator("alt_range_m")
     @classmethod
@@ -269,7 +297,7 @@ class PrismObstacle(_Obstacle):
     """A convex polygon (north, east vertices, either winding) extruded over alt_range_m."""
 
     type: Literal["prism"]
-    vertices_ne_m: list[Vec2] = Field(min_length=3)
+    vertices_ne_m: list[Vec2] = Field(min_length=3, max_length=MAX_ITEMS)
 
     @field_validator("vertices_ne_m")
     @classmethod
@@ -287,7 +315,7 @@ class PrismObstacle(_Obstacle):
 class CylinderObstacle(_Obstacle):
     type: Literal["cylinder"]
     center_ne_m: Vec2
-    radius_m: Positive
+    radius_m: Distance_m
 
     def shape(self) -> Cylinder:
         return Cylinder(np.array(self.center_ne_m), self.radius_m, *self.alt_range_m)
@@ -298,29 +326,31 @@ Obstacle = Annotated[PrismObstacle | CylinderObstacle, Field(discriminator="type
 
 class FormationEvent(_Strict):
     type: Literal["formation"]
-    t_s: NonNegative
+    t_s: Time_s
     formation: str
 
 
 class SplitGroup(_Strict):
     leader: str = Field(description="the group's leader (the mission leader, or a new sub-leader)")
     target_ned_m: Vec3 = Field(description="where the group leader goes")
-    slots_m: dict[str, Vec3] = Field(min_length=1, description="members -> slot, relative within the group")
+    slots_m: dict[str, Vec3] = Field(
+        min_length=1, max_length=MAX_ITEMS, description="members -> slot, relative within the group"
+    )
 
 
 class SplitEvent(_Strict):
     """The fleet splits into groups with their own leaders and targets (Zhao 2012 §4.6 case 2)."""
 
     type: Literal["split"]
-    t_s: NonNegative
-    groups: list[SplitGroup] = Field(min_length=2)
+    t_s: Time_s
+    groups: list[SplitGroup] = Field(min_length=2, max_length=MAX_ITEMS)
 
 
 class RejoinEvent(_Strict):
     """The groups merge again into one formation behind the mission leader."""
 
     type: Literal["rejoin"]
-    t_s: NonNegative
+    t_s: Time_s
     formation: str
 
 
@@ -328,22 +358,22 @@ Event = Annotated[FormationEvent | SplitEvent | RejoinEvent, Field(discriminator
 
 
 class GpsNoise(_Strict):
-    horizontal_sigma_m: NonNegative
-    vertical_sigma_m: NonNegative
-    velocity_sigma_mps: NonNegative = 0.1
-    rate_hz: Positive = 5.0
+    horizontal_sigma_m: NonNegDistance_m
+    vertical_sigma_m: NonNegDistance_m
+    velocity_sigma_mps: NonNegSpeed_mps = 0.1
+    rate_hz: Rate_hz = 5.0
 
 
 class Gust(_Strict):
     """A 1-cosine gust (MIL-F-8785C): rises from 0 to `peak_ned_mps` and back over `duration_s`."""
 
-    start_s: NonNegative = Field(
+    start_s: Time_s = Field(
         description="start on the vehicles' clock (simulated s since they boot; the formation phase "
         "begins after takeoff, some 20-40 s later): use period_s for gusts all through a mission"
     )
-    duration_s: Positive
-    peak_ned_mps: Vec3
-    period_s: Positive | None = Field(None, description="repeat every period_s (>= duration_s)")
+    duration_s: Duration_s
+    peak_ned_mps: VelocityNed
+    period_s: Duration_s | None = Field(None, description="repeat every period_s (>= duration_s)")
 
     @model_validator(mode="after")
     def _period_fits(self) -> Gust:
@@ -360,17 +390,17 @@ class SensorNoise(_Strict):
     ICM-20602-class IMU, barometer 0.2 m noise / 1 m drift, 0.4 deg tilt AHRS error."""
 
     preset: Literal["none", "typical"] = "typical"
-    baro_sigma_m: NonNegative | None = Field(None, description="override the barometer's white noise")
-    baro_drift_sigma_m: NonNegative | None = Field(None, description="override the barometer's drift")
+    baro_sigma_m: NonNegDistance_m | None = Field(None, description="override the barometer's white noise")
+    baro_drift_sigma_m: NonNegDistance_m | None = Field(None, description="override the barometer's drift")
 
 
 class Environment(_Strict):
-    wind_ned_mps: Vec3 = (0.0, 0.0, 0.0)
-    turbulence: NonNegative | Literal["light", "moderate", "severe"] | None = Field(
+    wind_ned_mps: VelocityNed = (0.0, 0.0, 0.0)
+    turbulence: NonNegSpeed_mps | Literal["light", "moderate", "severe"] | None = Field(
         None,
         description="Dryden turbulence: the wind speed at 20 ft in m/s, or light/moderate/severe",
     )
-    gusts: list[Gust] = []
+    gusts: list[Gust] = Field([], max_length=MAX_ITEMS)
     gps_noise: GpsNoise | None = None
     sensor_noise: SensorNoise | None = None
 
@@ -378,44 +408,46 @@ class Environment(_Strict):
 class Criteria(_Strict):
     """Success criteria; a criterion left out is not checked."""
 
-    min_separation_m: Positive | None = None
-    steady_state_settle_s: Positive = 20.0
-    steady_distance_error_max_m: Positive | None = None
-    steady_horizontal_distance_error_max_m: Positive | None = None
-    steady_vertical_distance_error_max_m: Positive | None = None
-    leader_path_error_max_m: Positive | None = None
-    waypoint_tolerance_m: Positive = Field(
+    min_separation_m: Distance_m | None = None
+    steady_state_settle_s: Duration_s = 20.0
+    steady_distance_error_max_m: Distance_m | None = None
+    steady_horizontal_distance_error_max_m: Distance_m | None = None
+    steady_vertical_distance_error_max_m: Distance_m | None = None
+    leader_path_error_max_m: Distance_m | None = None
+    waypoint_tolerance_m: Distance_m = Field(
         1.0,
         description="every waypoint (or group target) held for at least steady_state_settle_s must be "
         "reached this close by the vehicle that should reach it (on the leader's slot, or the leader)",
     )
-    shape_reached_rms_m: Positive = Field(
+    shape_reached_rms_m: Distance_m = Field(
         1.0, description="a formation counts as reached when its steady-state RMS shape error is below this"
     )
-    slot_error_rms_max_m: Positive | None = Field(
+    slot_error_rms_max_m: Distance_m | None = Field(
         None,
         description="RMS distance of the followers from their slots (relative to their group leader) "
         "after steady_state_settle_s",
     )
-    slot_error_max_m: Positive | None = Field(None, description="the same, largest")
-    planner_fallbacks_max: int | None = Field(None, ge=0, description="at most this many planner fallbacks")
-    pair_distance_tolerance_m: Positive | None = Field(
+    slot_error_max_m: Distance_m | None = Field(None, description="the same, largest")
+    planner_fallbacks_max: int | None = Field(
+        None, ge=0, le=10**9, description="at most this many planner fallbacks"
+    )
+    pair_distance_tolerance_m: Distance_m | None = Field(
         None,
         description="a same-group pair distance counts as settled within this of its desired distance "
         "(default: max(2 % of the desired distance, 0.5 m))",
     )
-    pair_distance_settle_max_s: Positive | None = Field(
+    pair_distance_settle_max_s: Duration_s | None = Field(
         None, description="every pair distance settled (pair_distance_settle_s) by this mission time"
     )
-    formation_error_tolerance_m: Positive | None = Field(
+    formation_error_tolerance_m: Distance_m | None = Field(
         None,
         description="a follower's slot error counts as settled below this (default: max(2 % of its "
         "slot's distance from its leader's, 0.5 m))",
     )
-    formation_error_settle_max_s: Positive | None = Field(
+    formation_error_settle_max_s: Duration_s | None = Field(
         None, description="every slot error settled (formation_error_settle_s) by this mission time"
     )
-    max_speed_max_mps: Positive | None = Field(
+    max_speed_max_mps: Speed_mps | None = Field(
         None, description="no vehicle faster than this (true ground speed)"
     )
 
@@ -423,10 +455,12 @@ class Criteria(_Strict):
 class Mission(_Strict):
     name: Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
     description: str = ""
-    seed: int = Field(0, ge=0, description="seeds every random process of the run (sensor noise)")
+    seed: int = Field(
+        0, ge=0, le=2**32 - 1, description="seeds every random process of the run (sensor noise)"
+    )
     origin: Origin
-    duration_s: Positive = Field(description="length of the formation phase; t = 0 when formation starts")
-    takeoff_alt_m: Positive = 5.0
+    duration_s: Duration_s = Field(description="length of the formation phase; t = 0 when formation starts")
+    takeoff_alt_m: Height_m = 5.0
     plane_start: Literal["airborne", "runway"] = Field(
         "airborne",
         description="how planes start: airborne (default), in flight at takeoff_alt_m above their spawn, "
@@ -437,11 +471,11 @@ class Mission(_Strict):
         "starts (the batch simulator flies airborne starts only)",
     )
     vehicles: list[Vehicle] = Field(min_length=1, max_length=MAX_VEHICLES)
-    formations: dict[FormationName, Formation] = Field(min_length=1)
+    formations: dict[FormationName, Formation] = Field(min_length=1, max_length=MAX_ITEMS)
     leader: Leader
     planner: Planner
-    obstacles: list[Obstacle] = []
-    events: list[Event]
+    obstacles: list[Obstacle] = Field([], max_length=MAX_ITEMS)
+    events: list[Event] = Field(max_length=MAX_ITEMS)
     environment: Environment = Environment()
     criteria: Criteria = Criteria()
     on_vehicle_lost: Literal["continue", "abort"] = Field(
@@ -488,8 +522,8 @@ def _vehicle_ids(vehicles: Any) -> list[str] | None:
 def _too_close(points: dict[Any, np.ndarray]) -> list[tuple[Any, Any, float]]:
     """(later key, earlier key, gap) for every pair closer than MIN_SPACING_M (vectorised:
     250 vehicles make 31k pairs)."""
-    if len(points) < 2:
-        return []
+    if not 2 <= len(points) <= MAX_VEHICLES:
+        return []  # more than MAX_VEHICLES: refused elsewhere (and n^2 gaps would not fit in memory)
     keys = list(points)
     xyz = np.array([points[k] for k in keys])
     gaps = np.linalg.norm(xyz[:, None, :] - xyz[None, :, :], axis=-1)
@@ -722,6 +756,8 @@ def _mission_points(data: Mapping) -> list[tuple[Loc, str, np.ndarray, np.ndarra
         target = _vec3(_map(w).get("ned_m"))
         if target is None:
             continue
+        if len(points) > MAX_OBSTACLE_CHECKS:
+            break  # the caller refuses this many (building them all could take minutes)
         points.append((("leader", "waypoints", k, "ned_m"), "a leader waypoint", target, None))
         for name, slots in slots_by_formation.items():
             base = slots.get(origin_id, np.zeros(3)) if isinstance(origin_id, str) else np.zeros(3)
@@ -771,7 +807,15 @@ def _check_obstacles(data: Mapping):
     shapes = _obstacle_shapes(data.get("obstacles"))
     if not shapes:
         return
-    for loc, what, p0, p1 in _mission_points(data):
+    points = _mission_points(data)
+    if len(points) * len(shapes) > MAX_OBSTACLE_CHECKS:
+        yield (
+            ("obstacles",),
+            f"too many targets to check against the obstacles (over {len(points)} waypoint/slot targets "
+            f"x {len(shapes)} obstacles; at most {MAX_OBSTACLE_CHECKS}): fewer waypoints or formations",
+        )
+        return
+    for loc, what, p0, p1 in points:
         for k, oid, shape in shapes:
             hit = shape.segment_intersects(p0, p1) if p1 is not None else shape.contains(p0)
             if hit:

@@ -16,7 +16,16 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field
 
-from gcs.mission.fields import NonNegative, Positive, Strict, Vec3
+from gcs.mission.fields import (
+    Angle_rad,
+    Distance_m,
+    Duration_s,
+    SignedRate_radps,
+    SignedSpeed_mps,
+    Strict,
+    Vec3,
+    VelocityNed,
+)
 from gcs.mission.route import RouteTrajectory
 
 
@@ -25,7 +34,7 @@ class LineTrajectory(Strict):
 
     type: Literal["line"]
     start_ned_m: Vec3
-    constant_velocity_ned_mps: Vec3
+    constant_velocity_ned_mps: VelocityNed
 
     def position_ned_m(self, t_s: float) -> np.ndarray:
         return np.array(self.start_ned_m) + np.array(self.constant_velocity_ned_mps) * t_s
@@ -45,11 +54,13 @@ class CircleTrajectory(Strict):
 
     type: Literal["circle"]
     center_ned_m: Vec3
-    radius_m: Positive
-    angular_rate_radps: float = Field(description="positive: clockwise seen from above (north to east)")
-    radius_rate_mps: float = Field(0.0, description="growth of the radius; > 0: a spiral outward")
-    phase_rad: float = Field(0.0, description="angle of the start point from north, toward east")
-    climb_rate_mps: float = Field(0.0, description="rate of climb (up is positive)")
+    radius_m: Distance_m
+    angular_rate_radps: SignedRate_radps = Field(
+        description="positive: clockwise seen from above (north to east)"
+    )
+    radius_rate_mps: SignedSpeed_mps = Field(0.0, description="growth of the radius; > 0: a spiral outward")
+    phase_rad: Angle_rad = Field(0.0, description="angle of the start point from north, toward east")
+    climb_rate_mps: SignedSpeed_mps = Field(0.0, description="rate of climb (up is positive)")
 
     def _radius_m(self, t_s: float) -> float:
         return max(self.radius_m + self.radius_rate_mps * t_s, 0.0)
@@ -93,11 +104,13 @@ class EightTrajectory(Strict):
 
     type: Literal["eight"]
     center_ned_m: Vec3
-    half_length_m: Positive
-    period_s: Positive
-    width_ratio: Positive = Field(1.0, description="the lobes' width over their length (1: Gerono's curve)")
-    axis_yaw_rad: float = Field(0.0, description="heading of the eight's long axis (0: north)")
-    phase_rad: NonNegative = 0.0
+    half_length_m: Distance_m
+    period_s: Duration_s
+    width_ratio: float = Field(
+        1.0, gt=0, le=100, description="the lobes' width over their length (1: Gerono's curve)"
+    )
+    axis_yaw_rad: Angle_rad = Field(0.0, description="heading of the eight's long axis (0: north)")
+    phase_rad: Annotated[Angle_rad, Field(ge=0)] = 0.0  # type: ignore[valid-type]
 
     def _axes(self) -> tuple[np.ndarray, np.ndarray]:
         c, s = math.cos(self.axis_yaw_rad), math.sin(self.axis_yaw_rad)
