@@ -62,22 +62,34 @@ def ranged(lo: float, hi: float, unit: str, what: str) -> AfterValidator:
     return AfterValidator(check)
 
 
-def _bounded(lo: float, hi: float, unit: str, what: str, **gt_lt: float) -> Any:
-    """A float in [lo, hi] (also in the JSON Schema), with optional pydantic gt/lt on top."""
-    extra: dict[str, Any] = {"minimum": lo, "maximum": hi}
-    return Annotated[float, Field(json_schema_extra=extra, **gt_lt), ranged(lo, hi, unit, what)]  # type: ignore[arg-type]
+def limits(lo: float, hi: float) -> Any:
+    """The range in the JSON Schema (editors show it); `ranged` enforces it."""
+    return Field(json_schema_extra={"minimum": lo, "maximum": hi})
 
 
-NORTH_EAST = _bounded(-MAX_RANGE_M, MAX_RANGE_M, "m", "a north/east coordinate (100 km of the origin)")
-DOWN = _bounded(-MAX_ALT_M, MAX_ALT_M, "m", "a down coordinate (10 km of the origin's altitude)")
-SPEED_COMPONENT = _bounded(-MAX_SPEED_MPS, MAX_SPEED_MPS, "m/s", "a velocity component")
+_POS = Field(gt=0)
+NORTH_EAST = Annotated[
+    float,
+    limits(-MAX_RANGE_M, MAX_RANGE_M),
+    ranged(-MAX_RANGE_M, MAX_RANGE_M, "m", "a north/east coordinate (100 km of the origin)"),
+]
+DOWN = Annotated[
+    float,
+    limits(-MAX_ALT_M, MAX_ALT_M),
+    ranged(-MAX_ALT_M, MAX_ALT_M, "m", "a down coordinate (10 km of the origin's altitude)"),
+]
+SPEED_COMPONENT = Annotated[
+    float,
+    limits(-MAX_SPEED_MPS, MAX_SPEED_MPS),
+    ranged(-MAX_SPEED_MPS, MAX_SPEED_MPS, "m/s", "a velocity component"),
+]
 
 Vec3 = Annotated[
-    tuple[NORTH_EAST, NORTH_EAST, DOWN],  # type: ignore[valid-type]
+    tuple[NORTH_EAST, NORTH_EAST, DOWN],
     fixed_length(3, "a list of 3 numbers [x, y, z]"),
 ]  # a position or an offset in NED (or a slot [forward, right, down]), m
 VelocityNed = Annotated[
-    tuple[SPEED_COMPONENT, SPEED_COMPONENT, SPEED_COMPONENT],  # type: ignore[valid-type]
+    tuple[SPEED_COMPONENT, SPEED_COMPONENT, SPEED_COMPONENT],
     fixed_length(3, "a list of 3 numbers [north, east, down] in m/s"),
 ]
 Edge = Annotated[tuple[str, str], fixed_length(2, "a pair of vehicle ids [id, id]")]
@@ -88,19 +100,43 @@ Negative = Annotated[float, Field(lt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
 
 # Physical quantities (the limits above).
-Distance_m = _bounded(0.0, MAX_RANGE_M, "m", "a distance", gt=0)  # radii, tolerances, errors
-NonNegDistance_m = _bounded(0.0, MAX_RANGE_M, "m", "a distance")  # margins, noise sigmas
-Altitude_m = _bounded(-MAX_ALT_M, MAX_ALT_M, "m", "an altitude (10 km of the origin's)")
-Height_m = _bounded(0.0, MAX_ALT_M, "m", "a height", gt=0)  # takeoff altitude
-Time_s = _bounded(0.0, MAX_DURATION_S, "s", "a mission time (one day)")
-Duration_s = _bounded(0.0, MAX_DURATION_S, "s", "a duration (one day)", gt=0)
-Speed_mps = _bounded(0.0, MAX_SPEED_MPS, "m/s", "a speed", gt=0)
-SignedSpeed_mps = _bounded(-MAX_SPEED_MPS, MAX_SPEED_MPS, "m/s", "a speed")
-NonNegSpeed_mps = _bounded(0.0, MAX_SPEED_MPS, "m/s", "a speed")
-Angle_rad = _bounded(-MAX_ANGLE_RAD, MAX_ANGLE_RAD, "rad", "an angle")
-Rate_radps = _bounded(0.0, MAX_RATE_RADPS, "rad/s", "an angular rate", gt=0)
-SignedRate_radps = _bounded(-MAX_RATE_RADPS, MAX_RATE_RADPS, "rad/s", "an angular rate")
-Rate_hz = _bounded(0.0, MAX_RATE_HZ, "Hz", "a rate", gt=0)
+Distance_m = Annotated[
+    float, _POS, limits(0.0, MAX_RANGE_M), ranged(0.0, MAX_RANGE_M, "m", "a distance")
+]  # radii, tolerances, errors
+NonNegDistance_m = Annotated[
+    float, limits(0.0, MAX_RANGE_M), ranged(0.0, MAX_RANGE_M, "m", "a distance")
+]  # margins, noise sigmas
+Altitude_m = Annotated[
+    float,
+    limits(-MAX_ALT_M, MAX_ALT_M),
+    ranged(-MAX_ALT_M, MAX_ALT_M, "m", "an altitude (10 km of the origin's)"),
+]
+Height_m = Annotated[
+    float, _POS, limits(0.0, MAX_ALT_M), ranged(0.0, MAX_ALT_M, "m", "a height")
+]  # takeoff altitude
+Time_s = Annotated[
+    float, limits(0.0, MAX_DURATION_S), ranged(0.0, MAX_DURATION_S, "s", "a mission time (one day)")
+]
+Duration_s = Annotated[
+    float, _POS, limits(0.0, MAX_DURATION_S), ranged(0.0, MAX_DURATION_S, "s", "a duration (one day)")
+]
+Speed_mps = Annotated[float, _POS, limits(0.0, MAX_SPEED_MPS), ranged(0.0, MAX_SPEED_MPS, "m/s", "a speed")]
+SignedSpeed_mps = Annotated[
+    float, limits(-MAX_SPEED_MPS, MAX_SPEED_MPS), ranged(-MAX_SPEED_MPS, MAX_SPEED_MPS, "m/s", "a speed")
+]
+NonNegSpeed_mps = Annotated[float, limits(0.0, MAX_SPEED_MPS), ranged(0.0, MAX_SPEED_MPS, "m/s", "a speed")]
+Angle_rad = Annotated[
+    float, limits(-MAX_ANGLE_RAD, MAX_ANGLE_RAD), ranged(-MAX_ANGLE_RAD, MAX_ANGLE_RAD, "rad", "an angle")
+]
+Rate_radps = Annotated[
+    float, _POS, limits(0.0, MAX_RATE_RADPS), ranged(0.0, MAX_RATE_RADPS, "rad/s", "an angular rate")
+]
+SignedRate_radps = Annotated[
+    float,
+    limits(-MAX_RATE_RADPS, MAX_RATE_RADPS),
+    ranged(-MAX_RATE_RADPS, MAX_RATE_RADPS, "rad/s", "an angular rate"),
+]
+Rate_hz = Annotated[float, _POS, limits(0.0, MAX_RATE_HZ), ranged(0.0, MAX_RATE_HZ, "Hz", "a rate")]
 
 
 # Tags of discriminated unions show up in pydantic's error locations; the loader drops them from
@@ -124,9 +160,9 @@ class Strict(BaseModel):
 
 
 def num(value: Any) -> float | None:
-    if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
-        return float(value)
-    return None
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or abs(value) > MAX_NUMBER:
+        return None  # beyond every range (refused at its field; 10**400 is not even a float)
+    return float(value) if math.isfinite(value) else None
 
 
 def seq(value: Any) -> list:

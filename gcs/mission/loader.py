@@ -79,16 +79,38 @@ def parse_mission(text: str, source: str = "") -> Mission:
         raise MissionError(
             [f"{TOP_LEVEL}: a mission must be a mapping of fields (name: ...), got {kind}"], source
         )
-    oversized = _oversized(data)
+    oversized, huge = _oversized(data)
     if oversized:
-        # Too many entries or absurd numbers: refuse before validation, which would take their size.
+        # Too many entries: refuse before validation, whose time and memory grow with them.
         raise MissionError(oversized, source)
     try:
         # Paths in the file (an airframe of the user's own) are relative to the file.
         base_dir = Path(source).parent if source else Path.cwd()
-        return Mission.model_validate(data, context={"base_dir": base_dir})
+        mission = Mission.model_validate(data, context={"base_dir": base_dir})
     except ValidationError as exc:
-        raise MissionError(_problems(exc, data, root), source) from None
+        problems = _problems(exc, data, root)
+        # A huge number the field's own range already refused is not reported twice.
+        reported = {p.split(": ", 1)[0] for p in problems}
+        raise MissionError(
+            problems + [p for p in huge if p.split(": ", 1)[0] not in reported], source
+        ) from None
+    if huge:
+        raise MissionError(huge, source)  # e.g. a planner gain of 1e30: no field range refused it
+    return mission
+
+
+def _expanded_size(value: Any, memo: dict[int, int]) -> int:
+    """Values in `value` with every alias expanded, in time linear in the distinct values (an
+    alias is the same Python object; the composer bounds the recursion at MAX_YAML_DEPTH)."""
+    if isinstance(value, Mapping):
+        children: Any = value.values()
+    elif isinstance(value, list):
+        children = value
+    else:
+        return 1
+    if id(value) not in memo:
+        memo[id(value)] = 1 + sum(_expanded_size(child, memo) for child in children)
+    return memo[id(value)]
 
 
 def _reader_problem(exc: yaml.reader.ReaderError, text: str) -> str:
@@ -103,18 +125,18 @@ def _reader_problem(exc: yaml.reader.ReaderError, text: str) -> str:
     )
 
 
-def _oversized(data: Mapping) -> list[str]:
-    """Problems of size, found by one bounded walk: a list or mapping longer than MAX_ITEMS, a
-    number beyond MAX_NUMBER (whatever the field), more than MAX_NODES values in all (YAML
-    aliases can repeat a list exponentially without the file growing)."""
+def _oversized(data: Mapping) -> tuple[list[str], list[str]]:
+    """Problems of size, found by one bounded walk: (a list or mapping longer than MAX_ITEMS or
+    more than MAX_NODES values in all, as YAML aliases can repeat a list exponentially without
+    the file growing; numbers beyond MAX_NUMBER, whatever the field: the catch-all for fields
+    without a physical range of their own, such as a planner's gains)."""
+    if _expanded_size(data, {}) > MAX_NODES:
+        return [f"{FILE}: more than {MAX_NODES} values (after expanding YAML aliases)"], []
     problems: list[str] = []
+    huge: list[str] = []
     stack: list[tuple[Loc, Any]] = [((), data)]
-    seen = 0
     while stack:
         loc, value = stack.pop()
-        seen += 1
-        if seen > MAX_NODES:
-            return [f"{FILE}: more than {MAX_NODES} values (after expanding YAML aliases)"]
         where = ".".join(map(str, loc)) or TOP_LEVEL
         if isinstance(value, Mapping):
             items: Any = value.items()
@@ -122,8 +144,13 @@ def _oversized(data: Mapping) -> list[str]:
             items = enumerate(value)
         else:
             if isinstance(value, (int, float)) and not isinstance(value, bool) and abs(value) > MAX_NUMBER:
-                problems.append(
-                    f"{where}: {value:.6g} is beyond any number a mission holds (at most {MAX_NUMBER:g} "
+                shown = (
+                    f"{value:.6g}"
+                    if isinstance(value, float) or value.bit_length() < 1000
+                    else "a huge integer"
+                )
+                huge.append(
+                    f"{where}: {shown} is beyond any number a mission holds (at most {MAX_NUMBER:g} "
                     "in size; positions, times and speeds have tighter ranges)"
                 )
             continue
@@ -131,7 +158,7 @@ def _oversized(data: Mapping) -> list[str]:
             problems.append(f"{where}: {len(value)} entries; at most {MAX_ITEMS} are allowed")
             continue
         stack.extend(((*loc, k), v) for k, v in items)
-    return problems
+    return problems, huge
 
 
 def mission_json_schema() -> dict:

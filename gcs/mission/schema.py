@@ -25,7 +25,7 @@ from pydantic_core import PydanticCustomError
 
 from gcs.mission.fields import (
     MAX_ITEMS,
-    MAX_RANGE_M,
+    NORTH_EAST,
     VEHICLE_ID_PATTERN,
     Altitude_m,
     Angle_rad,
@@ -44,7 +44,6 @@ from gcs.mission.fields import (
     VehicleId,
     VelocityNed,
     fixed_length,
-    ranged,
 )
 from gcs.mission.fields import Strict as _Strict
 from gcs.mission.fields import as_map as _map
@@ -261,13 +260,13 @@ else:
 # Obstacles
 
 AltRange = Annotated[
-    tuple[Altitude_m, Altitude_m],  # type: ignore[valid-type]
+    tuple[Altitude_m, Altitude_m],
     _fixed_length(2, "a list of 2 numbers [alt_min, alt_max]"),
 ]
-_NE = Annotated[
-    float, ranged(-MAX_RANGE_M, MAX_RANGE_M, "m", "a north/east coordinate (100 km of the origin)")
+Vec2 = Annotated[
+    tuple[NORTH_EAST, NORTH_EAST],
+    _fixed_length(2, "a list of 2 numbers [north, east]"),
 ]
-Vec2 = Annotated[tuple[_NE, _NE], _fixed_length(2, "a list of 2 numbers [north, east]")]
 
 
 class _Obstacle(_Strict):
@@ -608,7 +607,7 @@ def _check_planner_fleet(planner: Any, leader: Any, vehicles: Any, events: Any):
     """The planner, the leader kind, the vehicle types and the events must go together (each
     planner's config declares what it flies and how it is led)."""
     kind = _map(planner).get("type")
-    if kind not in PLANNERS:
+    if not isinstance(kind, str) or kind not in PLANNERS:
         return
     config = planner_config(kind)
     leader = _map(leader)
@@ -635,7 +634,7 @@ def _check_planner_fleet(planner: Any, leader: Any, vehicles: Any, events: Any):
 def _check_planner(planner: Any, ids: list[str] | None, leader: Any = None):
     planner = _map(planner)
     kind = planner.get("type")
-    if kind in PLANNERS:
+    if isinstance(kind, str) and kind in PLANNERS:
         yield from planner_config(kind).mission_problems(planner, ids)
         yield from planner_config(kind).fleet_problems(planner, _map(leader), ids)
 
@@ -719,9 +718,10 @@ def _obstacle_shapes(obstacles: Any) -> list[tuple[int, str, Any]]:
                 shape = Cylinder(np.array(o.get("center_ne_m"), dtype=float), radius_m, *map(float, alt))
             else:
                 continue
-        except (TypeError, ValueError):
+            # Inside the try: a huge margin (refused by its range) can make the grown polygon degenerate.
+            shapes.append((k, str(o.get("id")), shape.inflated(margin)))
+        except (TypeError, ValueError, np.linalg.LinAlgError):
             continue
-        shapes.append((k, str(o.get("id")), shape.inflated(margin)))
     return shapes
 
 
@@ -783,7 +783,8 @@ def _mission_points(data: Mapping) -> list[tuple[Loc, str, np.ndarray, np.ndarra
             }
             if target is None:
                 continue
-            base = slots.get(group.get("leader"), np.zeros(3))
+            leader_id = group.get("leader")
+            base = slots.get(leader_id, np.zeros(3)) if isinstance(leader_id, str) else np.zeros(3)
             for vid, slot in slots.items():
                 points.append(
                     (

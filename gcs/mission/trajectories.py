@@ -110,7 +110,7 @@ class EightTrajectory(Strict):
         1.0, gt=0, le=100, description="the lobes' width over their length (1: Gerono's curve)"
     )
     axis_yaw_rad: Angle_rad = Field(0.0, description="heading of the eight's long axis (0: north)")
-    phase_rad: Annotated[Angle_rad, Field(ge=0)] = 0.0  # type: ignore[valid-type]
+    phase_rad: Annotated[Angle_rad, Field(ge=0)] = 0.0
 
     def _axes(self) -> tuple[np.ndarray, np.ndarray]:
         c, s = math.cos(self.axis_yaw_rad), math.sin(self.axis_yaw_rad)
