@@ -33,6 +33,7 @@ from sitl.autopilot.attitude_orders import AttitudeOrders
 from sitl.autopilot.commander import Autopilot
 from sitl.autopilot.mission_items import LOCATION_ALT_MAX_M
 from sitl.autopilot.params import ParamError, ParamTable
+from sitl.autopilot.setpoint_limits import setpoint_problem
 from sitl.mavlink.telemetry import StreamScheduler, TelemetryEncoder
 from vehicles.control.setpoint import Setpoint
 from vehicles.frames import GeoPoint, euler_from_quat, geodetic_to_ned, ned_to_geodetic
@@ -346,6 +347,13 @@ class MessageHandler:
         if not all(math.isfinite(v) for v in used):
             self.telemetry.error_counts.rejected_setpoints += 1
             self._warn_once("nan", "Offboard setpoint ignored: a used field is NaN or infinite")
+            return None
+        out_of_range = setpoint_problem(pos, vel, acc, yaw_rate)  # NaN (ignored) fields compare False
+        if out_of_range is not None:
+            self.telemetry.error_counts.rejected_setpoints += 1
+            self._warn_once(
+                f"range:{out_of_range.split(' ', 2)[:2]}", f"Offboard setpoint ignored: {out_of_range}"
+            )
             return None
         sp = Setpoint(pos, vel, acc, yaw, yaw_rate)
         if not sp.is_trackable():
