@@ -501,6 +501,7 @@ class Mission(_Strict):
     min_vehicles: int = Field(
         1,
         ge=1,
+        le=MAX_VEHICLES,
         description="the mission goes on while at least this many vehicles fly in the formation; below "
         "that the fleet lands (default 1: fly on with whoever is left, as on_vehicle_lost: continue did)",
     )

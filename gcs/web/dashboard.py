@@ -62,7 +62,7 @@ from collections import deque
 import numpy as np
 import viser
 
-from gcs.link_health import HEARTBEAT_TIMEOUT_S
+from gcs.link_health import link_silence
 from gcs.mission.vehicle_config import AIRBORNE_START_S, boots_in_flight, plane_params
 from gcs.runner import MissionRunner
 from gcs.web.access import DashboardAccess, guarded_serve, is_loopback, new_token
@@ -572,13 +572,13 @@ class Dashboard:
         fallbacks = info.fallbacks if info is not None else {}
         rows = ["| vehicle | mode | armed | link | landed | GPS | plan |", "|---|---|---|---|---|---|---|"]
         for v in self.runner.fleet:
-            age_s = now_s - v.last_heartbeat_s
+            age_s = now_s - v.last_heard_s  # since anything was heard (gcs/link_health.py)
             if math.isinf(age_s):
                 link = "none"
-            elif v.id in self.runner.lost:
+            elif v.id in self.runner.lost or link_silence(now_s, v.last_heard_s, v.last_heartbeat_s):
                 link = f"lost ({age_s:.1f} s)"
             else:
-                link = f"{'lost' if age_s > HEARTBEAT_TIMEOUT_S else 'ok'} ({age_s:.1f} s)"
+                link = f"ok ({age_s:.1f} s)"
             landed = LANDED_STATE_NAMES.get(v.landed_state, f"? {v.landed_state}")
             plan = fallbacks.get(v.id, "ok") if info is not None else "-"
             cells = (v.id, v.mode, "yes" if v.armed else "no", link, landed, "ok" if v.gps_ok else "no", plan)
