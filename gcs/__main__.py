@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from gcs.launcher import DEFAULT_BASE_PORT, sitl_argv
+from mavproto.signing import load_key_file
 from gcs.mission.cli import schema_main, validate_main
 from gcs.mission.loader import MissionError, load_mission
 from gcs.report import write_report
@@ -124,6 +125,13 @@ def _add_fleet_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--qgc", action="store_true", help="vehicles also stream to UDP 14550 for QGroundControl"
     )
+    parser.add_argument(
+        "--signing-key-file",
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing: sign everything sent, refuse unsigned or replayed frames, and start the "
+        "vehicles with the same key. FILE: one line, 64 hex digits or a passphrase (SHA-256, as MAVProxy)",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -141,13 +149,24 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         speedup = _resolve_speedup(args)
+        if args.signing_key_file is not None:
+            load_key_file(args.signing_key_file)  # a bad file is named before anything starts
     except ValueError as err:
         print(f"gcs: {err}", file=sys.stderr)
         return 2
     if args.command == "fleet-commands":
         for k in range(len(mission.vehicles)):
             state = args.state_root / mission.vehicles[k].id if args.state_root else None
-            argv = sitl_argv(mission, k, args.base_port, speedup, args.qgc, state, args.clock == "lockstep")
+            argv = sitl_argv(
+                mission,
+                k,
+                args.base_port,
+                speedup,
+                args.qgc,
+                state,
+                args.clock == "lockstep",
+                signing_key_file=args.signing_key_file,
+            )
             print(shlex.join(argv))
         return 0
     return _run(mission, args, speedup)
@@ -178,6 +197,7 @@ def _run(mission, args, speedup: float | None) -> int:
         gcs_link=args.qgc,
         operator=args.operator,
         vehicles_per_process=args.vehicles_per_process,
+        signing_key_file=args.signing_key_file,
     )
     if args.operator and args.headless:
         print("gcs: --operator needs the dashboard (drop --headless)", file=sys.stderr)

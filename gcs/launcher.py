@@ -34,9 +34,12 @@ def sitl_argv(
     gcs_link: bool = False,
     state_dir: Path | None = None,
     lockstep: bool = False,
+    signing_key_file: Path | None = None,
 ) -> list[str]:
     """`lockstep`: the vehicle waits for its clock master (the GCS) at the port 1000 above its
-    API port; `speedup` is then only what it goes on at if the master vanishes (None: 1x)."""
+    API port; `speedup` is then only what it goes on at if the master vanishes (None: 1x).
+    `signing_key_file`: the vehicle signs with the key in it (the path goes on the command line,
+    never the key)."""
     v = mission.vehicles[index]
     home = ned_to_geodetic(v.spawn_ned_m, mission.origin.geo_point())
     argv = [
@@ -74,6 +77,8 @@ def sitl_argv(
     # Parameters and tlog in the run's own directory: every run starts from the defaults (the
     # mission file says what to change) and keeps its logs.
     argv += ["--state-dir", str(state_dir)] if state_dir is not None else ["--ephemeral"]
+    if signing_key_file is not None:
+        argv += ["--signing-key-file", str(Path(signing_key_file).resolve())]
     wind = mission.environment.wind_ned_mps
     if any(wind):
         argv += ["--wind-ned=" + ",".join(f"{w:g}" for w in wind)]
@@ -168,6 +173,7 @@ def start_fleet(
     gcs_link: bool = False,
     lockstep: bool = False,
     per_process: int | None = 1,
+    signing_key_file: Path | None = None,
 ) -> FleetProcesses:
     """Start the mission's vehicles: `per_process` vehicles in each `python -m sitl` process
     (None: process_groups decides). Logs: <id>.log per process of one vehicle, else
@@ -180,7 +186,14 @@ def start_fleet(
         for group in groups:
             argvs = [
                 sitl_argv(
-                    mission, k, base_port, speedup, gcs_link, log_dir / mission.vehicles[k].id, lockstep
+                    mission,
+                    k,
+                    base_port,
+                    speedup,
+                    gcs_link,
+                    log_dir / mission.vehicles[k].id,
+                    lockstep,
+                    signing_key_file,
                 )
                 for k in group
             ]

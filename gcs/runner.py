@@ -52,6 +52,7 @@ from gcs.report import Trace, compute_metrics, criteria_held, timing_metrics
 from mavproto.codec import MAV
 from mavproto.lockstep import master_port_for
 from mavproto.modes import FlightMode
+from mavproto.signing import load_key_file
 from mavproto.tlog import TlogWriter
 
 LANDED_STATE_IN_AIR = 2
@@ -112,6 +113,7 @@ class RunOptions:
     connect_timeout_wall_s: float = 30.0
     vehicle_lost_wall_s: float = 3.0  # lockstep: a vehicle silent this long leaves the barrier
     vehicles_per_process: int | None = None  # None: gcs.launcher.process_groups decides
+    signing_key_file: Path | None = None  # MAVLink 2 signing (mavproto/signing.py), passed to vehicles
 
     def __post_init__(self) -> None:
         if self.clock not in ("lockstep", "wall"):
@@ -130,6 +132,7 @@ class RunStatus:
     mission_time_s: float = 0.0
     error: str = ""
     events: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # strangers on a vehicle's link (see the log)
 
 
 class MissionRunner:
@@ -173,6 +176,7 @@ class MissionRunner:
         self.unfaithful: list[str] = []  # wall clock: what fell behind, when
         self.wall_lag_max_s = 0.0
         self._last_wall_warning = -math.inf
+        self._conflicts_told: set[tuple[str, int]] = set()
         self.formation_after_boot_s: float | None = None  # a fleet booted in flight: when t = 0 came
         self.handed_back: list[str] = []  # planes left in RTL at the end instead of landed (ArduPlane)
 
@@ -233,6 +237,7 @@ class MissionRunner:
                     self.options.gcs_link,
                     lockstep=self.lockstep,
                     per_process=self.options.vehicles_per_process,
+                    signing_key_file=self.options.signing_key_file,
                 )
                 self._log(f"started {len(self.ids)} SITL vehicles (logs in {self.options.log_dir})")
             self._start_tlog()
@@ -352,6 +357,7 @@ class MissionRunner:
         return [vid for vid in self.ids if vid not in self.lost]
 
     async def _open_links(self) -> None:
+        key = None if self.options.signing_key_file is None else load_key_file(self.options.signing_key_file)
         for k, vid in enumerate(self.ids):
             self.links[vid] = await open_link(
                 vid,
@@ -359,6 +365,7 @@ class MissionRunner:
                 self.options.base_port + k,
                 self.clock,
                 lambda v, msg: self.fleet.update(v, msg, self.clock.now_s()),
+                signing_key=key,
             )
 
     def _start_tlog(self) -> None:
@@ -383,13 +390,21 @@ class MissionRunner:
             )
 
     def _check_conflicts(self) -> None:
+        """A second address speaking with a vehicle's sysid (a stale vehicle, or a spoofed
+        heartbeat) is logged once per address and ignored: the link keeps its live peer (the
+        link refuses the other address), and one stranger's frame is no reason to abort."""
         for vid, link in self.links.items():
             if link.conflict is not None:
-                port = self.options.base_port + self.ids.index(vid)
                 a, b = link.peer or ("?", 0), link.conflict
-                raise MissionAborted(
-                    f"{vid}: two vehicles with sysid {link.sysid} talk to port {port} "
-                    f"({a[0]}:{a[1]} and {b[0]}:{b[1]}); stop the stale one"
+                link.conflict = None
+                if b in self._conflicts_told:
+                    continue
+                self._conflicts_told.add(b)
+                port = self.options.base_port + self.ids.index(vid)
+                self.status.warnings.append(f"{vid}: sysid {link.sysid} also heard from {b[0]}:{b[1]}")
+                self._log(
+                    f"WARNING {vid}: a second address claims sysid {link.sysid} on port {port} "
+                    f"({b[0]}:{b[1]}, flying {a[0]}:{a[1]}); ignored (a stale vehicle or a spoofer?)"
                 )
 
     async def _heartbeats(self) -> None:
@@ -845,6 +860,7 @@ class MissionRunner:
                 for k, v in enumerate(self.fleet)
             ],
             "events": self.status.events,
+            "warnings": self.status.warnings,
             "plane_start": self._plane_start_report(),
             "metrics": metrics,
             "timing": {

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import common as mavlink2
 
 from mavproto import fastcodec
+from mavproto.signing import Verifier
 
 MAV = mavlink2
 
@@ -35,6 +36,11 @@ class DatagramParser:
     A datagram that is exactly one MAVLink 2 frame (what every autopilot sends) is decoded in
     one call, without pymavlink's byte-by-byte state machine; `wanted`, when given, is the set
     of message ids worth decoding at all (a ground station ignores most of a vehicle's streams).
+
+    `verifier` (a mavproto.signing.Verifier, settable at any time): with signing on, a frame is
+    decoded only if its signature is good and new (or it is one MAVLink lets through unsigned);
+    refused frames are counted in `refused` (and by kind in the verifier). Unwanted frames are
+    skipped before the check: what is not acted on needs no SHA-256.
     """
 
     def __init__(
@@ -50,6 +56,8 @@ class DatagramParser:
         self.latest_only = latest_only
         self.bad_frames = 0
         self.skipped = 0  # frames not decoded because their id is not wanted (or superseded)
+        self.verifier: Verifier | None = None
+        self.refused = 0  # frames the verifier refused (unsigned, bad signature, replayed)
 
     def parse(self, datagram: bytes) -> list:
         """The valid messages of one datagram: MAVLink 2 frames one after the other are split by
@@ -68,14 +76,18 @@ class DatagramParser:
             i += length
         out = []
         if spans:
-            wanted, latest_only, mav = self.wanted, self.latest_only, self._mav
+            wanted, latest_only, mav, verifier = self.wanted, self.latest_only, self._mav, self.verifier
             last = {msg_id: k for k, (_, _, msg_id) in enumerate(spans) if msg_id in latest_only}
             for k, (start, length, msg_id) in enumerate(spans):
                 if (wanted is not None and msg_id not in wanted) or last.get(msg_id, k) != k:
                     self.skipped += 1
                     continue
+                frame = datagram[start : start + length]
+                if verifier is not None and not verifier.check(frame):
+                    self.refused += 1
+                    continue
                 try:
-                    out.append(fastcodec.decode(mav, datagram[start : start + length]))
+                    out.append(fastcodec.decode(mav, frame))
                 except Exception:  # bad CRC, unknown id, bad length (BadFrame, pymavlink's MAVError)
                     self.bad_frames += 1
         if i < n:
@@ -93,6 +105,8 @@ class DatagramParser:
         for m in msgs:
             if m.get_type() == "BAD_DATA":
                 self.bad_frames += 1
+            elif self.verifier is not None and not self.verifier.check(bytes(m.get_msgbuf())):
+                self.refused += 1
             else:
                 out.append(m)
         if mav.buf_len() > 0:

@@ -8,7 +8,8 @@ tables (struct layout, field order, CRC_EXTRA), so this module builds and reads 
 the bytes are those pymavlink would produce (tests/test_fastcodec.py compares them for every
 scalar message of the dialect), and a decoded message is pymavlink's own message object.
 
-Everything else (arrays, strings, signed frames) goes through pymavlink.
+Everything else (arrays, strings) goes through pymavlink. A signing encoder (mavproto.signing)
+signs either way; received signatures are checked by mavproto.signing.Verifier before decode.
 
 `pack(mav, msg)` is pymavlink's pack plus what it leaves to `MAVLink.send()`: the sequence
 number advances with every message, as on a real autopilot's link.
@@ -20,6 +21,8 @@ import struct
 
 from fastcrc.crc16 import mcrf4xx
 from pymavlink.dialects.v20 import common as mavlink2
+
+from mavproto.signing import append_signature, now_timestamp
 
 _HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
@@ -54,6 +57,8 @@ for _cls in mavlink2.mavlink_map.values():
 
 def pack(mav: mavlink2.MAVLink, msg) -> bytes:
     """msg.pack(mav), advancing mav's sequence number (pymavlink's pack alone does not)."""
+    if mav.signing.sign_outgoing:  # pymavlink only counts up from its last timestamp
+        mav.signing.timestamp = max(mav.signing.timestamp, now_timestamp())
     data = msg.pack(mav)
     mav.seq = (mav.seq + 1) % 256
     return data
@@ -63,20 +68,30 @@ def pack_fields(mav: mavlink2.MAVLink, cls, *values) -> bytes:
     """The frame of cls(*values) (fields in declaration order) from `mav`, the sequence number
     advanced: the same bytes as pack(mav, cls(*values)), built in one struct call."""
     layout = _BY_CLASS.get(cls)
-    if layout is None or mav.signing.sign_outgoing:
+    if layout is None:
         return pack(mav, cls(*values))
+    signed = mav.signing.sign_outgoing
     payload = layout.body.pack(*[values[i] for i in layout.wire_order])
     n = len(payload)
     while n > 1 and payload[n - 1] == 0:  # MAVLink 2 drops trailing zeros of the payload
         n -= 1
     msg_id = layout.msg_id
     frame = _HEADER.pack(
-        0xFD, n, 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16
+        0xFD,
+        n,
+        _IFLAG_SIGNED if signed else 0,
+        0,
+        mav.seq,
+        mav.srcSystem,
+        mav.srcComponent,
+        msg_id & 0xFFFF,
+        msg_id >> 16,
     )
     frame += payload[:n]
     crc = mcrf4xx(layout.crc_extra, mcrf4xx(frame[1:], 0xFFFF))
     mav.seq = (mav.seq + 1) % 256
-    return frame + _CRC.pack(crc)
+    frame += _CRC.pack(crc)
+    return append_signature(mav, frame) if signed else frame
 
 
 class BadFrame(Exception):

@@ -5,6 +5,7 @@
 #   scripts/launch_fleet.sh -n N [--vehicle quad|plane] [--plane-model low_order|6dof] [--dialect px4|ardupilot]
 #                           [--clock wall|lockstep] [--speedup K] [--base-port P] [--qgc]
 #   scripts/launch_fleet.sh --stop
+#   (either form also takes --signing-key-file FILE: MAVLink 2 signing with the key in FILE)
 #
 # Vehicle k (0-based) is sysid k+1 and streams to UDP 127.0.0.1:(base+k), base 14540 like PX4
 # SITL; --qgc also streams every vehicle to 14550 for QGroundControl. A mission's planes are the
@@ -37,7 +38,7 @@ stop_fleet() {
   rm -f "$PIDS"
 }
 
-mission="" count="" vehicle="quad" plane_model="low_order" dialect="px4" speedup="1" base="14540" qgc="" clock=""
+mission="" count="" vehicle="quad" plane_model="low_order" dialect="px4" speedup="1" base="14540" qgc="" clock="" signing=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --stop) stop_fleet; exit 0 ;;
@@ -50,6 +51,7 @@ while [ $# -gt 0 ]; do
     --clock) clock="${2:?--clock needs lockstep or wall}"; shift 2 ;;
     --base-port) base="${2:?--base-port needs a port}"; shift 2 ;;
     --qgc) qgc="--qgc"; shift ;;
+    --signing-key-file) signing=(--signing-key-file "$(realpath "${2:?--signing-key-file needs a file}")"); shift 2 ;;
     -*) echo "launch_fleet: unknown option $1" >&2; usage 2 ;;
     *) mission="$1"; shift ;;
   esac
@@ -64,11 +66,11 @@ case "$clock" in lockstep|wall) ;; *) echo "launch_fleet: --clock must be lockst
 # 5 m apart eastward from PX4 SITL's default home.
 if [ -n "$mission" ]; then
   commands="$("$PY" -m gcs fleet-commands "$mission" --clock "$clock" --speedup "$speedup" --base-port "$base" \
-    $qgc --state-root "$FLEET_DIR")" || exit 2
+    $qgc --state-root "$FLEET_DIR" "${signing[@]}")" || exit 2
   names="$("$PY" -c 'import sys; from gcs.mission.loader import load_mission; print("\n".join(load_mission(sys.argv[1]).vehicle_ids))' "$mission")"
 else
   case "$count" in ''|*[!0-9]*) echo "launch_fleet: -n needs a positive number" >&2; exit 2 ;; esac
-  commands="$("$PY" - "$count" "$vehicle" "$speedup" "$base" "$qgc" "$dialect" "$FLEET_DIR" "$clock" "$plane_model" <<'PYEOF'
+  commands="$("$PY" - "$count" "$vehicle" "$speedup" "$base" "$qgc" "$dialect" "$FLEET_DIR" "$clock" "$plane_model" "${signing[@]}" <<'PYEOF'
 import shlex, sys
 from vehicles.frames import GeoPoint, ned_to_geodetic
 n, vehicle, speedup, base, qgc = int(sys.argv[1]), sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5]
@@ -85,6 +87,7 @@ for k in range(n):
         argv += ["--lockstep"]
     if qgc:
         argv += ["--out", "127.0.0.1:14550"]
+    argv += sys.argv[10:]  # --signing-key-file FILE
     print(shlex.join(argv))
 PYEOF
 )"

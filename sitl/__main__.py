@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+from mavproto.signing import load_key_file
 from mavproto.lockstep import LOCKSTEP_PORT_OFFSET, master_port_for
 from sitl.autopilot.params import ParamError
 from sitl.autopilot.plane_airframe import PLANE_MODELS
@@ -120,6 +121,21 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help="where parameters persist (params.parm) and telemetry logs go (*.tlog); "
         "default sitl-state/DIALECT-VEHICLE-SYSID in the current directory",
+    )
+    ap.add_argument(
+        "--signing-key-file",
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing: sign everything sent, refuse unsigned frames (RADIO_STATUS aside), bad "
+        "signatures and replays. FILE holds one line: 64 hex digits (the 32-byte key) or a passphrase "
+        "(key = its SHA-256, as MAVProxy's `signing setup PASSPHRASE`). The key and timestamps persist "
+        "in the state dir (signing.json)",
+    )
+    ap.add_argument(
+        "--signing-setup",
+        action="store_true",
+        help="accept SETUP_SIGNING while signing is off (this link is trusted); with signing on only "
+        "a SETUP_SIGNING signed with the current key is accepted",
     )
     ap.add_argument(
         "--ephemeral", action="store_true", help="keep no parameter file and write no telemetry log"
@@ -269,10 +285,13 @@ def config_from_args(args) -> VehicleConfig:
         gusts=tuple(args.gust),
         sensors=sensors,
         lockstep_master=lockstep_master,
+        signing_key=None if args.signing_key_file is None else load_key_file(args.signing_key_file),
+        signing_setup=args.signing_setup,
     )
     if not args.ephemeral:
         state = args.state_dir or Path("sitl-state") / f"{args.dialect}-{args.vehicle}-{args.sysid}"
         cfg.param_file = state / "params.parm"
+        cfg.signing_state = state / "signing.json"
         cfg.tlog = state / time.strftime("flight-%Y%m%d-%H%M%S.tlog", time.gmtime())
     return cfg
 
@@ -300,6 +319,7 @@ def counted_configs(cfg: VehicleConfig, count: int, explicit_state_dir: bool) ->
                 else state.with_name(f"{state.name.rsplit('-', 1)[0]}-{cfg.sysid + k}")
             )
             c.param_file = state / "params.parm"
+            c.signing_state = state / "signing.json"
             c.tlog = state / cfg.tlog.name
         out.append(c)
     return out

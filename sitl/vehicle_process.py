@@ -30,6 +30,7 @@ from sitl.lockstep import LockstepClient
 from sitl.mavlink.handlers import MessageHandler
 from sitl.mavlink.link import UdpLink
 from sitl.mavlink.mission_protocol import MissionServer
+from sitl.mavlink.signing_state import VehicleSigning
 from sitl.mavlink.telemetry import StreamScheduler, TelemetryEncoder
 from vehicles.control.fixed_wing_guidance import min_loiter_radius_m
 from vehicles.environment import DiscreteGust, GpsSpec, build_wind
@@ -70,6 +71,9 @@ class VehicleConfig:
     gusts: tuple[DiscreteGust, ...] = ()
     sensors: SensorSpec = field(default_factory=SensorSpec)  # IMU, barometer, AHRS (default ideal)
     lockstep_master: tuple[str, int] | None = None  # the clock master's report port (None: wall clock)
+    signing_key: bytes | None = None  # MAVLink 2 signing key (sitl/mavlink/signing_state.py)
+    signing_setup: bool = False  # accept SETUP_SIGNING while unsigned (a trusted link)
+    signing_state: Path | None = None  # where the key and timestamps persist (None: not kept)
 
 
 def build_airframe(cfg: VehicleConfig, spec: QuadAirframeSpec | None = None):
@@ -176,6 +180,12 @@ class VehicleProcess:
         self.handler = MessageHandler(
             self.mav, self.autopilot, self.params, self.telemetry, self.streams, missions=self.mission_server,
         )  # fmt: skip
+        self.signing = VehicleSigning(
+            self.mav, self.parser, self.autopilot.say, cfg.signing_key, cfg.signing_state, cfg.signing_setup
+        )
+        if self.signing.load_problem:
+            self.autopilot.say(SEV_WARNING, self.signing.load_problem)
+        self.handler.signing = self.signing
         self.boot_unix_us = time.time_ns() // 1000 if link is None else STEPPED_BOOT_UNIX_US
         self.telemetry.boot_unix_us = self.boot_unix_us
         self.tlog = None
@@ -224,6 +234,7 @@ class VehicleProcess:
         self._stop = True
 
     def close(self) -> None:
+        self.signing.close()
         self.link.close()
         if self.lockstep is not None:
             self.lockstep.close()
@@ -348,6 +359,8 @@ class VehicleProcess:
                     traceback.print_exc(file=sys.stderr)
                     self.autopilot.say(SEV_ERROR, f"Internal error handling {msg.get_type()} (see the log)")
         counts.invalid_frames = self.parser.bad_frames
+        counts.signing_refused = self.parser.refused
+        self.signing.after_input()
         self.mission_server.tick()
 
     def _send_due(self) -> None:

@@ -29,6 +29,7 @@ from gcs.link.attitude_orders import attitude_order_messages
 from gcs.planners.base import SetpointCommand
 from mavproto import fastcodec
 from mavproto.codec import BUNDLE_MAX_BYTES, MAV, DatagramParser, new_mavlink
+from mavproto.signing import Verifier, enable_signing
 from mavproto.setpoints import IGNORE_AX, IGNORE_PX, IGNORE_VX, type_mask_for
 from mavproto.tlog import TlogWriter
 
@@ -69,6 +70,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         clock: Clock,
         on_message: Callable,
         tlog: TlogWriter | None = None,
+        signing_key: bytes | None = None,
     ) -> None:
         self.vehicle_id = vehicle_id
         self.tlog = tlog  # the GCS's telemetry log, shared by every link
@@ -79,6 +81,9 @@ class VehicleLink(asyncio.DatagramProtocol):
         self.parser = DatagramParser(
             new_mavlink(GCS_SYSID, GCS_COMPID), wanted=MESSAGE_IDS_USED, latest_only=MESSAGE_IDS_LATEST_ONLY
         )
+        if signing_key is not None:  # sign all we send, act only on what is signed (mavproto/signing.py)
+            enable_signing(self.mav, signing_key)
+            self.parser.verifier = Verifier(signing_key)
         self.transport: asyncio.DatagramTransport | None = None
         self.peer: tuple[str, int] | None = None
         self.foreign_messages = 0
@@ -352,11 +357,13 @@ async def open_link(
     on_message,
     host: str = "127.0.0.1",
     tlog: TlogWriter | None = None,
+    signing_key: bytes | None = None,
 ) -> VehicleLink:
     loop = asyncio.get_running_loop()
     try:
         _, protocol = await loop.create_datagram_endpoint(
-            lambda: VehicleLink(vehicle_id, sysid, clock, on_message, tlog), local_addr=(host, port)
+            lambda: VehicleLink(vehicle_id, sysid, clock, on_message, tlog, signing_key),
+            local_addr=(host, port),
         )
     except OSError as err:
         raise OSError(f"{vehicle_id}: cannot listen on UDP {host}:{port}: {err.strerror or err}") from None

@@ -3,6 +3,13 @@
 `MessageHandler.handle(msg, reply)` acts on one valid message; `reply(bytes)` sends to the peer
 that sent it. Messages addressed to another system (target_system not 0 and not ours) are
 ignored, as PX4 and ArduPilot do. Every COMMAND_LONG/COMMAND_INT for us gets a COMMAND_ACK.
+
+Broadcasts (target_system 0) that change the flight are refused: arming, disarming, takeoff,
+landing, return, reposition, mission start, mode changes (COMMAND_* DENIED, SET_MODE's ACK
+DENIED) and setpoints. Our choice, stricter than ArduPilot (whose routing delivers a broadcast
+to the vehicle itself) and close to PX4's MAVLink receiver (which takes target 0 only for a few
+information requests): a broadcast arm or setpoint would reach every vehicle of a fleet at once.
+Information requests (REQUEST_MESSAGE, SET_MESSAGE_INTERVAL, ...) may still be broadcast.
 """
 
 from __future__ import annotations
@@ -42,6 +49,24 @@ _POS_BITS = (IGNORE_PX, IGNORE_PY, IGNORE_PZ)
 FORCE_DISARM_MAGIC = 21196
 MAVLINK_IFLAG_SIGNED = 0x01
 _TIMESYNC_HAS_TARGET = "target_system" in MAV.MAVLink_timesync_message.fieldnames
+ADDRESSED_ONLY_COMMANDS = frozenset(
+    (
+        MAV.MAV_CMD_COMPONENT_ARM_DISARM,
+        MAV.MAV_CMD_NAV_TAKEOFF,
+        MAV.MAV_CMD_NAV_LAND,
+        MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        MAV.MAV_CMD_DO_REPOSITION,
+        MAV.MAV_CMD_DO_CHANGE_SPEED,
+        MAV.MAV_CMD_MISSION_START,
+        MAV.MAV_CMD_DO_SET_MISSION_CURRENT,
+        MAV.MAV_CMD_DO_SET_MODE,
+        MAV_CMD_GUIDED_CHANGE_HEADING,
+        MAV_CMD_GUIDED_CHANGE_SPEED,
+    )
+)
+ADDRESSED_ONLY_MESSAGES = frozenset(
+    ("SET_MODE", "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "SET_ATTITUDE_TARGET")
+)
 
 
 class MessageHandler:
@@ -64,6 +89,7 @@ class MessageHandler:
         self._warned: set[str] = set()
         self.missions = missions  # sitl.mavlink.mission_protocol.MissionServer
         self.attitude_orders = AttitudeOrders(autopilot)
+        self.signing = None  # sitl.mavlink.signing_state.VehicleSigning (set by the vehicle)
         self._dispatch = {
             "HEARTBEAT": self._heartbeat,
             "REQUEST_DATA_STREAM": self._request_data_stream,
@@ -78,6 +104,7 @@ class MessageHandler:
             "PARAM_SET": self._param_set,
             "PING": self._ping,
             "TIMESYNC": self._timesync,
+            "SETUP_SIGNING": self._setup_signing,
         }
         for name in MISSION_MESSAGES:
             self._dispatch[name] = self._mission
@@ -91,7 +118,9 @@ class MessageHandler:
         fn = self._dispatch.get(msg.get_type())
         if fn is None:
             return
-        if msg.get_header().incompat_flags & MAVLINK_IFLAG_SIGNED:
+        if msg.get_header().incompat_flags & MAVLINK_IFLAG_SIGNED and not (
+            self.signing is not None and self.signing.enabled
+        ):
             # No signing key here, so no signature can be checked: a library that does not
             # support signing must drop signed packets (mavlink.io message signing).
             self._warn_once("signed", "Signed MAVLink frames ignored: this vehicle has no signing key")
@@ -100,11 +129,40 @@ class MessageHandler:
         if target not in (0, self.sysid):
             self.telemetry.error_counts.foreign_messages += 1
             return
+        if target == 0 and self._refuse_broadcast(msg, reply):
+            return
         target_comp = getattr(msg, "target_component", 0)
         if target_comp not in (0, self.compid) and msg.get_type() != "SET_MODE":
             self.telemetry.error_counts.foreign_messages += 1
             return
         fn(msg, reply)
+
+    def _refuse_broadcast(self, msg, reply: Reply) -> bool:
+        """A flight-changing broadcast (see the module docstring): refuse it, ACK DENIED, say so once."""
+        kind = msg.get_type()
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            if msg.command not in ADDRESSED_ONLY_COMMANDS:
+                return False
+            self._ack(msg, msg.command, cmdr.DENIED, reply)
+        elif kind == "SET_MODE":
+            self._ack(msg, MAV.MAV_CMD_DO_SET_MODE, cmdr.DENIED, reply)
+        elif kind not in ADDRESSED_ONLY_MESSAGES:
+            return False
+        self.telemetry.error_counts.broadcast_refused += 1
+        self._warn_once(
+            f"bcast{kind}",
+            f"Broadcast {kind} refused: address sysid {self.sysid}",
+        )
+        return True
+
+    def _setup_signing(self, msg, reply: Reply) -> None:
+        if self.signing is None:
+            self._warn_once("setupsig", "SETUP_SIGNING ignored: this vehicle has no signing support")
+            return
+        if msg.target_system != self.sysid:
+            self._warn_once("setupsig0", "SETUP_SIGNING refused: it must name this vehicle's sysid")
+            return
+        self.signing.handle_setup(msg, bool(msg.get_header().incompat_flags & MAVLINK_IFLAG_SIGNED))
 
     def _warn_once(self, key: str, text: str) -> None:
         """A STATUSTEXT for a recurring bad input, once per kind (a 20 Hz stream must not flood)."""

@@ -444,16 +444,25 @@ class TelemetryEncoder:
 class ErrorCounts:
     """What the vehicle refused, so a user can see it: SYS_STATUS errors_comm holds the invalid
     frames, errors_count1 the refused setpoints, errors_count2 the messages addressed to another
-    system, errors_count3 the internal errors while handling a message."""
+    system, errors_count3 the internal errors while handling a message, errors_count4 the frames
+    refused by signing (unsigned, bad signature, replayed) and commands refused as broadcasts."""
 
     invalid_frames: int = 0
     rejected_setpoints: int = 0
     foreign_messages: int = 0
     internal_errors: int = 0
+    signing_refused: int = 0
+    broadcast_refused: int = 0
 
     def as_sys_status(self) -> tuple[int, int, int, int, int]:
-        counts = (self.invalid_frames, self.rejected_setpoints, self.foreign_messages, self.internal_errors)
-        return (*(min(n, UINT16_MAX) for n in counts), 0)
+        counts = (
+            self.invalid_frames,
+            self.rejected_setpoints,
+            self.foreign_messages,
+            self.internal_errors,
+            self.signing_refused + self.broadcast_refused,
+        )
+        return tuple(min(n, UINT16_MAX) for n in counts)  # type: ignore[return-value]
 
 
 def _clamp16(x: float) -> int:

@@ -1,0 +1,124 @@
+"""MAVLink 2 signing (mavproto/signing.py, sitl/mavlink/signing_state.py) and stranger control:
+a signed pymavlink client flies, a stranger's unsigned arm, setpoint and forced disarm are
+refused and counted, a replayed signed frame is refused (also after the vehicle restarts from
+its state dir), and broadcast arming is refused on a vehicle without signing."""
+
+import hashlib
+import time
+
+from conftest import running_vehicle
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
+
+from mavproto.signing import Verifier, key_from_text, now_timestamp
+
+PASSPHRASE = "correct horse battery staple"
+ARM = mavlink2.MAV_CMD_COMPONENT_ARM_DISARM
+FORCE_DISARM_MAGIC = 21196
+
+
+def _signed_mav(key, sysid=255, compid=190, ts=None):
+    mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    mav.signing.secret_key = key
+    mav.signing.sign_outgoing = True
+    mav.signing.timestamp = now_timestamp() if ts is None else ts
+    return mav
+
+
+def test_verifier_takes_pymavlink_signed_frames_once_and_refuses_unsigned_forged_and_replayed():
+    key = key_from_text(PASSPHRASE)
+    assert key == hashlib.sha256(PASSPHRASE.encode()).digest()  # MAVProxy's passphrase_to_key
+    assert key_from_text("ab" * 32) == bytes([0xAB] * 32)
+    v = Verifier(key)
+    mav = _signed_mav(key)
+    frame = mav.command_long_encode(1, 1, ARM, 0, 1, 0, 0, 0, 0, 0, 0).pack(mav)
+    assert v.check(frame) and not v.check(frame) and v.replays == 1
+    newer = mav.heartbeat_encode(6, 8, 0, 0, 4, 3).pack(mav)
+    assert v.check(newer)
+    forged = bytearray(mav.heartbeat_encode(6, 8, 0, 0, 4, 3).pack(mav))
+    forged[-1] ^= 1
+    assert not v.check(bytes(forged)) and v.bad_signatures == 1
+    wrong_key = _signed_mav(key_from_text("another passphrase"))
+    assert not v.check(wrong_key.heartbeat_encode(6, 8, 0, 0, 4, 3).pack(wrong_key))
+    plain = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+    assert not v.check(plain.command_long_encode(1, 1, ARM, 0, 1, 0, 0, 0, 0, 0, 0).pack(plain))
+    assert v.check(plain.radio_status_encode(200, 200, 100, 0, 0, 0, 0).pack(plain))  # allowed unsigned
+    stale = _signed_mav(key, sysid=7, ts=now_timestamp() - 2 * 60 * 100_000)  # a new stream 2 min old
+    assert not v.check(stale.heartbeat_encode(6, 8, 0, 0, 4, 3).pack(stale))
+    assert (v.unsigned_refused, v.bad_signatures, v.replays) == (1, 2, 2)
+
+
+def _stranger(v):
+    """An unsigned ground station (sysid 254) talking straight to the vehicle's UDP port."""
+    host, port = next(iter(v.conn.clients))
+    return mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=254, source_component=190)
+
+
+def _errors_count4(v):
+    msg = v.recv("SYS_STATUS", 3.0)
+    return msg.errors_count4
+
+
+def test_signed_vehicle_obeys_a_keyed_client_and_refuses_strangers_and_replays(tmp_path):
+    key_file = tmp_path / "key"
+    key_file.write_text(PASSPHRASE + "\n")
+    key = key_from_text(PASSPHRASE)
+    state = tmp_path / "state"
+    extra = ["--signing-key-file", str(key_file), "--state-dir", str(state)]
+    with running_vehicle(speedup=4.0, extra=extra) as v:
+        hb = v.recv("HEARTBEAT", 3.0)
+        assert hb.get_header().incompat_flags & 1  # the vehicle signs what it sends
+        v.conn.setup_signing(key, sign_outgoing=True)
+        v.wait_fix()
+        stranger = _stranger(v)
+        try:
+            stranger.mav.command_long_send(1, 1, ARM, 0, 1, 0, 0, 0, 0, 0, 0)
+            text = v.recv("STATUSTEXT", 3.0, lambda m: "unsigned frame refused" in m.text)
+            assert text is not None and "sysid 254" in text.text
+            assert v.recv("HEARTBEAT", 2.0).base_mode & 128 == 0  # the stranger's arm did nothing
+            # A keyed client: parameter, arm, setpoint.
+            v.conn.mav.param_set_send(1, 1, b"MPC_XY_VEL_MAX", 7.0, mavlink2.MAV_PARAM_TYPE_REAL32)
+            assert v.recv("PARAM_VALUE", 3.0, lambda m: m.param_id == "MPC_XY_VEL_MAX").param_value == 7.0
+            assert v.command(ARM, 1).result == mavlink2.MAV_RESULT_ACCEPTED
+            # The stranger's forced disarm and setpoints are refused; the vehicle stays armed.
+            stranger.mav.command_long_send(1, 1, ARM, 0, 0, FORCE_DISARM_MAGIC, 0, 0, 0, 0, 0)
+            stranger.mav.set_position_target_local_ned_send(0, 1, 1, 1, 0b110111111000, 50, 0, -5, *[0] * 8)
+            time.sleep(0.5)
+            assert v.recv("HEARTBEAT", 2.0).base_mode & 128
+            refused = _errors_count4(v)
+            assert refused >= 3
+            # A signed frame sent again (a recording replayed) is refused.
+            replay = v.conn.mav.command_long_encode(1, 1, ARM, 0, 0, FORCE_DISARM_MAGIC, 0, 0, 0, 0, 0)
+            frame = replay.pack(v.conn.mav)
+            v.conn.mav.signing.timestamp += 1
+            v.conn.write(frame)
+            assert (
+                v.recv("COMMAND_ACK", 2.0, lambda m: m.command == ARM) is not None
+            )  # the original: disarmed
+            v.conn.write(frame)
+            time.sleep(0.3)
+            assert v.command(ARM, 1).result == mavlink2.MAV_RESULT_ACCEPTED
+            v.conn.write(frame)  # the recorded force-disarm again
+            time.sleep(0.5)
+            assert v.recv("HEARTBEAT", 2.0).base_mode & 128  # still armed: the replay was refused
+            assert _errors_count4(v) > refused
+        finally:
+            stranger.close()
+    saved = (state / "signing.json").read_text()
+    assert key.hex() in saved and (state / "signing.json").stat().st_mode & 0o077 == 0
+    # Restarted from its state dir without the key file: still signing, the recording still old.
+    with running_vehicle(speedup=4.0, extra=["--state-dir", str(state)]) as v:
+        assert v.recv("HEARTBEAT", 3.0).get_header().incompat_flags & 1
+        before = _errors_count4(v)
+        v.conn.write(frame)
+        time.sleep(0.5)
+        assert _errors_count4(v) == before + 1
+
+
+def test_broadcast_arm_is_refused_and_an_addressed_one_accepted(vehicle):
+    vehicle.wait_fix()
+    ack = vehicle.command(ARM, 1, target=0)
+    assert ack.result == mavlink2.MAV_RESULT_DENIED
+    assert vehicle.recv("STATUSTEXT", 3.0, lambda m: "Broadcast COMMAND_LONG" in m.text) is not None
+    assert vehicle.recv("HEARTBEAT", 2.0).base_mode & 128 == 0
+    assert vehicle.command(ARM, 1).result == mavlink2.MAV_RESULT_ACCEPTED
