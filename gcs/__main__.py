@@ -16,10 +16,10 @@ import time
 from pathlib import Path
 
 from gcs.launcher import DEFAULT_BASE_PORT, sitl_argv
-from mavproto.signing import load_key_file
 from gcs.mission.cli import schema_main, validate_main
 from gcs.mission.loader import MissionError, load_mission
 from gcs.report import write_report
+from mavproto.signing import load_key_file
 
 
 def _per_process(text: str) -> int | None:

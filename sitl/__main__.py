@@ -11,8 +11,8 @@ import sys
 import time
 from pathlib import Path
 
-from mavproto.signing import load_key_file
 from mavproto.lockstep import LOCKSTEP_PORT_OFFSET, master_port_for
+from mavproto.signing import load_key_file
 from sitl.autopilot.params import ParamError
 from sitl.autopilot.plane_airframe import PLANE_MODELS
 from sitl.mavlink.link import parse_endpoint

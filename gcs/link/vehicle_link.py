@@ -29,8 +29,8 @@ from gcs.link.attitude_orders import attitude_order_messages
 from gcs.planners.base import SetpointCommand
 from mavproto import fastcodec
 from mavproto.codec import BUNDLE_MAX_BYTES, MAV, DatagramParser, new_mavlink
-from mavproto.signing import Verifier, enable_signing
 from mavproto.setpoints import IGNORE_AX, IGNORE_PX, IGNORE_VX, type_mask_for
+from mavproto.signing import Verifier, enable_signing
 from mavproto.tlog import TlogWriter
 
 GCS_SYSID = 255
