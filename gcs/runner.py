@@ -35,6 +35,7 @@ from gcs.clock import ClockFailed, LockstepClock, WallClock
 from gcs.fleet import Fleet
 from gcs.launcher import DEFAULT_BASE_PORT, FleetProcesses, start_fleet
 from gcs.link.lockstep_master import LockstepMaster
+from gcs.link.stranger_watch import StrangerWatch
 from gcs.link.vehicle_link import CommandFailed, VehicleLink, open_link
 from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
@@ -74,7 +75,9 @@ QUIET_STREAMS_HZ = {
     MAV.MAVLINK_MSG_ID_ATTITUDE: 10.0,  # the planners read the yaw only
     MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0,
     MAV.MAVLINK_MSG_ID_VFR_HUD: 1.0,
-    MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 1.0,
+    # Read by gcs/link/stranger_watch.py: at an interval (270 ms) no planner period divides, so
+    # reports also fall between our setpoints, where a stranger's would show.
+    MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 3.7,
     MAV.MAVLINK_MSG_ID_NAMED_VALUE_INT: 1.0,
     MAV.MAVLINK_MSG_ID_DEBUG_VECT: 1.0,
 }
@@ -203,6 +206,14 @@ class MissionRunner:
             p.cancel()
         if lander in done:
             raise MissionAborted("landing requested by the operator")
+
+    def _in_offboard(self, vid: str) -> Callable[[], bool]:
+        return lambda: self.fleet[vid].mode_is(FlightMode.OFFBOARD)
+
+    def _warn(self, text: str) -> None:
+        """A stranger on a link: logged and in the report's `warnings`, the mission goes on."""
+        self.status.warnings.append(text)
+        self._log(f"WARNING {text}")
 
     def _log(self, text: str) -> None:
         stamp = f"[{self.clock.now_s():8.2f}s]"
@@ -366,6 +377,7 @@ class MissionRunner:
                 self.clock,
                 lambda v, msg: self.fleet.update(v, msg, self.clock.now_s()),
                 signing_key=key,
+                watch=StrangerWatch(vid, self._warn, self._in_offboard(vid)),
             )
 
     def _start_tlog(self) -> None:
@@ -401,9 +413,8 @@ class MissionRunner:
                     continue
                 self._conflicts_told.add(b)
                 port = self.options.base_port + self.ids.index(vid)
-                self.status.warnings.append(f"{vid}: sysid {link.sysid} also heard from {b[0]}:{b[1]}")
-                self._log(
-                    f"WARNING {vid}: a second address claims sysid {link.sysid} on port {port} "
+                self._warn(
+                    f"{vid}: a second address claims sysid {link.sysid} on port {port} "
                     f"({b[0]}:{b[1]}, flying {a[0]}:{a[1]}); ignored (a stale vehicle or a spoofer?)"
                 )
 

@@ -26,6 +26,7 @@ from gcs.clock import Clock, LockstepClock
 from gcs.fleet import MESSAGE_IDS_LATEST_ONLY, MESSAGE_IDS_USED
 from gcs.frames import command_in_home_frame
 from gcs.link.attitude_orders import attitude_order_messages
+from gcs.link.stranger_watch import StrangerWatch
 from gcs.planners.base import SetpointCommand
 from mavproto import fastcodec
 from mavproto.codec import BUNDLE_MAX_BYTES, MAV, DatagramParser, new_mavlink
@@ -71,15 +72,19 @@ class VehicleLink(asyncio.DatagramProtocol):
         on_message: Callable,
         tlog: TlogWriter | None = None,
         signing_key: bytes | None = None,
+        watch: StrangerWatch | None = None,
     ) -> None:
         self.vehicle_id = vehicle_id
+        self.watch = watch  # another station on this link (gcs/link/stranger_watch.py)
         self.tlog = tlog  # the GCS's telemetry log, shared by every link
         self.sysid = sysid
         self.clock = clock
         self.on_message = on_message
         self.mav = new_mavlink(GCS_SYSID, GCS_COMPID)
         self.parser = DatagramParser(
-            new_mavlink(GCS_SYSID, GCS_COMPID), wanted=MESSAGE_IDS_USED, latest_only=MESSAGE_IDS_LATEST_ONLY
+            new_mavlink(GCS_SYSID, GCS_COMPID),
+            wanted=MESSAGE_IDS_USED | {MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED},
+            latest_only=MESSAGE_IDS_LATEST_ONLY,
         )
         if signing_key is not None:  # sign all we send, act only on what is signed (mavproto/signing.py)
             enable_signing(self.mav, signing_key)
@@ -120,13 +125,18 @@ class VehicleLink(asyncio.DatagramProtocol):
         self._dispatch(addr, msgs)
 
     def _dispatch(self, addr, msgs) -> None:
+        watch = self.watch
         for msg in msgs:
             if msg.get_srcSystem() != self.sysid:
                 self.foreign_messages += 1
+                if watch is not None and msg.get_type() == "HEARTBEAT":
+                    watch.foreign_heartbeat(msg, addr)
                 continue
             if not self._accept_peer(addr):
                 continue
             self._resolve_waiters(msg)
+            if watch is not None and msg.get_msgId() == MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
+                watch.observed_target(msg)
             self.on_message(self.vehicle_id, msg)
 
     # ------------------------------------------------------------------ lockstep
@@ -317,6 +327,9 @@ class VehicleLink(asyncio.DatagramProtocol):
         mask |= pos_mask | vel_mask | acc_mask
         if self.transport is None or self.peer is None:
             return
+        if self.watch is not None:
+            wire = np.array([*pos, *vel], dtype=np.float32)  # as the vehicle will read them
+            self.watch.sent(mask, tuple(float(x) for x in wire))
         self._queue(
             fastcodec.pack_fields(
                 self.mav,
@@ -358,11 +371,12 @@ async def open_link(
     host: str = "127.0.0.1",
     tlog: TlogWriter | None = None,
     signing_key: bytes | None = None,
+    watch: StrangerWatch | None = None,
 ) -> VehicleLink:
     loop = asyncio.get_running_loop()
     try:
         _, protocol = await loop.create_datagram_endpoint(
-            lambda: VehicleLink(vehicle_id, sysid, clock, on_message, tlog, signing_key),
+            lambda: VehicleLink(vehicle_id, sysid, clock, on_message, tlog, signing_key, watch),
             local_addr=(host, port),
         )
     except OSError as err:
