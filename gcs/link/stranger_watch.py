@@ -6,7 +6,8 @@ Two signs, each warned about (log and the report's `warnings`), never a reason t
   we sent (the same position/velocity type_mask, a vector with an axis ignored counting as
   ignored as the vehicle reports it, and the same values, float32 on the wire both ways);
   MISMATCHES_TO_WARN of the last WINDOW reports that are none of them mean someone else's
-  setpoints are being flown. A few mismatches around a mode change are the vehicle's own setpoint, hence the window.
+  setpoints are being flown (a few mismatches around a mode change are the vehicle's own
+  setpoint, hence the window). The stream's rate is set in gcs/runner.py (QUIET_STREAMS_HZ).
 - another station's HEARTBEAT (MAV_TYPE_GCS, another sysid) arriving on the vehicle's port.
 """
 
