@@ -6,6 +6,7 @@ its state dir), and broadcast arming is refused on a vehicle without signing."""
 import hashlib
 import time
 
+import pytest
 from conftest import running_vehicle
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
@@ -13,6 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from mavproto.signing import Verifier, key_from_text, now_timestamp
 
 PASSPHRASE = "correct horse battery staple"
+MAVPROXY_PASSPHRASE = "hunter2-fleet"  # MAVProxy's `signing key` takes one word (its args[0])
 ARM = mavlink2.MAV_CMD_COMPONENT_ARM_DISARM
 FORCE_DISARM_MAGIC = 21196
 
@@ -117,8 +119,59 @@ def test_signed_vehicle_obeys_a_keyed_client_and_refuses_strangers_and_replays(t
 
 def test_broadcast_arm_is_refused_and_an_addressed_one_accepted(vehicle):
     vehicle.wait_fix()
+    # SETUP_SIGNING from an untrusted link (no --signing-setup) changes nothing.
+    vehicle.conn.mav.setup_signing_send(1, 1, list(key_from_text(PASSPHRASE)), now_timestamp())
+    assert vehicle.recv("STATUSTEXT", 3.0, lambda m: "SETUP_SIGNING refused" in m.text) is not None
     ack = vehicle.command(ARM, 1, target=0)
     assert ack.result == mavlink2.MAV_RESULT_DENIED
     assert vehicle.recv("STATUSTEXT", 3.0, lambda m: "Broadcast COMMAND_LONG" in m.text) is not None
     assert vehicle.recv("HEARTBEAT", 2.0).base_mode & 128 == 0
     assert vehicle.command(ARM, 1).result == mavlink2.MAV_RESULT_ACCEPTED
+
+
+def test_mavproxy_with_the_passphrase_flies_a_signed_vehicle_and_without_it_is_refused(tmp_path):
+    from clients.mavproxy_driver import MavproxyDriver, MavproxyTimeout
+    from conftest import free_udp_ports
+
+    key_file = tmp_path / "key"
+    key_file.write_text(MAVPROXY_PASSPHRASE + "\n")
+    port = free_udp_ports(1)
+    extra = ["--dialect", "ardupilot", "--out", f"127.0.0.1:{port}", "--signing-key-file", str(key_file)]
+    with running_vehicle(speedup=4.0, extra=extra) as v:
+        with MavproxyDriver(f"udpin:127.0.0.1:{port}", state_dir=tmp_path / "mavproxy") as mp:
+            try:
+                mp.wait_connected(timeout=30)  # the vehicle's signed telemetry reads without a key
+                mp.expect(r"AP: Home position set|GPS lock at", timeout=20, since=0)
+                # Without the key its frames are refused (the vehicle says so once) and unanswered.
+                mp.expect(r"AP: Signing: unsigned frame refused, sysid 255", timeout=10, since=0)
+                with pytest.raises(MavproxyTimeout):
+                    mp.set_mode("GUIDED", timeout=3.0)
+                mp.command(f"signing key {MAVPROXY_PASSPHRASE}")
+                assert mp.set_mode("GUIDED") == "ACCEPTED"
+                assert mp.arm() == "ACCEPTED"
+                mp.expect(r"ARMED", timeout=10)
+            except Exception:
+                import sys
+
+                sys.stderr.write(mp.tail(60))
+                raise
+        assert v.alive()
+
+
+def test_setup_signing_from_a_trusted_link_turns_signing_on_and_a_stranger_cannot_change_the_key():
+    key = key_from_text(PASSPHRASE)
+    with running_vehicle(speedup=4.0, extra=["--signing-setup"]) as v:
+        v.wait_fix()
+        v.conn.mav.setup_signing_send(1, 1, list(key), now_timestamp())
+        assert v.recv("STATUSTEXT", 3.0, lambda m: "Signing enabled" in m.text) is not None
+        assert v.recv("HEARTBEAT", 3.0).get_header().incompat_flags & 1
+        stranger = _stranger(v)
+        try:  # a new key, unsigned: refused like any unsigned frame
+            stranger.mav.setup_signing_send(1, 1, [7] * 32, now_timestamp())
+            stranger.mav.command_long_send(1, 1, ARM, 0, 1, 0, 0, 0, 0, 0, 0)
+            assert v.recv("STATUSTEXT", 3.0, lambda m: "unsigned frame refused, sysid 254" in m.text)
+        finally:
+            stranger.close()
+        assert v.recv("HEARTBEAT", 2.0).base_mode & 128 == 0
+        v.conn.setup_signing(key, sign_outgoing=True)
+        assert v.command(ARM, 1).result == mavlink2.MAV_RESULT_ACCEPTED  # the old key still works
