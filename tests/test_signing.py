@@ -175,3 +175,30 @@ def test_setup_signing_from_a_trusted_link_turns_signing_on_and_a_stranger_canno
         assert v.recv("HEARTBEAT", 2.0).base_mode & 128 == 0
         v.conn.setup_signing(key, sign_outgoing=True)
         assert v.command(ARM, 1).result == mavlink2.MAV_RESULT_ACCEPTED  # the old key still works
+
+
+def test_a_signing_gcs_link_acts_only_on_signed_frames_and_signs_what_it_sends():
+    import asyncio
+
+    from gcs.clock import WallClock
+    from gcs.link.vehicle_link import VehicleLink
+
+    key = key_from_text(PASSPHRASE)
+    heard = []
+    link = VehicleLink("uav1", 1, WallClock(), lambda vid, msg: heard.append(msg.get_type()), signing_key=key)
+    plain = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    signed = _signed_mav(key, sysid=1, compid=1)
+    addr = ("127.0.0.1", 40000)
+
+    async def body():
+        link.datagram_received(plain.heartbeat_encode(2, 12, 0, 0, 4, 3).pack(plain), addr)  # a spoofer
+        assert heard == [] and link.parser.refused == 1 and link.peer is None
+        link.datagram_received(signed.heartbeat_encode(2, 12, 0, 0, 4, 3).pack(signed), addr)
+        assert heard == ["HEARTBEAT"] and link.peer == addr
+        sent = []
+        link.transport = type("T", (), {"sendto": lambda self, data, to: sent.append(data)})()
+        link.send_heartbeat()
+        link.flush()
+        assert Verifier(key).check(sent[0])  # the GCS's frames carry a good signature
+
+    asyncio.run(body())
