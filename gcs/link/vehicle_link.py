@@ -178,8 +178,8 @@ class VehicleLink(asyncio.DatagramProtocol):
 
     def _accept_peer(self, addr) -> bool:
         """The vehicle is whoever speaks with its sysid. A restarted vehicle comes back from a new
-        address once the old one is silent; two live addresses with one sysid are two vehicles
-        claiming the same identity, which the runner reports instead of flying both."""
+        address once the old one is silent; a second live address with the sysid (a stale vehicle
+        or a spoofed heartbeat) is ignored and left in `conflict` for the runner to warn about."""
         now = time.monotonic()
         if self.peer is None or addr == self.peer:
             if self.peer is None:
