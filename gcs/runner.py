@@ -38,6 +38,7 @@ from gcs.degradation import Degradation, DegradationPolicy, how_it_ended
 from gcs.fleet import Fleet
 from gcs.launcher import DEFAULT_BASE_PORT, FleetProcesses, start_fleet
 from gcs.link.lockstep_master import LockstepMaster
+from gcs.link.stranger_watch import StrangerWatch
 from gcs.link.vehicle_link import CommandFailed, VehicleLink, open_link
 from gcs.link_health import HEARTBEAT_TIMEOUT_S, link_silence
 from gcs.mission.failsafe import put_failsafe_on_board
@@ -58,6 +59,7 @@ from gcs.report import Trace, compute_metrics, criteria_held, timing_metrics
 from mavproto.codec import MAV
 from mavproto.lockstep import master_port_for
 from mavproto.modes import FlightMode
+from mavproto.signing import load_key_file
 from mavproto.tlog import TlogWriter
 
 LANDED_STATE_IN_AIR = 2
@@ -74,7 +76,9 @@ QUIET_STREAMS_HZ = {
     MAV.MAVLINK_MSG_ID_ATTITUDE: 10.0,  # the planners read the yaw only
     MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0,
     MAV.MAVLINK_MSG_ID_VFR_HUD: 1.0,
-    MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 1.0,
+    # Read by gcs/link/stranger_watch.py: at an interval (270 ms) no planner period divides, so
+    # reports also fall between our setpoints, where a stranger's would show.
+    MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 3.7,
     MAV.MAVLINK_MSG_ID_NAMED_VALUE_INT: 1.0,
     MAV.MAVLINK_MSG_ID_DEBUG_VECT: 1.0,
 }
@@ -113,6 +117,7 @@ class RunOptions:
     connect_timeout_wall_s: float = 30.0
     vehicle_lost_wall_s: float = 3.0  # lockstep: a vehicle silent this long leaves the barrier
     vehicles_per_process: int | None = None  # None: gcs.launcher.process_groups decides
+    signing_key_file: Path | None = None  # MAVLink 2 signing (mavproto/signing.py), passed to vehicles
 
     def __post_init__(self) -> None:
         if self.clock not in ("lockstep", "wall"):
@@ -131,6 +136,7 @@ class RunStatus:
     mission_time_s: float = 0.0
     error: str = ""
     events: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # strangers on a vehicle's link (see the log)
 
 
 class MissionRunner:
@@ -176,6 +182,7 @@ class MissionRunner:
         self.unfaithful: list[str] = []  # wall clock: what fell behind, when
         self.wall_lag_max_s = 0.0
         self._last_wall_warning = -math.inf
+        self._conflicts_told: set[tuple[str, int]] = set()
         self.formation_after_boot_s: float | None = None  # a fleet booted in flight: when t = 0 came
         self.handed_back: list[str] = []  # planes left in RTL at the end instead of landed (ArduPlane)
 
@@ -202,6 +209,14 @@ class MissionRunner:
             p.cancel()
         if lander in done:
             raise MissionAborted("landing requested by the operator")
+
+    def _in_offboard(self, vid: str) -> Callable[[], bool]:
+        return lambda: self.fleet[vid].mode_is(FlightMode.OFFBOARD)
+
+    def _warn(self, text: str) -> None:
+        """A stranger on a link: logged and in the report's `warnings`, the mission goes on."""
+        self.status.warnings.append(text)
+        self._log(f"WARNING {text}")
 
     def _log(self, text: str) -> None:
         stamp = f"[{self.clock.now_s():8.2f}s]"
@@ -236,6 +251,7 @@ class MissionRunner:
                     self.options.gcs_link,
                     lockstep=self.lockstep,
                     per_process=self.options.vehicles_per_process,
+                    signing_key_file=self.options.signing_key_file,
                 )
                 self._log(f"started {len(self.ids)} SITL vehicles (logs in {self.options.log_dir})")
             self._start_tlog()
@@ -358,6 +374,7 @@ class MissionRunner:
         return [vid for vid in self.ids if vid not in self.lost]
 
     async def _open_links(self) -> None:
+        key = None if self.options.signing_key_file is None else load_key_file(self.options.signing_key_file)
         for k, vid in enumerate(self.ids):
             self.links[vid] = await open_link(
                 vid,
@@ -365,6 +382,8 @@ class MissionRunner:
                 self.options.base_port + k,
                 self.clock,
                 lambda v, msg: self.fleet.update(v, msg, self.clock.now_s()),
+                signing_key=key,
+                watch=StrangerWatch(vid, self._warn, self._in_offboard(vid)),
             )
 
     def _start_tlog(self) -> None:
@@ -389,13 +408,20 @@ class MissionRunner:
             )
 
     def _check_conflicts(self) -> None:
+        """A second address speaking with a vehicle's sysid (a stale vehicle, or a spoofed
+        heartbeat) is logged once per address and ignored: the link keeps its live peer (the
+        link refuses the other address), and one stranger's frame is no reason to abort."""
         for vid, link in self.links.items():
             if link.conflict is not None:
-                port = self.options.base_port + self.ids.index(vid)
                 a, b = link.peer or ("?", 0), link.conflict
-                raise MissionAborted(
-                    f"{vid}: two vehicles with sysid {link.sysid} talk to port {port} "
-                    f"({a[0]}:{a[1]} and {b[0]}:{b[1]}); stop the stale one"
+                link.conflict = None
+                if b in self._conflicts_told:
+                    continue
+                self._conflicts_told.add(b)
+                port = self.options.base_port + self.ids.index(vid)
+                self._warn(
+                    f"{vid}: a second address claims sysid {link.sysid} on port {port} "
+                    f"({b[0]}:{b[1]}, flying {a[0]}:{a[1]}); ignored (a stale vehicle or a spoofer?)"
                 )
 
     async def _heartbeats(self) -> None:
@@ -877,6 +903,7 @@ class MissionRunner:
                 {v.id: how_it_ended(v, v.id in self.lost, v.id in self.handed_back) for v in self.fleet}
             ),
             "errors": [{"sim_time_s": t, "error": e} for t, e in self.degradation.errors],
+            "warnings": self.status.warnings,
             "plane_start": self._plane_start_report(),
             "metrics": metrics,
             "timing": {

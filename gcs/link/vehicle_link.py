@@ -29,10 +29,12 @@ from gcs.fleet import MESSAGE_IDS_LATEST_ONLY, MESSAGE_IDS_USED
 from gcs.frames import command_in_home_frame
 from gcs.link.attitude_orders import attitude_order_messages
 from gcs.link.retry import LOSSY_LINK, Backoff
+from gcs.link.stranger_watch import StrangerWatch
 from gcs.planners.base import SetpointCommand
 from mavproto import fastcodec
 from mavproto.codec import BUNDLE_MAX_BYTES, MAV, DatagramParser, new_mavlink
 from mavproto.setpoints import IGNORE_AX, IGNORE_PX, IGNORE_VX, type_mask_for
+from mavproto.signing import Verifier, enable_signing
 from mavproto.tlog import TlogWriter
 
 GCS_SYSID = 255
@@ -72,16 +74,24 @@ class VehicleLink(asyncio.DatagramProtocol):
         clock: Clock,
         on_message: Callable,
         tlog: TlogWriter | None = None,
+        signing_key: bytes | None = None,
+        watch: StrangerWatch | None = None,
     ) -> None:
         self.vehicle_id = vehicle_id
+        self.watch = watch  # another station on this link (gcs/link/stranger_watch.py)
         self.tlog = tlog  # the GCS's telemetry log, shared by every link
         self.sysid = sysid
         self.clock = clock
         self.on_message = on_message
         self.mav = new_mavlink(GCS_SYSID, GCS_COMPID)
         self.parser = DatagramParser(
-            new_mavlink(GCS_SYSID, GCS_COMPID), wanted=MESSAGE_IDS_USED, latest_only=MESSAGE_IDS_LATEST_ONLY
+            new_mavlink(GCS_SYSID, GCS_COMPID),
+            wanted=MESSAGE_IDS_USED | {MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED},
+            latest_only=MESSAGE_IDS_LATEST_ONLY,
         )
+        if signing_key is not None:  # sign all we send, act only on what is signed (mavproto/signing.py)
+            enable_signing(self.mav, signing_key)
+            self.parser.verifier = Verifier(signing_key)
         self.transport: asyncio.DatagramTransport | None = None
         self.peer: tuple[str, int] | None = None
         self.foreign_messages = 0
@@ -118,13 +128,18 @@ class VehicleLink(asyncio.DatagramProtocol):
         self._dispatch(addr, msgs)
 
     def _dispatch(self, addr, msgs) -> None:
+        watch = self.watch
         for msg in msgs:
             if msg.get_srcSystem() != self.sysid:
                 self.foreign_messages += 1
+                if watch is not None and msg.get_type() == "HEARTBEAT":
+                    watch.foreign_heartbeat(msg, addr)
                 continue
             if not self._accept_peer(addr):
                 continue
             self._resolve_waiters(msg)
+            if watch is not None and msg.get_msgId() == MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
+                watch.observed_target(msg)
             self.on_message(self.vehicle_id, msg)
 
     # ------------------------------------------------------------------ lockstep
@@ -166,8 +181,8 @@ class VehicleLink(asyncio.DatagramProtocol):
 
     def _accept_peer(self, addr) -> bool:
         """The vehicle is whoever speaks with its sysid. A restarted vehicle comes back from a new
-        address once the old one is silent; two live addresses with one sysid are two vehicles
-        claiming the same identity, which the runner reports instead of flying both."""
+        address once the old one is silent; a second live address with the sysid (a stale vehicle
+        or a spoofed heartbeat) is ignored and left in `conflict` for the runner to warn about."""
         now = time.monotonic()
         if self.peer is None or addr == self.peer:
             if self.peer is None:
@@ -325,6 +340,9 @@ class VehicleLink(asyncio.DatagramProtocol):
         mask |= pos_mask | vel_mask | acc_mask
         if self.transport is None or self.peer is None:
             return
+        if self.watch is not None:
+            wire = np.array([*pos, *vel], dtype=np.float32)  # as the vehicle will read them
+            self.watch.sent(mask, tuple(float(x) for x in wire))
         self._queue(
             fastcodec.pack_fields(
                 self.mav,
@@ -365,11 +383,14 @@ async def open_link(
     on_message,
     host: str = "127.0.0.1",
     tlog: TlogWriter | None = None,
+    signing_key: bytes | None = None,
+    watch: StrangerWatch | None = None,
 ) -> VehicleLink:
     loop = asyncio.get_running_loop()
     try:
         _, protocol = await loop.create_datagram_endpoint(
-            lambda: VehicleLink(vehicle_id, sysid, clock, on_message, tlog), local_addr=(host, port)
+            lambda: VehicleLink(vehicle_id, sysid, clock, on_message, tlog, signing_key, watch),
+            local_addr=(host, port),
         )
     except OSError as err:
         raise OSError(f"{vehicle_id}: cannot listen on UDP {host}:{port}: {err.strerror or err}") from None
