@@ -571,23 +571,31 @@ class MissionRunner:
             link = self.links[vid]
             if self._in_flight(vid):
                 return
-            # Armed again (a no-op when armed): on the ground it disarms itself after a while
-            # (COM_DISARM_PRFLT), which a lossy link's slow arming of the others can outlast.
-            await link.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
             if _arduplane(v):
                 # ArduPlane: NAV_TAKEOFF (param7 m above home) flies its TAKEOFF mode, then LOITER.
-                await link.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, alt)
                 done = FlightMode.HOLD
+                param7 = alt
             elif v.codec is not None and v.codec.dialect == "ardupilot":
                 # ArduCopter takes off inside GUIDED, with param7 in metres above home.
                 await self._set_mode(vid, FlightMode.OFFBOARD)
-                await link.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, alt)
-                done = FlightMode.OFFBOARD
+                done, param7 = FlightMode.OFFBOARD, alt
             else:
                 # PX4: param7 is AMSL; the vehicle holds (TAKEOFF -> HOLD) when done.
                 assert v.home is not None, "takeoff follows the home wait"
-                await link.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, v.home.alt_m + alt)
-                done = FlightMode.HOLD
+                done, param7 = FlightMode.HOLD, v.home.alt_m + alt
+            for attempt in range(3):
+                try:
+                    await link.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, param7)
+                    break
+                except CommandFailed as err:
+                    # On the ground a vehicle disarms itself after a while (COM_DISARM_PRFLT),
+                    # which a lossy link's slow arming of the others can outlast: arm it again.
+                    if attempt == 2 or "disarmed" not in err.reason.lower() + " ".join(
+                        text for _, _, text in list(v.status_texts)[-3:]
+                    ).lower():
+                        raise
+                    self._log(f"{vid}: takeoff refused while disarmed; arming it again")
+                    await link.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
             # EXTENDED_SYS_STATE says TAKEOFF until the vehicle itself decides the climb is over,
             # so a stale mode in an earlier heartbeat cannot fool us.
             await self._wait_until(

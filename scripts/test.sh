@@ -4,4 +4,6 @@
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/bootstrap.sh"
 cd "$ROOT"
-exec "$PY" -m pytest "$@"
+# Two workers (TEST_WORKERS=0: one process), each taking whole test files (--dist loadfile: a
+# module's shared flight is flown once). Lockstep outcomes do not depend on the load this adds.
+exec "$PY" -m pytest -n "${TEST_WORKERS:-2}" --dist loadfile "$@"
