@@ -5,6 +5,7 @@ from __future__ import annotations
 import inspect
 import math
 import os
+import random
 import re
 import signal
 import socket
@@ -133,19 +134,23 @@ def pytest_collection_modifyitems(config, items) -> None:
 
 
 def free_udp_ports(count: int) -> int:
-    """A base port such that base..base+count-1 are free on 127.0.0.1 right now."""
+    """A base port such that base..base+count-1 and their lockstep ports (+1000) are free on
+    127.0.0.1 right now. Drawn below the kernel's ephemeral range (32768 on): the vehicles bind
+    ephemeral ports, and a fleet of another test (another worker) must not hold our block."""
+    from mavproto.lockstep import LOCKSTEP_PORT_OFFSET
+
+    draw = random.SystemRandom()
     for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            probe.bind(("127.0.0.1", 0))
-            base = probe.getsockname()[1]
-        if base + count >= 65535:
-            continue
+        base = draw.randrange(20000, 32768 - LOCKSTEP_PORT_OFFSET - count)
         socks = []
         try:
-            for k in range(count):
+            for port in [
+                *range(base, base + count),
+                *range(base + LOCKSTEP_PORT_OFFSET, base + LOCKSTEP_PORT_OFFSET + count),
+            ]:
                 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 socks.append(s)
-                s.bind(("127.0.0.1", base + k))
+                s.bind(("127.0.0.1", port))
             return base
         except OSError:
             continue
