@@ -5,7 +5,8 @@ measured at 1x wall time, where a lost heartbeat costs a real second).
 
 What they guard: link health from everything heard (gcs/link_health.py; a 3 s heartbeat rule
 dropped a vehicle at 20 % loss) and the lossy-link backoff of commands and parameters
-(gcs/link/retry.py; 4 x 0.5 s failed the preflight at 40 % loss). The 40 % flight is not
+(gcs/link/retry.py; 4 x 0.5 s failed the preflight at 40 % loss), and per-vehicle degradation
+(gcs/degradation.py, gcs/recovery.py: a cut vehicle's own failsafe and its rejoin). The 40 % flight is not
 here yet: it gets through the preflight now, but a PX4 quad disarms itself on the ground
 (COM_DISARM_PRFLT) before its slow take-off exchange is through.
 """
@@ -30,9 +31,9 @@ def short_grid(name: str) -> dict:
     return data
 
 
-def assert_landed_and_complete(report: dict) -> None:
+def assert_landed_and_complete(report: dict, duration_s: float = 10.0) -> None:
     assert report["error"] is None, report["_output"]
-    assert report["sim_duration_s"] == pytest.approx(10.0)
+    assert report["sim_duration_s"] == pytest.approx(duration_s)
     assert report["vehicles_lost"] == [], report["_output"]
     assert all(not v["armed"] for v in report["vehicles"]), "every vehicle landed and disarmed"
 
@@ -47,4 +48,32 @@ def test_three_quads_meet_their_criteria_through_20_percent_loss_and_100_ms_dela
     assert 0.17 < dropped_share(report) < 0.23  # the proxy did lose a fifth of everything
     assert_landed_and_complete(report)
     assert report["metrics"]["min_separation_m"] > 3.0
+    assert report["ok"] and report["_exit"] == 0, report["_output"]
+
+
+def test_a_vehicle_whose_link_is_cut_for_5_s_takes_its_failsafe_and_rejoins_while_the_others_fly_on(tmp_path):
+    # 30 s of formation at 1x; at its start uav3's link is cut both ways for 5 s. Measured: it is
+    # out after 3 s of silence (its failsafe, land, is accepted once the link is back), then put
+    # back in OFFBOARD and into the formation; the other two never leave it.
+    data = short_grid("cut5")
+    data["duration_s"] = 30.0
+    cut = {"done": False}
+
+    def on_line(line, proxy, vehicles) -> None:
+        if "phase: formation" in line and not cut["done"]:
+            cut["done"] = True
+            proxy.cut(2, 5.0)
+
+    report = fly_through_proxy(data, tmp_path, on_line=on_line)
+    outcomes = {o["id"]: o for o in report["vehicle_outcomes"]}
+    cut_one = outcomes["uav3"]
+    events = [h["event"] for h in cut_one["history"]]
+    assert events[0].startswith("out of the formation: link lost"), events
+    assert cut_one["failsafe"] == "land" and cut_one["rejoins"] == 1, cut_one
+    assert any(e.startswith("rejoined the formation") for e in events), events
+    assert not cut_one["out_of_formation"]  # in the formation again at the end
+    assert all(not outcomes[v]["history"] for v in ("uav1", "uav2")), "the others never left it"
+    assert_landed_and_complete(report, 30.0)
+    assert report["metrics"]["min_separation_m"] > 3.0
+    assert report["metrics"]["formation_error_final_m"] < 0.5, report["metrics"]["formation_error_final_m"]
     assert report["ok"] and report["_exit"] == 0, report["_output"]
