@@ -590,9 +590,12 @@ class MissionRunner:
                 except CommandFailed as err:
                     # On the ground a vehicle disarms itself after a while (COM_DISARM_PRFLT),
                     # which a lossy link's slow arming of the others can outlast: arm it again.
-                    if attempt == 2 or "disarmed" not in err.reason.lower() + " ".join(
-                        text for _, _, text in list(v.status_texts)[-3:]
-                    ).lower():
+                    if (
+                        attempt == 2
+                        or "disarmed"
+                        not in err.reason.lower()
+                        + " ".join(text for _, _, text in list(v.status_texts)[-3:]).lower()
+                    ):
                         raise
                     self._log(f"{vid}: takeoff refused while disarmed; arming it again")
                     await link.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)

@@ -17,6 +17,8 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
+from gcs.planners.graphs import reached_from
+
 # Eigenvalues closer to 0 than this are the consensus's own zeros (the common value's two modes).
 ZERO_EIGENVALUE_TOLERANCE = 1e-9
 
@@ -78,20 +80,6 @@ def converges(a: np.ndarray, gamma_s: float) -> tuple[bool, float]:
     others = np.delete(others, [2 * order[0], 2 * order[0] + 1])
     worst = float(others.real.max()) if others.size else -np.inf
     return worst < 0.0, worst
-
-
-def reached_from(root: str, edges: Iterable[tuple[str, str]]) -> set[str]:
-    """The vehicles `root`'s information reaches along the directed edges [from, to] (root included)."""
-    out: dict[str, list[str]] = {}
-    for src, dst in edges:
-        out.setdefault(src, []).append(dst)
-    seen, frontier = {root}, [root]
-    while frontier:
-        for nxt in out.get(frontier.pop(), ()):
-            if nxt not in seen:
-                seen.add(nxt)
-                frontier.append(nxt)
-    return seen
 
 
 def spanning_tree_root(vehicle_ids: Sequence[str], edges: list[tuple[str, str]]) -> tuple[str, list[str]]:

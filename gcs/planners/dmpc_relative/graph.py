@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 
+from gcs.planners.graphs import reached_from
+
 Edge = tuple[str, str]
 
 
@@ -35,14 +37,7 @@ def in_neighbours(edges: Iterable[Edge], vehicle_ids: Sequence[str]) -> dict[str
 
 def unreachable(edges: Iterable[Edge], vehicle_ids: Sequence[str], leader_id: str) -> list[str]:
     """Vehicles with no directed path from the leader, in mission order (empty: all reached)."""
-    edges = list(edges)
-    reached, frontier = {leader_id}, [leader_id]
-    while frontier:
-        here = frontier.pop()
-        for a, b in edges:
-            if a == here and b not in reached:
-                reached.add(b)
-                frontier.append(b)
+    reached = reached_from(leader_id, edges)
     return [vid for vid in vehicle_ids if vid not in reached]
 
 
