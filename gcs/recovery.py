@@ -8,12 +8,11 @@ from __future__ import annotations
 import asyncio
 import math
 
+from gcs import phases
 from gcs.link.vehicle_link import CommandFailed
 from gcs.planners.base import SetpointCommand
 from mavproto.codec import MAV
 from mavproto.modes import FlightMode
-
-PRE_OFFBOARD_STREAM_S = 1.0  # PX4 wants a setpoint stream before it accepts OFFBOARD
 
 
 async def command_failsafe(runner, vid: str, action: str) -> None:
@@ -53,8 +52,8 @@ async def rejoin(runner, vid: str) -> None:
 
     streaming = asyncio.ensure_future(stream())
     try:
-        await runner.clock.sleep(PRE_OFFBOARD_STREAM_S)
-        await runner._set_mode(vid, FlightMode.OFFBOARD)
+        await runner.clock.sleep(phases.PRE_OFFBOARD_STREAM_S)
+        await phases.set_mode(runner, vid, FlightMode.OFFBOARD)
     except (CommandFailed, TimeoutError) as err:
         runner.degradation.error(runner.clock.now_s(), f"{vid}: could not rejoin: {err}")
         runner._log(f"{vid}: could not rejoin: {err}")

@@ -1,4 +1,5 @@
-"""The mission executor: connect, preflight, arm, take off, fly the formation, land, report.
+"""The mission executor: connect, preflight, arm, take off, fly the formation, land, report
+(the phases around the formation are in gcs/phases.py).
 
 Phases follow the Liao 2014 flight procedure (docs/methods/liao2014_potential_field.md §4.2):
 the ground station commands takeoff, the vehicles climb and hover at their own positions,
@@ -22,7 +23,6 @@ or which left OFFBOARD is dropped from the formation with its own failsafe and m
 from __future__ import annotations
 
 import asyncio
-import gc
 import hashlib
 import math
 import time
@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs import phases
 from gcs.clock import ClockFailed, LockstepClock, WallClock
 from gcs.clock_report import clock_report
 from gcs.degradation import Degradation, DegradationPolicy, how_it_ended
@@ -40,48 +41,27 @@ from gcs.launcher import DEFAULT_BASE_PORT, FleetProcesses, start_fleet
 from gcs.link.lockstep_master import LockstepMaster
 from gcs.link.stranger_watch import StrangerWatch
 from gcs.link.vehicle_link import CommandFailed, VehicleLink, open_link
-from gcs.link_health import HEARTBEAT_TIMEOUT_S, link_silence
-from gcs.mission.failsafe import put_failsafe_on_board
+from gcs.link_health import link_silence
 from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
 from gcs.mission.vehicle_config import (
     AIRBORNE_START_S,
     airborne_fleet,
-    boots_in_flight,
-    fly_on_command,
-    limit_params,
-    planner_context,
 )
-from gcs.planners import make_planner
+from gcs.phases import MissionAborted
 from gcs.planners.base import Planner, PlannerStepInfo, SetpointCommand, VehicleObservation
-from gcs.recovery import PRE_OFFBOARD_STREAM_S, command_failsafe, rejoin
+from gcs.recovery import command_failsafe, rejoin
 from gcs.report import Trace, compute_metrics, criteria_held, timing_metrics
-from mavproto.codec import MAV
 from mavproto.lockstep import master_port_for
 from mavproto.modes import FlightMode
 from mavproto.signing import load_key_file
 from mavproto.tlog import TlogWriter
 
-LANDED_STATE_IN_AIR = 2
 STREAM_KEEPALIVE_S = 0.1  # simulated; re-send the last setpoints this often while a planner step runs
-HOME_TIMEOUT_S = 30.0  # simulated; the vehicles need a few seconds for their first fix
-HEARD_TIMEOUT_S = 10.0  # simulated; lockstep: a vehicle sends its first heartbeat in its first frame
 # Wall mode: warn when a vehicle's simulated time lags the GCS's by more than this, or a
 # planner tick runs later than one planner period (then the run is not what the mission says).
 WALL_LAG_WARN_S = 0.5
 WALL_WARN_EVERY_WALL_S = 10.0
-# Streams this GCS does not read, lowered in preflight as a MAVSDK client sets the rates it
-# needs (cheaper for the vehicles and for us; left alone with --qgc, which reads them).
-QUIET_STREAMS_HZ = {
-    MAV.MAVLINK_MSG_ID_ATTITUDE: 10.0,  # the planners read the yaw only
-    MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0,
-    MAV.MAVLINK_MSG_ID_VFR_HUD: 1.0,
-    # Read by gcs/link/stranger_watch.py: at an interval (270 ms) no planner period divides, so
-    # reports also fall between our setpoints, where a stranger's would show.
-    MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 3.7,
-    MAV.MAVLINK_MSG_ID_NAMED_VALUE_INT: 1.0,
-    MAV.MAVLINK_MSG_ID_DEBUG_VECT: 1.0,
-}
 # The report's phases: each runner phase counts towards one of these.
 PHASE_OF = {
     "connecting": "connect",
@@ -92,15 +72,6 @@ PHASE_OF = {
     "formation": "formation",
     "landing": "landing",
 }
-
-
-class MissionAborted(Exception):
-    pass
-
-
-def _arduplane(v) -> bool:
-    """The vehicle says it is an ArduPilot plane (its heartbeat)."""
-    return v.codec is not None and v.codec.dialect == "ardupilot" and v.mav_type == MAV.MAV_TYPE_FIXED_WING
 
 
 @dataclass
@@ -256,14 +227,14 @@ class MissionRunner:
                 self._log(f"started {len(self.ids)} SITL vehicles (logs in {self.options.log_dir})")
             self._start_tlog()
             heartbeat_task = asyncio.ensure_future(self._heartbeats())
-            await self._connect()
-            await self._preflight()
+            await phases.connect(self)
+            await phases.preflight(self)
             await self._operator_gate("arm")
-            await self._arm()
+            await phases.arm_all(self)
             await self._operator_gate("takeoff")
-            await self._takeoff()
+            await phases.take_off_all(self)
             await self._operator_gate("start")
-            await self._start_offboard()
+            await phases.start_offboard(self)
             flown = True
             await self._fly_formation()
         except MissionAborted as err:
@@ -280,7 +251,7 @@ class MissionRunner:
             try:
                 # Land only what this run armed: never command vehicles it refused to fly.
                 if self._armed_by_us and any(self.fleet[v].armed for v in self.flying_ids):
-                    await self._land()
+                    await phases.land_all(self)
             except (CommandFailed, TimeoutError, MissionAborted, ClockFailed) as err:
                 error = error or str(err)
                 self._log(f"FAILED while landing: {err}")
@@ -457,227 +428,6 @@ class MissionRunner:
                 raise MissionAborted("landing requested by the operator")
             await self.clock.sleep(poll_s)
 
-    # ------------------------------------------------------------------ phases
-    def _check_processes(self) -> None:
-        """While connecting: a vehicle process that has exited fails the run with its log's tail."""
-        if self.processes is None:
-            return
-        dead = self.processes.poll_dead()
-        if dead:
-            k, code = dead[0]
-            tail = self.processes.log_tail(k)
-            raise OSError(f"{self.ids[k]}: the vehicle process exited with code {code}: {tail}")
-
-    async def _connect(self) -> None:
-        self._set_phase("connecting")
-        if self.master is not None:
-            await self.master.wait_for_vehicles(
-                self.options.connect_timeout_wall_s,
-                lambda vid: self.links[vid].peer_seen.is_set(),
-                self._check_processes,
-            )
-            self.master.start()
-            self._log(f"every vehicle is on the lockstep clock ({self._clock_description()})")
-            await self._wait_until(
-                "every vehicle's first heartbeat",
-                lambda: all(link.peer_seen.is_set() for link in self.links.values()),
-                HEARD_TIMEOUT_S,
-            )
-        deadline = time.monotonic() + self.options.connect_timeout_wall_s
-        while not all(link.peer_seen.is_set() for link in self.links.values()):
-            self._check_processes()
-            if time.monotonic() > deadline:
-                silent = [vid for vid, link in self.links.items() if not link.peer_seen.is_set()]
-                ports = [self.options.base_port + self.ids.index(v) for v in silent]
-                raise TimeoutError(
-                    f"no heartbeat from {', '.join(silent)} on UDP port(s) {ports} "
-                    f"within {self.options.connect_timeout_wall_s:g} s"
-                )
-            await asyncio.sleep(0.1)
-        self._log("all vehicles heard; waiting for their position fix and home")
-
-        async def home(vid: str) -> None:
-            # Home is set with the first position fix; ask until it comes (MAVSDK does the same).
-            v = self.fleet[vid]
-            deadline = self.clock.now_s() + HOME_TIMEOUT_S
-            while v.home is None:
-                if self.clock.now_s() > deadline:
-                    raise TimeoutError(f"{vid}: no HOME_POSITION within {HOME_TIMEOUT_S:g} s (no fix?)")
-                self.links[vid].request_message(MAV.MAVLINK_MSG_ID_HOME_POSITION)
-                await self.clock.sleep(0.5)
-
-        await self._for_all(home)
-
-    async def _preflight(self) -> None:
-        self._set_phase("preflight")
-        # Build the planner now, on the ground: an MPC sets up its solvers here (and imports its
-        # numerics), which in the middle of the offboard stream would be a stall of the GCS loop
-        # (at 10x, 0.3 wall s is 3 simulated s: longer than the vehicles' offboard timeout).
-        async with self.clock.busy():  # in lockstep the fleet waits on the ground meanwhile
-            # Lockstep with a fixed latency: no solver may stop on wall time (then it would
-            # depend on the machine); on the wall clock, or charging the measured solve time, it may.
-            real_time = not isinstance(self.clock, LockstepClock) or self._latency == "measured"
-            context = planner_context(self.mission, self.timeline, real_time)
-            self._planner = await asyncio.to_thread(make_planner, context, self.mission.planner)
-            await asyncio.to_thread(self._planner.prepare)  # e.g. solvers for every obstacle
-
-        async def params(vid: str) -> None:
-            vehicle = self.mission.vehicles[self.ids.index(vid)]
-            for name, value in limit_params(vehicle).items():
-                await self.links[vid].set_param(name, value)
-            await put_failsafe_on_board(self.links[vid], self.mission, vehicle)  # orphan safety
-            if not self.options.gcs_link:
-                for msg_id, rate_hz in QUIET_STREAMS_HZ.items():
-                    await self.links[vid].command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz)
-
-        await self._for_all(params)
-
-    def _in_flight(self, vid: str) -> bool:
-        """The vehicle booted in the air (a plane of a `plane_start: airborne` mission)."""
-        return boots_in_flight(self.mission, self.mission.vehicles[self.ids.index(vid)])
-
-    async def _arm(self) -> None:
-        self._set_phase("arming")
-        self._armed_by_us = True
-
-        async def arm(vid: str) -> None:
-            if self._in_flight(vid):  # booted armed, flying on: nothing to arm, nothing to take off
-                v = self.fleet[vid]
-                await self._wait_until(
-                    f"{vid} (booted in flight) to report itself armed in the air",
-                    lambda: v.armed and v.landed_state == LANDED_STATE_IN_AIR,
-                    timeout_s=5.0,
-                )
-                return
-            deadline = self.clock.now_s() + 20.0
-            while True:
-                try:
-                    await self.links[vid].command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-                    return
-                except CommandFailed as err:
-                    # Pre-arm checks still running (position fix): try again, like a pilot would.
-                    if err.reason != "TEMPORARILY_REJECTED" or self.clock.now_s() > deadline:
-                        raise
-                    await self.clock.sleep(0.5)
-
-        await self._for_all(arm)
-
-    async def _takeoff(self) -> None:
-        self._set_phase("takeoff")
-        alt = self.mission.takeoff_alt_m
-
-        async def takeoff(vid: str) -> None:
-            v = self.fleet[vid]
-            link = self.links[vid]
-            if self._in_flight(vid):
-                return
-            if _arduplane(v):
-                # ArduPlane: NAV_TAKEOFF (param7 m above home) flies its TAKEOFF mode, then LOITER.
-                done = FlightMode.HOLD
-                param7 = alt
-            elif v.codec is not None and v.codec.dialect == "ardupilot":
-                # ArduCopter takes off inside GUIDED, with param7 in metres above home.
-                await self._set_mode(vid, FlightMode.OFFBOARD)
-                done, param7 = FlightMode.OFFBOARD, alt
-            else:
-                # PX4: param7 is AMSL; the vehicle holds (TAKEOFF -> HOLD) when done.
-                assert v.home is not None, "takeoff follows the home wait"
-                done, param7 = FlightMode.HOLD, v.home.alt_m + alt
-            for attempt in range(3):
-                try:
-                    await link.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, param7)
-                    break
-                except CommandFailed as err:
-                    # On the ground a vehicle disarms itself after a while (COM_DISARM_PRFLT),
-                    # which a lossy link's slow arming of the others can outlast: arm it again.
-                    if (
-                        attempt == 2
-                        or "disarmed"
-                        not in err.reason.lower()
-                        + " ".join(text for _, _, text in list(v.status_texts)[-3:]).lower()
-                    ):
-                        raise
-                    self._log(f"{vid}: takeoff refused while disarmed; arming it again")
-                    await link.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-            # EXTENDED_SYS_STATE says TAKEOFF until the vehicle itself decides the climb is over,
-            # so a stale mode in an earlier heartbeat cannot fool us.
-            await self._wait_until(
-                f"{vid} to finish its takeoff to {alt:g} m",
-                lambda: v.mode_is(done) and v.landed_state == LANDED_STATE_IN_AIR,
-                timeout_s=alt / 0.5 + 20.0,
-            )
-
-        await self._for_all(takeoff)
-
-    async def _start_offboard(self) -> None:
-        self._set_phase("starting formation")
-        # What exists now is never garbage: keep collector pauses out of the 10 Hz loop. Done
-        # while the vehicles still hold on their own: a full collection in a big process (a
-        # test run, a notebook) takes long enough to starve an offboard stream.
-        gc.collect()
-        gc.freeze()
-        holds = {}
-        for vid in self.flying_ids:
-            v = self.fleet[vid]
-            here = v.position_ned_m
-            assert here is not None and v.home_offset_ned_m is not None, "every flying vehicle has a position"
-            if self._in_flight(vid):  # it flies on as it booted (a loiter would break the formation)
-                vehicle = self.mission.vehicles[self.ids.index(vid)]
-                holds[vid] = fly_on_command(self.mission, vehicle, v.home_offset_ned_m)
-            else:
-                holds[vid] = SetpointCommand(position_ned_m=here.copy(), yaw_rad=v.yaw_rad)
-        end = self.clock.now_s() + PRE_OFFBOARD_STREAM_S
-        while self.clock.now_s() < end:
-            self._send_setpoints(holds)
-            await self.clock.sleep(0.1)
-
-        async def offboard(vid: str) -> None:
-            await self._set_mode(vid, FlightMode.OFFBOARD)
-
-        stream = asyncio.ensure_future(self._keep_streaming(holds))
-        try:
-            await self._for_all(offboard)
-            if airborne_fleet(self.mission):
-                await self._airborne_start()
-        finally:
-            stream.cancel()
-
-    async def _airborne_start(self) -> None:
-        """A fleet booted in flight starts its mission clock AIRBORNE_START_S after the boot, as the
-        batch simulator does (gcs/sim/batch.py): both fly the formation from the same state."""
-        now = self.clock.now_s()
-        lag = max(now - self.fleet[vid].vehicle_time_s(now) for vid in self.flying_ids)
-        if isinstance(self.clock, LockstepClock) and abs(lag) < 0.01:
-            lag = 0.0  # the vehicles run on our clock (their time stamps are whole milliseconds)
-        start = AIRBORNE_START_S + lag
-        if now > start + 1e-6:
-            self._log(
-                f"the formation starts {now - lag:.2f} s after the planes booted, later than the batch "
-                f"simulator's {AIRBORNE_START_S:g} s: its start differs"
-            )
-        else:
-            await self.clock.sleep_until(start)
-        self.formation_after_boot_s = self.clock.now_s() - lag
-
-    async def _set_mode(self, vid: str, mode: FlightMode) -> None:
-        """DO_SET_MODE in the vehicle's dialect, then wait for its heartbeat to show the mode."""
-        v = self.fleet[vid]
-        if v.codec is None:
-            raise MissionAborted(f"{vid} announces no known autopilot (PX4 or ArduPilot) in its heartbeat")
-        p2, p3 = v.codec.set_mode_params(mode)
-        base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_SAFETY_ARMED
-        await self.links[vid].command(MAV.MAV_CMD_DO_SET_MODE, base, p2, p3)
-        name = v.codec.name(v.codec.custom_mode(mode))
-        # The heartbeat says; on a lossy link several in a row may be lost (gcs/link_health.py).
-        await self._wait_until(
-            f"{vid}'s heartbeat to show {name}", lambda: v.mode_is(mode), HEARTBEAT_TIMEOUT_S
-        )
-
-    async def _keep_streaming(self, commands: dict[str, SetpointCommand]) -> None:
-        while True:
-            self._send_setpoints(commands)
-            await self.clock.sleep(0.1)
-
     def _send_setpoints(self, commands: dict[str, SetpointCommand]) -> None:
         for vid, cmd in commands.items():
             if vid in self.lost:
@@ -824,52 +574,6 @@ class MissionRunner:
         problem = self.degradation.fleet_problem()
         if problem:
             raise MissionAborted(problem)
-
-    async def _land(self) -> None:
-        self._set_phase("landing")
-        # Every vehicle last heard armed, those out of reach too: their land command retries
-        # until its backoff gives up (gcs/link/retry.py); the reachable ones must disarm.
-        airborne = [vid for vid in self.ids if self.fleet[vid].armed]
-
-        async def land(vid: str) -> None:
-            v = self.fleet[vid]
-            if _arduplane(v):
-                # ArduPlane lands only from a mission (NAV_LAND, DO_LAND_START): hand it back to
-                # RTL, which flies home and loiters there at RTL_ALTITUDE, as a pilot would.
-                await self.links[vid].command(MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH)
-                await self._wait_until(f"{vid} to return to launch", lambda: v.mode_is(FlightMode.RTL), 5.0)
-                self.handed_back.append(vid)
-                return
-            # From where it is (a plane's route may have climbed far above the take-off height).
-            height_m = self.mission.takeoff_alt_m
-            if v.position_ned_m is not None and v.home_offset_ned_m is not None:
-                height_m = max(height_m, float(v.home_offset_ned_m[2] - v.position_ned_m[2]))
-            await self.links[vid].command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0)
-            await self._wait_until(
-                f"{vid} to land and disarm", lambda: not v.armed, timeout_s=height_m / 0.5 + 30.0
-            )
-
-        self._land_now.clear()
-        results = await asyncio.gather(*(land(v) for v in airborne), return_exceptions=True)
-        failed = [(vid, r) for vid, r in zip(airborne, results) if isinstance(r, BaseException)]
-        for vid, err in failed:
-            self._log(f"{vid}: could not be landed: {err}")
-            self.degradation.error(self.clock.now_s(), f"{vid}: could not be landed: {err}")
-        failed = [(vid, err) for vid, err in failed if vid not in self.lost]
-        if failed:
-            raise failed[0][1]
-        if self.handed_back:
-            landed = [vid for vid in airborne if vid not in self.handed_back]
-            self._log(
-                f"{', '.join(self.handed_back)} returning to launch (ArduPlane has no land command)"
-                + (f"; {', '.join(landed)} landed and disarmed" if landed else "")
-            )
-        else:
-            self._log(
-                "all vehicles landed and disarmed"
-                if not self.lost
-                else "every vehicle still heard landed and disarmed"
-            )
 
     # ------------------------------------------------------------------ report
     def _report(self, error: str, flown: bool, wall_s: float) -> dict:
