@@ -291,7 +291,7 @@ def test_unknown_vehicles_self_loops_and_non_converging_gammas_are_refused():
     text = refusals(EDGES, "edges: [[uav1, uav2], [uav1, uav9], [uav2, uav3]]")
     assert "planner.graph.edges.1.1: unknown vehicle 'uav9'" in text
     text = refusals(EDGES, "edges: [[uav1, uav2], [uav3, uav3], [uav2, uav3]]")
-    assert "planner.graph.edges.1: an edge joins two vehicles, not uav3 to itself" in text
+    assert "planner.graph.edges.1: a self-loop: an edge joins two vehicles, not uav3 to itself" in text
     text = refusals(EDGES, "edges: [[uav1, uav2], [uav2, uav3], [uav3, uav1]]")  # a cycle, gamma 2, a_ij 0.02
     assert "planner.gamma_s: the consensus (9) does not converge on this graph with gamma_s = 2" in text
     assert "gamma_s" in refusals("gamma_s: 2.0 ", "gamma_s: 0.9 ")  # the paper's gamma > 1

@@ -16,9 +16,9 @@ from pydantic import Field, model_validator
 from pydantic_core import PydanticCustomError
 
 from gcs.mission.fields import Edge, NonNegative, Positive, Problems, Strict, num, seq
-from gcs.mission.fields import unknown_vehicle as _unknown
 from gcs.planners.base import PlannerConfig
 from gcs.planners.consensus.graph import adjacency, complete_edges, converges, spanning_tree_root
+from gcs.planners.graphs import edge_problems
 
 
 class DirectedGraph(Strict):
@@ -108,22 +108,9 @@ class ConsensusConfig(PlannerConfig):
         graph = planner.get("graph", "complete")
         if vehicle_ids is None or not isinstance(graph, Mapping):
             return
-        edges, usable = [], True
-        for k, edge in enumerate(seq(graph.get("edges"))):
-            pair = isinstance(edge, (list, tuple)) and len(edge) == 2
-            if not (pair and all(isinstance(v, str) for v in edge)):
-                usable = False  # malformed: pydantic reports it
-                continue
-            for end, vid in enumerate(edge):
-                if vid not in vehicle_ids:
-                    usable = False
-                    yield ("planner", "graph", "edges", k, end), _unknown(vid, vehicle_ids)
-            if edge[0] == edge[1]:
-                usable = False
-                yield ("planner", "graph", "edges", k), f"an edge joins two vehicles, not {edge[0]} to itself"
-            elif tuple(edge) in edges:
-                yield ("planner", "graph", "edges", k), f"duplicate edge {edge[0]} -> {edge[1]}"
-            edges.append(tuple(edge))
+        problems, edges, usable = edge_problems(seq(graph.get("edges")), vehicle_ids)
+        for path, message in problems:
+            yield ("planner", "graph", "edges", *path), message
         if not usable or not edges:
             return
         root, missing = spanning_tree_root(vehicle_ids, edges)

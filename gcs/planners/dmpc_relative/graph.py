@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 
-from gcs.planners.graphs import reached_from
+from gcs.planners.graphs import edge_problems, reached_from
 
 Edge = tuple[str, str]
 
@@ -46,32 +46,16 @@ def graph_problems(
 ) -> list[tuple[tuple[int | str, ...], str]]:
     """(path below `sensing_graph`, message) of every problem of a raw edge list: unknown ids,
     self-loops, repeated edges, edges into the leader, followers the leader cannot reach."""
-    problems: list[tuple[tuple[int | str, ...], str]] = []
-    usable: list[Edge] = []
-    seen: dict[Edge, int] = {}
     ids = list(vehicle_ids)
+    found, usable, _ = edge_problems(edges, ids)
+    problems: list[tuple[tuple[int | str, ...], str]] = list(found)
     for k, edge in enumerate(edges):
-        if not (isinstance(edge, (list, tuple)) and len(edge) == 2 and all(isinstance(v, str) for v in edge)):
-            continue  # malformed: pydantic reports it
-        a, b = edge
-        known = True
-        for end, vid in enumerate(edge):
-            if vid not in ids:
-                known = False
-                problems.append(((k, end), f"unknown vehicle {vid!r}; vehicles: {', '.join(ids)}"))
-        if a == b:
-            problems.append(((k,), f"a self-loop: {a} cannot sense itself"))
-            continue
-        if (a, b) in seen:
-            problems.append(((k,), f"repeats edge {seen[(a, b)]} ({a} -> {b})"))
-            continue
-        seen[(a, b)] = k
-        if leader_id is not None and b == leader_id:
+        pair = isinstance(edge, (list, tuple)) and len(edge) == 2
+        if pair and leader_id is not None and edge[1] == leader_id and edge[0] != leader_id:
             problems.append(
-                ((k,), f"{a} -> {b}: the leader {b} follows the reference only and senses nobody")
-            )
-        if known:
-            usable.append((a, b))
+                ((k,), f"{edge[0]} -> {edge[1]}: the leader {edge[1]} follows the reference only and "
+                 "senses nobody")
+            )  # fmt: skip
     if leader_id is not None and leader_id in ids and not problems:
         for vid in unreachable(usable, ids, leader_id):
             problems.append(

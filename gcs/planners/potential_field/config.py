@@ -10,6 +10,7 @@ from pydantic import Discriminator, Field, Tag
 from gcs.mission.fields import Edge, Negative, NonNegative, Positive, Problems, Strict, num, union_tag
 from gcs.mission.fields import unknown_vehicle as _unknown
 from gcs.planners.base import PlannerConfig
+from gcs.planners.graphs import edge_problems
 
 
 class EdgeList(Strict):
@@ -74,19 +75,9 @@ class PotentialFieldConfig(PlannerConfig):
             yield ("planner", "r_a_m"), f"must be greater than rho_a_m ({r_a_m:g} <= {rho_a_m:g}; Liao (11))"
         graph = planner.get("graph", "complete")
         if ids is not None and isinstance(graph, Mapping) and isinstance(graph.get("edges"), (list, tuple)):
-            edges, usable = [], True
-            for k, edge in enumerate(graph["edges"]):
-                pair = isinstance(edge, (list, tuple)) and len(edge) == 2
-                if not (pair and all(isinstance(v, str) for v in edge)):
-                    usable = False  # malformed: pydantic reports it
-                    continue
-                for end, vid in enumerate(edge):
-                    if vid not in ids:
-                        usable = False
-                        yield ("planner", "graph", "edges", k, end), _unknown(vid, ids)
-                if edge[0] == edge[1]:
-                    yield ("planner", "graph", "edges", k), "an edge must join two different vehicles"
-                edges.append(tuple(edge))
+            problems, edges, usable = edge_problems(graph["edges"], ids)
+            for path, message in problems:
+                yield ("planner", "graph", "edges", *path), message
             cut = _disconnected_part(ids, edges) if usable else []
             if cut:
                 yield (
