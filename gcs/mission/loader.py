@@ -20,8 +20,9 @@ from pydantic import ValidationError
 from pydantic_core import ErrorDetails
 from yaml.nodes import MappingNode, Node, SequenceNode
 
-from gcs.mission.fields import MAX_ITEMS, MAX_NODES, MAX_NUMBER, UNION_TAGS
-from gcs.mission.schema import CROSS_FIELD_ERROR, Loc, Mission, cross_field_problems
+from gcs.mission.checks import cross_field_problems
+from gcs.mission.fields import MAX_ITEMS, MAX_NODES, MAX_NUMBER, UNION_TAGS, Loc
+from gcs.mission.schema import CROSS_FIELD_ERROR, Mission
 from vehicles.yaml_files import MAX_YAML_BYTES, UniqueKeyLoader, read_text_bounded
 
 FILE = "(file)"
