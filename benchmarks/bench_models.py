@@ -40,7 +40,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from mavproto.modes import FlightMode  # noqa: E402
 from sitl.vehicle_process import VehicleConfig, build_autopilot  # noqa: E402
-from vehicles import fixed_wing, fixed_wing_6dof, quadcopter  # noqa: E402
+from vehicles import fixed_wing, fixed_wing_6dof, fixed_wing_airframe, quadcopter  # noqa: E402
 from vehicles.control.closed_loop import hover_state  # noqa: E402
 from vehicles.control.fixed_wing_ndi import FixedWingNdi  # noqa: E402
 from vehicles.control.references import helix_reference  # noqa: E402
@@ -162,8 +162,8 @@ def bench_planes(calls: int, repeats: int) -> None:
         timed(lambda i: fixed_wing.step(states[i], cmds[i], (1.0, 2.0, 0.0), DT_S, low), calls, repeats),
     )
 
-    airframe = fixed_wing_6dof.load_airframe()
-    perf = fixed_wing_6dof.performance_params(airframe)
+    airframe = fixed_wing_airframe.load_airframe()
+    perf = fixed_wing_airframe.performance_params(airframe)
     cmds = [FixedWingCommand(39.0, 0.3 * math.sin(0.01 * i), 1.0 * math.cos(0.01 * i)) for i in range(calls)]
     model = SixDofPlaneModel(airframe)
     s = fixed_wing_6dof.state_in_flight((0.0, 0.0, -300.0), 0.0, 39.0, airframe)
@@ -317,8 +317,8 @@ def bench_profiles(ticks: int) -> None:
                 sim.fly(c, ref(k * DT_S), DT_S)
 
         profile(f"quad fly tick, {name}", run)
-    airframe = fixed_wing_6dof.load_airframe()
-    perf = fixed_wing_6dof.performance_params(airframe)
+    airframe = fixed_wing_airframe.load_airframe()
+    perf = fixed_wing_airframe.performance_params(airframe)
     model = SixDofPlaneModel(airframe)
     state = [fixed_wing_6dof.state_in_flight((0.0, 0.0, -300.0), 0.0, 39.0, airframe)]
 

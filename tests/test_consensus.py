@@ -36,7 +36,7 @@ from gcs.sim.plane import cruise_setpoint
 from gcs.sim.vehicle import SimVehicle
 from vehicles import fixed_wing_6dof
 from vehicles.environment import SteadyWind
-from vehicles.fixed_wing_6dof import load_airframe, performance_params
+from vehicles.fixed_wing_airframe import load_airframe, performance_params
 from vehicles.plane_flight import PlaneFlight
 from vehicles.simulated_plane import PHYSICS_RATE_HZ, SimulatedPlane, SixDofPlaneModel
 

@@ -34,19 +34,17 @@ from vehicles.control.setpoint import Setpoint
 from vehicles.environment import DrydenTurbulence, GpsSpec, SteadyWind
 from vehicles.fixed_wing import GRAVITY_MPS2, FixedWingCommand
 from vehicles.fixed_wing_6dof import (
-    AirframeFileError,
     Controls,
     SixDofParams,
     drag_coeff,
     lift_coeff,
-    load_airframe,
     max_level_airspeed_mps,
-    performance_params,
     state_in_flight,
     state_on_launcher,
     step,
     trim,
 )
+from vehicles.fixed_wing_airframe import AirframeFileError, load_airframe, performance_params
 from vehicles.frames import GeoPoint, ned_to_geodetic, wrap_angle_rad
 from vehicles.simulated_plane import SimulatedPlane, SixDofPlaneModel
 

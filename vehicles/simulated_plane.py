@@ -22,7 +22,7 @@ the autopilot above do not know which flies):
   step, controls held in between, like an autopilot's control loop over a faster plant): the
   rate loop's 20 rad/s bandwidth sees a 10 ms hold as 0.1 rad of phase, and it keeps one plane's
   model + control under the per-tick budget of benchmarks (benchmarks/bench_models.py).
-  `params` is then the airframe's envelope as FixedWingParams (fixed_wing_6dof.performance_params).
+  `params` is then the airframe's envelope as FixedWingParams (fixed_wing_airframe.performance_params).
 
 `new_plane(model, ...)` builds either, on the ground at home (the low-order plane on its runway,
 the Aerosonde on its launcher) or airborne: `airborne_alt_m` above home, straight and level at
@@ -36,7 +36,7 @@ from __future__ import annotations
 import functools
 import math
 
-from vehicles import fixed_wing, fixed_wing_6dof
+from vehicles import fixed_wing, fixed_wing_6dof, fixed_wing_airframe
 from vehicles.control.fixed_wing_ndi import DEFAULT_GAINS, FixedWingNdi, NdiGains
 from vehicles.environment import GpsFix, GpsSpec, SteadyWind, WindModel
 from vehicles.fixed_wing import FixedWingCommand, FixedWingParams, FixedWingState
@@ -178,7 +178,7 @@ class SimulatedPlane:
 @functools.lru_cache(maxsize=1)
 def _aerosonde() -> fixed_wing_6dof.SixDofParams:
     """The 6-DOF airframe's data file, read once (vehicles/airframes/aerosonde.yaml)."""
-    return fixed_wing_6dof.load_airframe()
+    return fixed_wing_airframe.load_airframe()
 
 
 def plane_envelope(model: str = "low_order") -> FixedWingParams:
@@ -187,7 +187,7 @@ def plane_envelope(model: str = "low_order") -> FixedWingParams:
     if model == "low_order":
         return FixedWingParams()
     if model == "6dof":
-        return fixed_wing_6dof.performance_params(_aerosonde())
+        return fixed_wing_airframe.performance_params(_aerosonde())
     raise ValueError(f"unknown plane model {model!r}: one of {', '.join(PLANE_MODELS)}")
 
 
@@ -218,7 +218,7 @@ def new_plane(
         return SimulatedPlane(params, state, wind, gps, seed, sensors=sensors)
     if model == "6dof":
         airframe = _aerosonde()
-        perf = fixed_wing_6dof.performance_params(airframe)
+        perf = fixed_wing_airframe.performance_params(airframe)
         if airborne_alt_m is None:
             state = fixed_wing_6dof.state_on_launcher((0.0, 0.0, 0.0), heading_rad, airframe)
         else:
