@@ -19,6 +19,7 @@ from gcs.launcher import DEFAULT_BASE_PORT, sitl_argv
 from gcs.mission.cli import schema_main, validate_main
 from gcs.mission.loader import MissionError, load_mission
 from gcs.report import write_report
+from gcs.run_state import ResumeRefused, load_resume_point, newest_run_dir
 from mavproto.signing import load_key_file
 
 
@@ -62,6 +63,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--report", help="write the JSON report here")
     run.add_argument(
         "--attach", action="store_true", help="fly vehicles already running (scripts/launch_fleet.sh)"
+    )
+    run.add_argument(
+        "--resume",
+        nargs="?",
+        const="",
+        metavar="RUN_DIR",
+        help="with --attach: continue the interrupted run whose --log-dir is RUN_DIR (default: the newest "
+        "runs/<mission>-*) at the mission time it had reached, taking the airborne fleet over without "
+        "arming or taking off",
     )
     run.add_argument(
         "--dashboard-port", type=int, default=8080, help="dashboard HTTP port (next free one if taken)"
@@ -197,16 +207,23 @@ def _run(mission, args, speedup: float | None) -> int:
     from gcs.runner import MissionRunner, RunOptions
 
     stamp = time.strftime("%Y%m%d-%H%M%S")
+    try:
+        resume = _resume_point(mission, args)
+    except ResumeRefused as err:
+        print(f"gcs: cannot resume: {err}", file=sys.stderr)
+        return 2
+    log_dir = Path(args.log_dir) if args.log_dir else Path("runs") / f"{mission.name}-{stamp}"
     options = RunOptions(
         speedup=speedup,
         clock=args.clock,
         base_port=args.base_port,
         attach=args.attach,
-        log_dir=Path(args.log_dir) if args.log_dir else Path("runs") / f"{mission.name}-{stamp}",
+        log_dir=log_dir if resume is None else resume.run_dir,
         gcs_link=args.qgc,
         operator=args.operator,
         vehicles_per_process=args.vehicles_per_process,
         signing_key_file=args.signing_key_file,
+        resume=resume,
     )
     if args.operator and args.headless:
         print("gcs: --operator needs the dashboard (drop --headless)", file=sys.stderr)
@@ -251,6 +268,21 @@ def _run(mission, args, speedup: float | None) -> int:
     return 0 if report["ok"] else 1
 
 
+def _resume_point(mission, args):
+    """--resume: the interrupted run's state (gcs/run_state.py), or ResumeRefused saying why not."""
+    if args.resume is None:
+        return None
+    if not args.attach:
+        raise ResumeRefused(
+            "--resume takes over a fleet that is still running: add --attach (a resumed run never "
+            "launches, arms or takes off vehicles)"
+        )
+    if args.log_dir:
+        raise ResumeRefused("--resume RUN_DIR is the run's directory (it writes there): drop --log-dir")
+    run_dir = Path(args.resume) if args.resume else newest_run_dir(mission)
+    return load_resume_point(run_dir, mission, args.clock)
+
+
 def _print_summary(report: dict) -> None:
     m = report.get("metrics")
     print(
@@ -259,6 +291,8 @@ def _print_summary(report: dict) -> None:
     )
     if report.get("error"):
         print(f"gcs: error: {report['error']}")
+    if report.get("resumed"):
+        print(f"gcs: resumed at mission time {report['resumed']['mission_time_s']:.1f} s")
     clock = report["clock"]
     if clock["mode"] == "lockstep":
         cap = clock["speedup_cap"]

@@ -52,6 +52,8 @@ from gcs.phases import MissionAborted
 from gcs.planners.base import Planner, PlannerStepInfo, SetpointCommand, VehicleObservation
 from gcs.recovery import command_failsafe, rejoin
 from gcs.report import Trace, compute_metrics, criteria_held, timing_metrics
+from gcs.resume import take_over
+from gcs.run_state import ResumePoint, RunStateWriter
 from mavproto.lockstep import master_port_for
 from mavproto.modes import FlightMode
 from mavproto.signing import load_key_file
@@ -70,6 +72,7 @@ PHASE_OF = {
     "takeoff": "takeoff",
     "starting formation": "takeoff",
     "formation": "formation",
+    "resuming": "resume",
     "landing": "landing",
 }
 
@@ -89,6 +92,7 @@ class RunOptions:
     vehicle_lost_wall_s: float = 3.0  # lockstep: a vehicle silent this long leaves the barrier
     vehicles_per_process: int | None = None  # None: gcs.launcher.process_groups decides
     signing_key_file: Path | None = None  # MAVLink 2 signing (mavproto/signing.py), passed to vehicles
+    resume: ResumePoint | None = None  # take an interrupted mission over (gcs/resume.py; with attach)
 
     def __post_init__(self) -> None:
         if self.clock not in ("lockstep", "wall"):
@@ -97,6 +101,8 @@ class RunOptions:
             raise ValueError("the wall clock needs a speed-up (a number > 0); 'max' is for lockstep")
         if self.speedup is not None and not (self.speedup > 0 and math.isfinite(self.speedup)):
             raise ValueError(f"speedup must be a number > 0, got {self.speedup}")
+        if self.resume is not None and not self.attach:
+            raise ValueError("resume takes over a fleet in the air: it needs attach (--attach)")
 
 
 @dataclass
@@ -156,6 +162,11 @@ class MissionRunner:
         self._conflicts_told: set[tuple[str, int]] = set()
         self.formation_after_boot_s: float | None = None  # a fleet booted in flight: when t = 0 came
         self.handed_back: list[str] = []  # planes left in RTL at the end instead of landed (ArduPlane)
+        # The run's state for a later --resume (gcs/run_state.py), from the first phase on.
+        self.state = RunStateWriter(options.log_dir, mission, options.clock)
+        self._state_started = False
+        self.resumed: dict | None = None  # what a resumed run took over (gcs/resume.py)
+        self._mission_time_s: float | None = None if options.resume is None else options.resume.mission_time_s
 
     # ------------------------------------------------------------------ operator hooks
     def request(self, action: str) -> None:
@@ -229,14 +240,17 @@ class MissionRunner:
             heartbeat_task = asyncio.ensure_future(self._heartbeats())
             await phases.connect(self)
             await phases.preflight(self)
-            await self._operator_gate("arm")
-            await phases.arm_all(self)
-            await self._operator_gate("takeoff")
-            await phases.take_off_all(self)
-            await self._operator_gate("start")
-            await phases.start_offboard(self)
+            if self.options.resume is not None:
+                await take_over(self, self.options.resume)
+            else:
+                await self._operator_gate("arm")
+                await phases.arm_all(self)
+                await self._operator_gate("takeoff")
+                await phases.take_off_all(self)
+                await self._operator_gate("start")
+                await phases.start_offboard(self)
             flown = True
-            await self._fly_formation()
+            await self._fly_formation(self._mission_time_s or 0.0)
         except MissionAborted as err:
             error = str(err)
             self._log(f"aborted: {error}")
@@ -258,6 +272,8 @@ class MissionRunner:
             self.status.error = error
             if error:
                 self.degradation.error(self.clock.now_s(), error)
+            if self._armed_by_us:  # this run flew the fleet and landed it: nothing left to resume
+                self._write_state(ended=f"aborted: {error}" if error else "completed")
             if heartbeat_task is not None:
                 heartbeat_task.cancel()
             self._mark_phase("done")
@@ -280,9 +296,16 @@ class MissionRunner:
 
     def _set_phase(self, phase: str) -> None:
         self.status.phase = phase
+        self._state_started = True
+        self._write_state()
         self._mark_phase(phase)
         self._log(f"phase: {phase}")
         self._notify()
+
+    def _write_state(self, ended: str | None = None) -> None:
+        """The run's state for a later --resume (atomic; gcs/run_state.py)."""
+        if self._state_started:
+            self.state.write(self.status.phase, self.clock.now_s(), self._mission_time_s, self.lost, ended)
 
     def _mark_phase(self, phase: str) -> None:
         self._phase_marks.append((phase, self.clock.now_s(), time.monotonic(), time.process_time()))
@@ -359,8 +382,9 @@ class MissionRunner:
 
     def _start_tlog(self) -> None:
         """One telemetry log of everything the GCS sends and hears, as MAVProxy keeps (started
-        once the run is going ahead, so a refused run leaves no files)."""
-        self.tlog = TlogWriter(self.options.log_dir / "gcs.tlog", append=False)
+        once the run is going ahead, so a refused run leaves no files; a resumed run appends)."""
+        resuming = self.options.resume is not None
+        self.tlog = TlogWriter(self.options.log_dir / "gcs.tlog", append=resuming)
         for link in self.links.values():
             link.tlog = self.tlog
 
@@ -467,15 +491,17 @@ class MissionRunner:
             vel.append(truth[1])
         self.trace.add(t_mission_s, np.stack(pos), np.stack(vel))
 
-    async def _fly_formation(self) -> None:
+    async def _fly_formation(self, start_s: float = 0.0) -> None:
+        """The formation from mission time start_s (0, or where a resumed mission stood)."""
         self._set_phase("formation")
         planner = self._planner
         assert planner is not None, "the planner is built in preflight"
         period_s = 1.0 / planner.rate_hz
         duration = self.mission.duration_s
-        t0 = self.clock.now_s()
+        k0 = int(round(start_s * planner.rate_hz))
+        t0 = self.clock.now_s() - k0 * period_s
         steps = int(round(duration * planner.rate_hz))
-        for k in range(steps + 1):
+        for k in range(k0, steps + 1):
             t_mission = k * period_s
             await self.clock.sleep_until(t0 + t_mission)
             now = self.clock.now_s()
@@ -499,7 +525,10 @@ class MissionRunner:
             if isinstance(self.clock, WallClock):
                 self._watch_wall_clock(now - (t0 + t_mission), period_s)
             if k % max(1, int(planner.rate_hz)) == 0:
+                self._mission_time_s = t_mission
+                self._write_state()
                 self._notify()
+        self._write_state(ended="formation completed")
         self._log(f"formation phase complete (t = {duration:g} s)")
 
     async def _planner_step(self, planner, t_mission: float, obs) -> dict[str, SetpointCommand]:
@@ -589,6 +618,8 @@ class MissionRunner:
             "mission": self.mission.name,
             "error": error or None,
             "sim_duration_s": self.trace.t_s[-1] if self.trace.t_s else 0.0,
+            "mission_time_start_s": self.trace.t_s[0] if self.trace.t_s else None,
+            "resumed": self.resumed,
             "wall_duration_s": wall_s,
             "speedup": self.options.speedup,
             "clock": self._clock_report(),

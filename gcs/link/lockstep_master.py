@@ -38,6 +38,8 @@ KEEPALIVE_WALL_S = 0.5  # while the master itself is busy, vehicles hear from it
 LATE_DATAGRAM_WAIT_WALL_S = 0.5  # how long a frame waits for a datagram its vehicle counted
 PACE_WINDOW_WALL_S = 2.0  # the achieved speed-up is measured over this window
 RE_ANCHOR_BEHIND_WALL_S = 1.0  # capped and this far behind the wall clock: do not race to catch up
+TAKEOVER_MEASURE_WALL_S = 3.0  # at most this long to measure a vehicle running on alone
+TAKEOVER_MARGIN_WALL_S = 0.5  # start this far (its wall time) ahead of it
 FREE_RUNNING_WALL_S = 3.0  # MAVLink heard this long without a lockstep report: not a lockstep vehicle
 
 
@@ -51,6 +53,11 @@ class _VehicleClock:
     at_us: int = -1  # the furthest time it has reported reaching
     expected: int = 0  # MAVLink datagrams it has reported sending us, in total
     lost: str = ""  # why it was dropped from the barrier ("" while in it)
+    hello_run_id: int = 0  # the run it followed when it said hello (0: none; else a vanished master's)
+    # Before start, a vehicle running on alone: its reports (wall s, at_us) and its pace (us per wall s).
+    heard_wall_s: float = 0.0
+    reports_alone: int = 0
+    alone_rate: float = 0.0
     mav_port: int = 0  # the port of the GCS's MAVLink socket for it (what it hears us from)
     transport: asyncio.DatagramTransport | None = None
     last_grant: bytes = b""
@@ -135,7 +142,10 @@ class LockstepMaster:
         heard_since: dict[str, float] = {}
         while True:
             silent = [v for v in self.vehicles.values() if v.addr is None]
-            if not silent:
+            # Vehicles left by a vanished master (a killed GCS) run on alone, or wait: one more
+            # report each tells how fast they go, so start() can begin ahead of them all.
+            unmeasured = [v for v in self.vehicles.values() if v.hello_run_id != 0 and v.reports_alone < 1]
+            if not silent and (not unmeasured or time.monotonic() - start > TAKEOVER_MEASURE_WALL_S):
                 return
             check_alive()  # raises if a vehicle process has exited (its log says why)
             now = time.monotonic()
@@ -162,8 +172,16 @@ class LockstepMaster:
                 pass
 
     def start(self) -> None:
-        """Begin granting, from where the furthest vehicle is (0 for a fleet just booted)."""
-        start_us = max(v.at_us for v in self.vehicles.values())
+        """Begin granting, from where the furthest vehicle is (0 for a fleet just booted). A fleet
+        running on alone (its old master died) is taken over ahead of where its fastest vehicle
+        will be when our first grant reaches it: a vehicle ahead of its grants would ignore them,
+        and with them the count of our MAVLink datagrams (mavproto/lockstep.py), for good; one
+        behind runs its first grant through to catch up."""
+        now = time.monotonic()
+        start_us = max(
+            v.at_us + int(v.alone_rate * (now - v.heard_wall_s + TAKEOVER_MARGIN_WALL_S))
+            for v in self.vehicles.values()
+        )
         start_us = -(-start_us // wire.TICK_US) * wire.TICK_US
         for v in self.vehicles.values():
             assert v.mav_addr is not None, "started once every vehicle has reported"
@@ -214,7 +232,19 @@ class LockstepMaster:
             v.addr = addr
             v.mav_addr = (addr[0], msg.mav_port)
             v.at_us = msg.at_us
+            v.hello_run_id = msg.run_id
+            v.heard_wall_s = time.monotonic()
             self._reported.set()
+            return
+        if msg.run_id == v.hello_run_id and msg.run_id != self.run_id:
+            # Running on alone since its old master (a killed GCS) vanished, it reports that
+            # master's run until our first grant reaches it: not a rival, where it is now.
+            if self._task is None:  # not started yet: where it is by now, and how fast it goes
+                now = time.monotonic()
+                if now > v.heard_wall_s and msg.at_us >= v.at_us:
+                    v.alone_rate = (msg.at_us - v.at_us) / (now - v.heard_wall_s)
+                v.at_us, v.heard_wall_s = max(v.at_us, msg.at_us), now
+                v.reports_alone += 1
             return
         if msg.run_id not in (0, self.run_id):
             self._drop(v, f"it follows another clock master (run {msg.run_id:08x})")
