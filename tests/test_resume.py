@@ -40,8 +40,8 @@ def resume_mission(tmp_path, name: str = "resume", duration_s: float = DURATION_
     return path
 
 
-def gcs_argv(path, base: int, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "gcs", "run", str(path), "--attach", "--headless"] + [
+def gcs_argv(path, base: int, *extra: str, clock: str = "lockstep") -> list[str]:
+    return [sys.executable, "-m", "gcs", "run", str(path), "--attach", "--headless", "--clock", clock] + [
         "--speedup",
         f"{SPEEDUP:g}",
         "--base-port",
@@ -107,17 +107,22 @@ def test_resume_is_refused_clearly_without_attach_state_or_the_same_mission(tmp_
 
 @pytest.mark.faults
 @pytest.mark.integration
-def test_a_killed_gcs_is_resumed_where_its_mission_stood_and_the_fleet_finishes_and_lands(tmp_path, capsys):
+@pytest.mark.parametrize("clock", ["lockstep", "wall"])
+def test_a_killed_gcs_is_resumed_where_its_mission_stood_and_the_fleet_finishes_and_lands(
+    tmp_path, capsys, clock
+):
+    # Lockstep: the new GCS's clock master takes over vehicles running on alone (after 3 s
+    # without their master); wall: vehicles that never had one.
     path = resume_mission(tmp_path)
     mission = load_mission(path)
     base = free_udp_ports(3)
     run_dir = tmp_path / "run"
     state_path = run_dir / STATE_FILE
-    fleet = start_fleet(mission, base, SPEEDUP, tmp_path / "fleet", lockstep=True)
+    fleet = start_fleet(mission, base, SPEEDUP, tmp_path / "fleet", lockstep=clock == "lockstep")
     gcs = None
     try:
         gcs = subprocess.Popen(
-            gcs_argv(path, base, "--log-dir", str(run_dir)),
+            gcs_argv(path, base, "--log-dir", str(run_dir), clock=clock),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
@@ -139,7 +144,7 @@ def test_a_killed_gcs_is_resumed_where_its_mission_stood_and_the_fleet_finishes_
 
         report_path = tmp_path / "report.json"
         resumed = subprocess.run(
-            gcs_argv(path, base, "--resume", str(run_dir), "--report", str(report_path)),
+            gcs_argv(path, base, "--resume", str(run_dir), "--report", str(report_path), clock=clock),
             capture_output=True,
             text=True,
             timeout=120,
@@ -157,7 +162,7 @@ def test_a_killed_gcs_is_resumed_where_its_mission_stood_and_the_fleet_finishes_
         assert all(c["held"] for c in report["metrics"]["criteria"].values()), report["metrics"]["criteria"]
         assert all(not v["armed"] for v in report["vehicles"]), "every vehicle landed and disarmed"
         # The run is over now: a second resume is refused.
-        err = refusal(capsys, str(path), "--attach", "--resume", str(run_dir))
+        err = refusal(capsys, str(path), "--attach", "--resume", str(run_dir), "--clock", clock)
         assert "the run has ended (completed)" in err, err
     finally:
         if gcs is not None and gcs.poll() is None:
