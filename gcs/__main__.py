@@ -61,6 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--headless", action="store_true", help="no dashboard")
     run.add_argument("--report", help="write the JSON report here")
     run.add_argument(
+        "--report-html",
+        metavar="FILE",
+        help="also write the run's HTML report here (report.html in the run directory is always written)",
+    )
+    run.add_argument(
         "--attach", action="store_true", help="fly vehicles already running (scripts/launch_fleet.sh)"
     )
     run.add_argument(
@@ -95,6 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("mission")
 
     sub.add_parser("schema", help="print the mission file JSON Schema (for editors)")
+
+    rep = sub.add_parser("report", help="draw a finished run's report.html again from its run directory")
+    rep.add_argument("run_dir", metavar="RUN_DIR")
+    rep.add_argument("--out", metavar="FILE", help="write it here instead of RUN_DIR/report.html")
 
     cmds = sub.add_parser(
         "fleet-commands", help="print the `python -m sitl` command line of every vehicle of a mission"
@@ -149,6 +158,10 @@ def main(argv: list[str] | None = None) -> int:
         return validate_main(args.mission)
     if args.command == "schema":
         return schema_main()
+    if args.command == "report":
+        from gcs.report_html import report_main
+
+        return report_main(args.run_dir, args.out)
     try:
         mission = load_mission(args.mission)
     except MissionError as err:
@@ -218,9 +231,15 @@ def _run(mission, args, speedup: float | None) -> int:
             print(f"gcs: {problem}", file=sys.stderr)
             return 2
 
+    runner = MissionRunner(mission, options)
+
     async def go() -> dict:
-        runner = MissionRunner(mission, options)
         dashboard = None
+        progress = None
+        if args.headless:
+            from gcs.progress import show_progress
+
+            progress = asyncio.ensure_future(show_progress(runner))
         if not args.headless:
             from gcs.web.dashboard import Dashboard
 
@@ -235,6 +254,8 @@ def _run(mission, args, speedup: float | None) -> int:
                 await asyncio.Event().wait()
             return report
         finally:
+            if progress is not None:
+                progress.cancel()
             if dashboard is not None:
                 dashboard.stop()
 
@@ -245,10 +266,25 @@ def _run(mission, args, speedup: float | None) -> int:
         return 2
     if args.report:
         write_report(args.report, report)
+    _write_html(args, mission, runner, report)
     _print_summary(report)
     if report["error"]:
         return 2
     return 0 if report["ok"] else 1
+
+
+def _write_html(args, mission, runner, report: dict) -> None:
+    """report.html in the run directory (with what `gcs report RUN_DIR` needs to draw it again),
+    once the run went ahead (a refused run leaves no directory), and at --report-html."""
+    from gcs.report_html import write_report_html, write_run_files
+
+    run_dir = runner.options.log_dir
+    if run_dir.is_dir():
+        page = write_run_files(run_dir, report, runner.trace, mission)
+        print(f"gcs: report written to {page}")
+    if args.report_html:
+        write_report_html(Path(args.report_html), report, runner.trace, mission)
+        print(f"gcs: report written to {args.report_html}")
 
 
 def _print_summary(report: dict) -> None:
