@@ -27,24 +27,28 @@ class _StatusLineStream:
     def __init__(self, stream: TextIO) -> None:
         self.stream = stream
         self.status = ""
+        self._drawn = False  # the status line is on screen, the cursor at its end
 
     def write(self, text: str) -> int:
-        if self.status:
+        if self._drawn:
             self.stream.write(_CLEAR)
+            self._drawn = False
         self.stream.write(text)
         if self.status and text.endswith("\n"):
             self.stream.write(self.status)
+            self._drawn = True
         return len(text)
 
     def show(self, status: str) -> None:
         self.status = status
         self.stream.write(_CLEAR + status)
+        self._drawn = True
         self.stream.flush()
 
     def clear(self) -> None:
-        if self.status:
+        if self._drawn:
             self.stream.write(_CLEAR)
-            self.status = ""
+        self.status, self._drawn = "", False
         self.stream.flush()
 
     def flush(self) -> None:

@@ -31,9 +31,11 @@ MAX_POINTS = 2000  # samples drawn per line at most
 OBSTACLE_LABEL = "obstacle"  # the label of each obstacle's patch (tests count them)
 
 
-def _figure(width_in: float, height_in: float) -> Figure:
-    fig = Figure(figsize=(width_in, height_in), dpi=100, layout="constrained")
+def _figure(width_in: float, height_in: float, bottom: float, top: float) -> Figure:
+    """A figure on the Agg canvas with fixed margins (a layout engine would draw it twice)."""
+    fig = Figure(figsize=(width_in, height_in), dpi=100)
     FigureCanvasAgg(fig)
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=bottom, top=top, hspace=0.3)
     return fig
 
 
@@ -51,7 +53,7 @@ def top_view(trace: Trace | None, mission: Mission) -> Figure:
     """Every vehicle's track seen from above, with obstacles, the leader path and the spawns
     (drawn also when nothing flew: the mission's layout)."""
     timeline = MissionTimeline(mission)
-    fig = _figure(7.0, 6.0)
+    fig = _figure(7.0, 6.0, 0.09, 0.94)
     ax = fig.add_subplot()
     for ob in timeline.obstacles:
         ne = ob.shape.footprint_ne_m()
@@ -95,7 +97,7 @@ def altitude(trace: Trace, mission: Mission) -> Figure:
     """Every vehicle's altitude above the origin against mission time, and the leader's."""
     timeline = MissionTimeline(mission)
     t, pos = _arrays(trace) or (np.zeros(0), np.zeros((0, len(mission.vehicles), 3)))
-    fig = _figure(7.0, 3.2)
+    fig = _figure(7.0, 3.2, 0.15, 0.9)
     ax = fig.add_subplot()
     s = _thin(len(t))
     many = len(mission.vehicles) > MANY_VEHICLES
@@ -104,10 +106,13 @@ def altitude(trace: Trace, mission: Mission) -> Figure:
     leader = np.array([timeline.leader_position_ned_m(float(tk)) for tk in t[s]])
     if leader.size:
         ax.plot(t[s], -leader[:, 2], "k--", lw=1.2, label="leader")
+    lo, hi = ax.get_ylim()  # the tracks' range (at least 2 m): an obstacle's band must not squash them
+    mid = 0.5 * (lo + hi)
+    view = (min(lo, mid - 1.0), max(hi, mid + 1.0))
     for ob in timeline.obstacles:  # the obstacles' altitude ranges, from when they exist
-        lo, hi = ob.shape.alt_min_m, ob.shape.alt_max_m
-        if t.size and hi >= np.nanmin(-pos[:, :, 2]) and lo <= np.nanmax(-pos[:, :, 2]):
-            ax.axhspan(lo, hi, xmin=max(0.0, ob.appears_s / max(t[-1], 1e-9)), color="0.85", zorder=0)
+        start = max(0.0, ob.appears_s / max(float(t[-1]), 1e-9)) if t.size else 0.0
+        ax.axhspan(ob.shape.alt_min_m, ob.shape.alt_max_m, xmin=start, color="0.88", zorder=0)
+    ax.set_ylim(view)
     ax.set_xlabel("mission time (s)")
     ax.set_ylabel("altitude (m)")
     ax.grid(True, alpha=0.3)
@@ -162,7 +167,7 @@ def closest_pair(trace: Trace) -> tuple[np.ndarray, np.ndarray]:
 def errors(trace: Trace, mission: Mission) -> Figure:
     """Slot error and closest-pair distance against time, with the criteria's lines."""
     c = mission.criteria
-    fig = _figure(7.0, 5.6)
+    fig = _figure(7.0, 5.6, 0.09, 0.94)
     ax, bx = fig.subplots(2, 1, sharex=True)
     t, err = slot_errors(trace, mission)
     s = _thin(len(t))
@@ -207,11 +212,14 @@ def errors(trace: Trace, mission: Mission) -> Figure:
 
 def solve_times(trace: Trace) -> Figure:
     """Histogram of the planner's solve times (ms), with the median and the 95th percentile."""
-    fig = _figure(7.0, 2.8)
+    fig = _figure(7.0, 2.8, 0.17, 0.88)
     ax = fig.add_subplot()
     values = np.array(trace.solve_ms, dtype=float)
     if values.size:
-        ax.hist(values, bins=min(60, max(10, values.size // 20)), color="tab:blue", alpha=0.8)
+        lo, hi = max(float(values.min()), 1e-3), max(float(values.max()), 2e-3)
+        bins = np.geomspace(lo, hi * 1.001, min(60, max(10, values.size // 20)))
+        ax.hist(np.clip(values, lo, None), bins=bins.tolist(), color="tab:blue", alpha=0.8)
+        ax.set_xscale("log")  # a long tail of slow solves stays readable
         for q, style in ((50, "-"), (95, "--")):
             v = float(np.percentile(values, q))
             ax.axvline(v, color="k", linestyle=style, lw=1.0, label=f"p{q} = {v:.2f} ms")
