@@ -204,3 +204,23 @@ def test_off_a_terminal_progress_comes_as_plain_lines(monkeypatch):
     lines = out.getvalue().splitlines()
     assert len(lines) >= 2 and "\r" not in out.getvalue() and "\x1b" not in out.getvalue()
     assert all(line.startswith("gcs progress: t = 3.0 / ") and "phase formation" in line for line in lines)
+
+
+def test_a_lost_vehicle_is_named_with_why_and_how_it_ended_and_warnings_are_listed():
+    from gcs.degradation import Degradation, DegradationPolicy
+    from gcs.report_html import render_report_html
+
+    mission = load_mission(ROOT / "mission_files" / "zhao_ch4_case2.yaml")
+    d = Degradation(mission.vehicle_ids, DegradationPolicy("land", True, 1, False))
+    d.drop("uav3", 12.5, "link lost (no heartbeat for 3 s)", None, "OFFBOARD")
+    report = {
+        "mission": mission.name, "ok": False, "error": None, "metrics": None,
+        "vehicles_lost": [{"id": "uav3", "sim_time_s": 12.5, "reason": "link lost (no heartbeat for 3 s)"}],
+        "vehicle_outcomes": d.report({"uav3": "lost (last heard armed in OFFBOARD)"}),
+        "warnings": ["uav2: a second address claims sysid 2 on port 14542"],
+    }  # fmt: skip
+    page = assert_self_contained(render_report_html(report, None, mission))
+    lost = [row for row in page.rows if row and row[0] == "uav3"]
+    assert lost == [["uav3", "12.5", "link lost (no heartbeat for 3 s)", "land (pending)", "0",
+                     "lost (last heard armed in OFFBOARD)"]], page.rows  # fmt: skip
+    assert "uav2: a second address claims sysid 2 on port 14542" in "".join(page.text)
