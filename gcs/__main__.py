@@ -62,6 +62,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--headless", action="store_true", help="no dashboard")
     run.add_argument("--report", help="write the JSON report here")
     run.add_argument(
+        "--report-html",
+        metavar="FILE",
+        help="also write the run's HTML report here (report.html in the run directory is always written)",
+    )
+    run.add_argument(
         "--attach", action="store_true", help="fly vehicles already running (scripts/launch_fleet.sh)"
     )
     run.add_argument(
@@ -105,6 +110,10 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("mission")
 
     sub.add_parser("schema", help="print the mission file JSON Schema (for editors)")
+
+    rep = sub.add_parser("report", help="draw a finished run's report.html again from its run directory")
+    rep.add_argument("run_dir", metavar="RUN_DIR")
+    rep.add_argument("--out", metavar="FILE", help="write it here instead of RUN_DIR/report.html")
 
     cmds = sub.add_parser(
         "fleet-commands", help="print the `python -m sitl` command line of every vehicle of a mission"
@@ -159,6 +168,10 @@ def main(argv: list[str] | None = None) -> int:
         return validate_main(args.mission)
     if args.command == "schema":
         return schema_main()
+    if args.command == "report":
+        from gcs.report_html import report_main
+
+        return report_main(args.run_dir, args.out)
     try:
         mission = load_mission(args.mission)
     except MissionError as err:
@@ -235,9 +248,15 @@ def _run(mission, args, speedup: float | None) -> int:
             print(f"gcs: {problem}", file=sys.stderr)
             return 2
 
+    runner = MissionRunner(mission, options)
+
     async def go() -> dict:
-        runner = MissionRunner(mission, options)
         dashboard = None
+        progress = None
+        if args.headless:
+            from gcs.progress import show_progress
+
+            progress = asyncio.ensure_future(show_progress(runner))
         if not args.headless:
             from gcs.web.dashboard import Dashboard
 
@@ -252,6 +271,8 @@ def _run(mission, args, speedup: float | None) -> int:
                 await asyncio.Event().wait()
             return report
         finally:
+            if progress is not None:
+                progress.cancel()
             if dashboard is not None:
                 dashboard.stop()
 
@@ -262,6 +283,7 @@ def _run(mission, args, speedup: float | None) -> int:
         return 2
     if args.report:
         write_report(args.report, report)
+    _write_html(args, mission, runner, report)
     _print_summary(report)
     if report["error"]:
         return 2
@@ -281,6 +303,20 @@ def _resume_point(mission, args):
         raise ResumeRefused("--resume RUN_DIR is the run's directory (it writes there): drop --log-dir")
     run_dir = Path(args.resume) if args.resume else newest_run_dir(mission)
     return load_resume_point(run_dir, mission, args.clock)
+
+
+def _write_html(args, mission, runner, report: dict) -> None:
+    """report.html in the run directory (with what `gcs report RUN_DIR` needs to draw it again),
+    once the run went ahead (a refused run leaves no directory), and at --report-html."""
+    from gcs.report_html import write_report_html, write_run_files
+
+    run_dir = runner.options.log_dir
+    if run_dir.is_dir():
+        page = write_run_files(run_dir, report, runner.trace, mission)
+        print(f"gcs: report written to {page}")
+    if args.report_html:
+        write_report_html(Path(args.report_html), report, runner.trace, mission)
+        print(f"gcs: report written to {args.report_html}")
 
 
 def _print_summary(report: dict) -> None:
