@@ -29,12 +29,15 @@ DURATION_S = 40.0
 
 
 def resume_mission(tmp_path, name: str = "resume", duration_s: float = DURATION_S):
-    """grid_mission(3) with a 3 m take-off; the GCS's loss makes the vehicles return after 5 s."""
+    """grid_mission(3) with a 3 m take-off and no link-loss action: orphaned, the vehicles hold
+    where they are (PX4's offboard-loss rule). With `return` they would be home and landed before
+    a resumed GCS on a loaded machine is up at 5x (about 28 simulated s = 6 wall s), and a landed
+    vehicle stays out."""
     data = grid_mission(3, duration_s=duration_s, seed=3, name=name)
     data["takeoff_alt_m"] = 3.0
     for wp in data["leader"]["waypoints"]:
         wp["ned_m"][2] = -3.0
-    data["failsafe"] = {"link_loss": "return", "link_loss_timeout_s": 5, "return_alt_m": 15.0}
+    data["failsafe"] = {"link_loss": "none"}
     path = tmp_path / f"{name}.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -50,8 +53,8 @@ def gcs_argv(path, base: int, *extra: str, clock: str = "lockstep") -> list[str]
     ]
 
 
-def watch_until_all_return(ports: list[int], deadline_wall_s: float) -> dict[int, list[FlightMode]]:
-    """Listen where the dead GCS listened until every vehicle's heartbeat says RTL: per sysid,
+def watch_until_all_hold(ports: list[int], deadline_wall_s: float) -> dict[int, list[FlightMode]]:
+    """Listen where the dead GCS listened until every vehicle's heartbeat says HOLD: per sysid,
     the modes it named, in order (then the port is left for the resumed GCS)."""
     links = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{p}", source_system=200) for p in ports]
     modes: dict[int, list[FlightMode]] = {}
@@ -65,7 +68,7 @@ def watch_until_all_return(ports: list[int], deadline_wall_s: float) -> dict[int
                     seen = modes.setdefault(msg.get_srcSystem(), [])
                     if not seen or seen[-1] is not mode:
                         seen.append(mode)
-            if len(modes) == len(ports) and all(m[-1] is FlightMode.RTL for m in modes.values()):
+            if len(modes) == len(ports) and all(m[-1] is FlightMode.HOLD for m in modes.values()):
                 return modes
             time.sleep(0.02)
         return modes
@@ -138,9 +141,9 @@ def test_a_killed_gcs_is_resumed_where_its_mission_stood_and_the_fleet_finishes_
         gcs.send_signal(signal.SIGKILL)
         gcs.wait(timeout=10)
         saved = json.loads(state_path.read_text())  # the last state the dead GCS wrote
-        # Orphaned, the vehicles take their link-loss failsafe (return) by themselves.
-        seen = watch_until_all_return([base + k for k in range(3)], time.monotonic() + 10.0)
-        assert sorted(seen) == [1, 2, 3] and all(m[-1] is FlightMode.RTL for m in seen.values()), seen
+        # Orphaned, the vehicles leave OFFBOARD and hold by themselves (offboard loss).
+        seen = watch_until_all_hold([base + k for k in range(3)], time.monotonic() + 10.0)
+        assert sorted(seen) == [1, 2, 3] and all(m[-1] is FlightMode.HOLD for m in seen.values()), seen
 
         report_path = tmp_path / "report.json"
         resumed = subprocess.run(
