@@ -107,9 +107,11 @@ def test_arduplane_forces_the_pitch_in_guided_and_takes_heading_and_speed_comman
 
 
 def test_a_multicopter_refuses_attitude_orders():
+    """A plane's orders (heading, airspeed) are refused; a quad's attitude target only by a
+    controller without an attitude input (tests/test_quad_attitude.py flies the others)."""
     ap = grounded("ardupilot", vehicle="quad")
     orders = AttitudeOrders(ap)
-    assert "planes only" in orders.attitude_target(q(0.05), PITCH_ONLY)[0]
+    assert "takes no attitude target" in orders.attitude_target(q(0.05), PITCH_ONLY)[0]
     assert orders.guided_change_speed(0, 10.0) == cmdr.UNSUPPORTED
 
 

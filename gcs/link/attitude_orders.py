@@ -19,6 +19,7 @@ import math
 from gcs.planners.base import SetpointCommand
 from mavproto.codec import MAV
 from mavproto.setpoints import (
+    ATT_IGNORE_RATES,
     HEADING_TYPE_HEADING,
     MASK_ATTITUDE_PX4,
     MASK_PITCH_ONLY_ARDUPLANE,
@@ -28,11 +29,23 @@ from mavproto.setpoints import (
 )
 from vehicles.frames import quat_from_euler
 
+MASK_QUAD_ATTITUDE = ATT_IGNORE_RATES  # 7: attitude + thrust, no body rates
+
 
 def attitude_order_messages(
     mav, cmd: SetpointCommand, dialect: str, sysid: int, time_boot_ms: int = 0
 ) -> list:
-    """The MAVLink messages (pymavlink objects, for `mav`'s dialect) that carry `cmd`'s orders."""
+    """The MAVLink messages (pymavlink objects, for `mav`'s dialect) that carry `cmd`'s orders.
+    A quad's attitude target (reach_mpc): one SET_ATTITUDE_TARGET with q and the normalised
+    thrust, type_mask 7 (no body rates), in both dialects (an ArduCopter takes the thrust as a
+    thrust with GUID_OPTIONS bit 3, sitl/autopilot/quad_attitude.py)."""
+    if cmd.is_attitude_target:
+        q = quat_from_euler(
+            float(cmd.roll_rad or 0.0), float(cmd.pitch_rad or 0.0), float(cmd.yaw_rad or 0.0)
+        )
+        thrust = float(cmd.thrust_fraction) if cmd.thrust_fraction is not None else 0.0
+        mask = MASK_QUAD_ATTITUDE if cmd.thrust_fraction is not None else MASK_ATTITUDE_PX4
+        return [mav.set_attitude_target_encode(time_boot_ms, sysid, 1, mask, q, 0, 0, 0, thrust)]
     pitch = float(cmd.pitch_rad) if cmd.pitch_rad is not None else math.nan
     heading = float(cmd.yaw_rad) if cmd.yaw_rad is not None else math.nan
     out = []

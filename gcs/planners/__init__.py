@@ -45,6 +45,10 @@ PLANNERS = {
         "gcs.planners.dmpc_relative.config:DmpcRelativeConfig",
         "gcs.planners.dmpc_relative.planner:DmpcRelativePlanner",
     ),
+    "reach_mpc": (  # Zhao 2012 ch. 6
+        "gcs.planners.reach_mpc.config:ReachMpcConfig",
+        "gcs.planners.reach_mpc.planner:ReachMpcPlanner",
+    ),
     "consensus": (  # Zhu 2017
         "gcs.planners.consensus.config:ConsensusConfig",
         "gcs.planners.consensus.planner:ConsensusPlanner",

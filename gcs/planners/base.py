@@ -116,6 +116,15 @@ class SetpointCommand:
     yaw_rate_radps: float | None = None
     pitch_rad: float | None = None
     airspeed_mps: float | None = None
+    # A quad's attitude target (Zhao 2012 ch. 6, reach_mpc): roll_rad with pitch_rad, yaw_rad and
+    # the collective thrust as a fraction of the maximum, thrust_fraction in [0, 1] (MAVLink's
+    # normalised thrust); the link sends it as SET_ATTITUDE_TARGET (gcs/link/attitude_orders.py).
+    roll_rad: float | None = None
+    thrust_fraction: float | None = None
+
+    @property
+    def is_attitude_target(self) -> bool:
+        return self.roll_rad is not None and self.pitch_rad is not None
 
     @property
     def is_attitude_order(self) -> bool:
@@ -132,11 +141,12 @@ class PlannerStepInfo:
     extra: dict = field(default_factory=dict)
     # The plan each vehicle flies, (T, 3) in the shared NED frame (drawn on the dashboard).
     predicted_ned_m: dict[str, np.ndarray] = field(default_factory=dict)
-    # This step's fallbacks: vehicle -> "previous_plan" | "terminal_law" | "hold" (counted in the report).
+    # This step's fallbacks: vehicle -> "previous_plan" | "terminal_law" | "hold" | "reach_failed"
+    # (reach_mpc's envelope failed: nominal bounds flown) (counted in the report).
     fallbacks: dict[str, str] = field(default_factory=dict)
 
 
-FALLBACK_KINDS = ("previous_plan", "terminal_law", "hold")
+FALLBACK_KINDS = ("previous_plan", "terminal_law", "hold", "reach_failed")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -33,9 +33,18 @@ def _scalar(x: float | None) -> float:
     return math.nan if x is None else float(x)
 
 
-def to_setpoint(cmd: SetpointCommand, home_ned_m: np.ndarray) -> Setpoint:
-    """A planner command in the shared frame -> the Setpoint a vehicle at `home_ned_m` flies."""
+def to_setpoint(cmd: SetpointCommand, home_ned_m: np.ndarray, max_thrust_n: float = math.nan) -> Setpoint:
+    """A planner command in the shared frame -> the Setpoint a vehicle at `home_ned_m` flies.
+    A quad's attitude target takes its thrust fraction of `max_thrust_n` (as the SITL does,
+    sitl/autopilot/quad_attitude.py)."""
     own = command_in_home_frame(cmd, home_ned_m)
+    if cmd.is_attitude_target:
+        return Setpoint(
+            yaw_rad=_scalar(cmd.yaw_rad),
+            roll_rad=_scalar(cmd.roll_rad),
+            pitch_rad=_scalar(cmd.pitch_rad),
+            thrust_n=_scalar(cmd.thrust_fraction) * max_thrust_n,
+        )
     return Setpoint(
         position_ned_m=_vector(own.position_ned_m),
         velocity_ned_mps=_vector(own.velocity_ned_mps),
@@ -65,7 +74,10 @@ class SimVehicle(ABC):
 
     def send(self, cmd: SetpointCommand) -> None:
         """A planner command (shared frame) becomes the setpoint it flies from now on."""
-        self.setpoint = to_setpoint(cmd, self.home_ned_m)
+        max_thrust = (
+            4.0 * self.sim.params.rotor_max_thrust_n if isinstance(self.sim, SimulatedQuad) else math.nan
+        )
+        self.setpoint = to_setpoint(cmd, self.home_ned_m, max_thrust)
 
     def observation(self) -> VehicleObservation:
         """What the GCS sees of it: its own navigation estimate, in the shared frame."""

@@ -48,6 +48,7 @@ from mavproto.setpoints import (
     SPEED_TYPE_AIRSPEED,
 )
 from sitl.autopilot import commander as cmdr
+from sitl.autopilot.quad_attitude import quad_attitude_setpoint
 from vehicles.control.setpoint import Setpoint
 from vehicles.frames import euler_from_quat
 
@@ -77,10 +78,14 @@ class AttitudeOrders:
         self.ap.set_offboard_setpoint(sp)
 
     # ------------------------------------------------------------------ SET_ATTITUDE_TARGET
-    def attitude_target(self, q, type_mask: int) -> tuple[str | None, list[str]]:
-        """Returns (refusal or None, notes on what of the message is not flown)."""
+    def attitude_target(self, q, type_mask: int, thrust: float = math.nan) -> tuple[str | None, list[str]]:
+        """Returns (refusal or None, notes on what of the message is not flown). A multicopter's
+        target: sitl/autopilot/quad_attitude.py."""
         if self.ap.vehicle != "plane":
-            return "attitude targets are flown by planes only (multicopters: position setpoints)", []
+            sp, refused = quad_attitude_setpoint(self.ap, q, type_mask, thrust)
+            if sp is not None:
+                self.ap.set_offboard_setpoint(sp)
+            return refused, []
         if not all(math.isfinite(x) for x in q) or abs(sum(x * x for x in q) - 1.0) > 1e-3:
             return "the quaternion is not a finite unit quaternion", []
         attitude = not type_mask & ATT_IGNORE_ATTITUDE

@@ -427,9 +427,13 @@ class Autopilot:
         self._offboard_sp = sp
         self._offboard_sp_time_s = self.t_s
         # A velocity-like target (velocity, acceleration or a plane's attitude orders) must keep coming.
-        if sp.is_attitude_order() or (
-            any(math.isfinite(v) for v in sp.velocity_ned_mps + sp.acceleration_ned_mps2)
-            and not all(math.isfinite(v) for v in sp.position_ned_m)
+        if (
+            sp.is_attitude_order()
+            or sp.is_attitude_target()
+            or (
+                any(math.isfinite(v) for v in sp.velocity_ned_mps + sp.acceleration_ned_mps2)
+                and not all(math.isfinite(v) for v in sp.position_ned_m)
+            )
         ):
             self._offboard_velocity_time_s = self.t_s
         if self.mode is FlightMode.OFFBOARD:

@@ -105,6 +105,7 @@ _ARDU_COMMON = (
 )  # fmt: skip
 
 ARDUCOPTER_PARAMS: tuple[ParamDef, ...] = _ARDU_COMMON + (
+    integer("GUID_OPTIONS", 0, 0, 1023, "GUIDED options bitmask: 8 = SET_ATTITUDE_TARGET thrust is a thrust, not a climb rate"),
     integer(
         "FS_GCS_ENABLE", 0, 0, 7,
         "GCS failsafe: 0 off, 1 RTL, 3 SmartRTL->RTL, 4 SmartRTL->Land, 5 Land, 6 DO_LAND_START/RTL, 7 Brake->Land", I8,

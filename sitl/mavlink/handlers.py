@@ -372,8 +372,9 @@ class MessageHandler:
             self.ap.set_offboard_setpoint(sp)
 
     def _set_attitude_target(self, msg, reply: Reply) -> None:
-        """A plane's pitch / heading orders (sitl/autopilot/attitude_orders.py)."""
-        refused, notes = self.attitude_orders.attitude_target(msg.q, msg.type_mask)
+        """A plane's pitch / heading orders (sitl/autopilot/attitude_orders.py), a multicopter's
+        attitude + thrust (sitl/autopilot/quad_attitude.py)."""
+        refused, notes = self.attitude_orders.attitude_target(msg.q, msg.type_mask, msg.thrust)
         if refused is not None:
             self.telemetry.error_counts.rejected_setpoints += 1
             self._warn_once(f"att:{refused}", f"Attitude target ignored: {refused}")

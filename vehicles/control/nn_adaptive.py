@@ -387,8 +387,21 @@ class NnAdaptiveController:
     def last_velocity_sp(self):
         return self.translational.last_velocity_sp
 
-    def _set_target(self, tgt: AttitudeTarget) -> None:
-        self._tgt = tgt.attitude_loop_fields()  # once per position-loop step, not per call
+    def _set_target(self, tgt: AttitudeTarget, sp: Setpoint | None = None) -> None:
+        """Once per position-loop step, not per call. An attitude target (Setpoint.
+        is_attitude_target, the thesis's chapter-6 MPC output: Euler angles + thrust) replaces
+        the position loop's roll and pitch, with no rate feed-forward, and a finite thrust_n its
+        thrust; the heading and (without a thrust) the vertical channel stay the position loop's."""
+        f = tgt.attitude_loop_fields()
+        thrust = math.nan
+        if sp is not None and sp.is_attitude_target():
+            tilt = self.translational.limits.max_tilt_rad
+            roll = max(-tilt, min(tilt, sp.roll_rad))
+            pitch = max(-tilt, min(tilt, sp.pitch_rad))
+            f = (roll, pitch, f[2], 0.0, 0.0, f[5], f[6])
+            thrust = sp.thrust_n
+        self._tgt = f
+        self._thrust_direct_n = thrust
 
     def reset(self, yaw_rad: float) -> None:
         self.translational.reset(yaw_rad)
@@ -429,7 +442,8 @@ class NnAdaptiveController:
             self._set_target(
                 self.translational.update(
                     position_ned_m, velocity_ned_mps, psi, sp, dt_s * self.position_divider
-                )
+                ),
+                sp,
             )
         self._tick = tick + 1
         if not (_isfinite(phi + theta + psi + dphi + dtheta + dpsi) and dt_s > 0.0):
@@ -510,9 +524,11 @@ class NnAdaptiveController:
             u1, u2, u3, sph, cph, sth, cth, dphi, dtheta, dpsi, wx, wy, wz, ixx, iyy, izz
         )
         # Thrust: translational.tilt_compensated_thrust_n, inline.
-        c = cph * cth
-        c = 0.5 if c < 0.5 else c
-        thrust = mass * (GRAVITY_MPS2 - acc_down) / c
+        thrust = self._thrust_direct_n
+        if thrust != thrust:  # NaN: no thrust target
+            c = cph * cth
+            c = 0.5 if c < 0.5 else c
+            thrust = mass * (GRAVITY_MPS2 - acc_down) / c
         out = mix(thrust if thrust > 0.0 else 0.0, tx, ty, tz, self.params)
 
         # Hedge: what the mixer did not deliver, as an Euler-angle acceleration.

@@ -31,11 +31,22 @@ class Setpoint:
     yaw_rate_radps: float = NAN
     pitch_rad: float = NAN  # a fixed-wing's pitch order (attitude orders only)
     airspeed_mps: float = NAN  # a fixed-wing's airspeed order (attitude orders only)
+    # A multicopter's attitude target (SET_ATTITUDE_TARGET, sitl/autopilot/quad_attitude.py):
+    # a finite roll_rad makes (roll_rad, pitch_rad, yaw_rad) the attitude to fly; thrust_n the
+    # collective thrust (N), or NaN: the vertical channel follows position/velocity[2].
+    roll_rad: float = NAN
+    thrust_n: float = NAN
+
+    def is_attitude_target(self) -> bool:
+        """A multicopter's attitude (+ thrust) target: roll and pitch given."""
+        return math.isfinite(self.roll_rad) and math.isfinite(self.pitch_rad)
 
     def is_attitude_order(self) -> bool:
         """A fixed-wing's pitch / heading / airspeed orders (module docstring)."""
         if not (math.isfinite(self.pitch_rad) or math.isfinite(self.airspeed_mps)):
             return False
+        if math.isfinite(self.roll_rad):
+            return False  # a multicopter's attitude target
         p, v = self.position_ned_m, self.velocity_ned_mps
         return not (math.isfinite(p[0]) or math.isfinite(p[1]) or math.isfinite(v[0]) or math.isfinite(v[1]))
 
