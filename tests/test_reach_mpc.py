@@ -1,0 +1,112 @@
+"""reach_mpc (Zhao 2012 ch. 6) and the quad attitude targets it flies.
+
+The envelope pieces (reachability.py: the minimum-volume ellipsoid (6.15), the bound scaling
+(6.17), the failure fallback the issue's "Bad input" asks for), the vehicle's SET_ATTITUDE_TARGET
+for multicopters (sitl/autopilot/quad_attitude.py, both dialects) flown by nn_adaptive, and the
+chapter-6 missions in the batch simulator. Method note: docs/methods/zhao2012_ch6_reach.md.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gcs.mission.loader import load_mission
+from gcs.planners.base import FormationReference, PlannerContext, VehicleObservation
+from gcs.planners.reach_mpc.config import ReachMpcConfig
+from gcs.planners.reach_mpc.planner import ReachMpcPlanner
+from gcs.planners.reach_mpc.reachability import ReachabilityEnvelope, ReachFailure, min_volume_ellipsoid
+from gcs.sim.batch import simulate
+from mavproto.modes import FlightMode
+from sitl.autopilot import commander as cmdr
+from sitl.autopilot.quad_attitude import quad_attitude_setpoint
+from sitl.vehicle_process import VehicleConfig, build_autopilot
+from vehicles.control.closed_loop import hover_state
+from vehicles.control.nn_adaptive import NnAdaptiveController
+from vehicles.control.setpoint import Setpoint
+from vehicles.frames import euler_from_quat, quat_from_euler
+from vehicles.quad_airframes import load_quad_airframe
+from vehicles.simulated_quad import SimulatedQuad
+
+ENV_ARGS = dict(tau_s=0.2, step_s=0.1, steps=3, max_speed_mps=6.0, max_tilt_rad=0.75, tilt_sum_max_rad=0.9)
+
+
+def test_the_ellipsoid_of_a_square_is_its_circumscribed_circle():
+    """(6.15) for the unit square's corners: the circle of radius sqrt(2), P = I / 2."""
+    p, c = min_volume_ellipsoid(np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]]))
+    assert c == pytest.approx([0.0, 0.0], abs=1e-6)
+    assert p == pytest.approx(np.eye(2) / 2.0, abs=1e-3)
+
+
+def test_the_envelope_scales_the_bounds_by_at_most_one_and_fails_outside_the_safe_set():
+    env = ReachabilityEnvelope(**ENV_ARGS)
+    hover = env.envelope(np.zeros(4))
+    assert np.all(hover.scale <= 1.0 + 1e-12) and np.all(hover.scale > 0.0)
+    # Far faster than the safe set allows: nothing reachable from here can get back into it.
+    with pytest.raises(ReachFailure, match="empty intersection"):
+        env.envelope(np.array([40.0, 0.0, 0.0, 0.0]))
+
+
+def test_a_failed_envelope_flies_the_nominal_bounds_and_is_counted_as_its_own_fallback():
+    cfg = ReachMpcConfig(type="reach_mpc")
+    planner = ReachMpcPlanner(PlannerContext.for_vehicles(["uav1"]), cfg)
+    ref = FormationReference(np.array([0.0, 0.0, -2.0]), 0.0, {"uav1": np.zeros(3)}, np.zeros(3))
+    fast = {"uav1": VehicleObservation(np.array([0.0, 0.0, -2.0]), np.array([40.0, 0.0, 0.0]), 0.0)}
+    cmd = planner.step(0.0, fast, ref)["uav1"]
+    assert planner.last_info.fallbacks == {"uav1": "reach_failed"}
+    assert planner.last_bounds["uav1"] == (cfg.max_tilt_rad, cfg.max_tilt_rad)
+    assert cmd.is_attitude_target and 0.0 <= cmd.thrust_fraction <= 1.0
+    calm = {"uav1": VehicleObservation(np.array([0.0, 0.0, -2.0]), np.zeros(3), 0.0)}
+    planner.step(0.1, calm, ref)
+    assert planner.last_info.fallbacks == {}
+
+
+def _autopilot(dialect: str):
+    ap = build_autopilot(VehicleConfig(sysid=1, dialect=dialect, controller="nn_adaptive"))
+    for _ in range(int(3.1 * 400)):
+        ap.tick()
+    return ap
+
+
+@pytest.mark.parametrize("dialect", ["px4", "ardupilot"])
+def test_a_quad_takes_attitude_and_thrust_as_its_autopilot_does(dialect):
+    ap = _autopilot(dialect)
+    q = quat_from_euler(0.1, -0.2, 0.3)
+    if dialect == "ardupilot":
+        assert "GUIDED only" in quad_attitude_setpoint(ap, q, 7, 0.5)[1]
+        assert ap.request_mode(FlightMode.OFFBOARD) == cmdr.ACCEPTED
+        sp, why = quad_attitude_setpoint(ap, q, 7, 0.75)  # default: thrust is a climb rate
+        assert why is None and sp.velocity_ned_mps[2] < 0.0 and math.isnan(sp.thrust_n)
+        ap.params.set("GUID_OPTIONS", 8)
+    sp, why = quad_attitude_setpoint(ap, q, 7, 0.5)
+    assert why is None and (sp.roll_rad, sp.pitch_rad, sp.yaw_rad) == pytest.approx((0.1, -0.2, 0.3))
+    assert sp.thrust_n == pytest.approx(0.5 * 4.0 * ap.sim.params.rotor_max_thrust_n)
+    assert "body-rate" in quad_attitude_setpoint(ap, q, 128, 0.5)[1]
+    assert "outside [0, 1]" in quad_attitude_setpoint(ap, q, 7, 1.5)[1]
+    assert "unit quaternion" in quad_attitude_setpoint(ap, (1.0, 1.0, 0.0, 0.0), 7, 0.5)[1]
+
+
+def test_nn_adaptive_flies_the_attitude_target_and_its_thrust():
+    params = load_quad_airframe("hummingbird").params
+    sim = SimulatedQuad(params, hover_state((0.0, 0.0, -5.0), params))
+    ctl = NnAdaptiveController(params)
+    ctl.reset(0.0)
+    sp = Setpoint(roll_rad=0.15, pitch_rad=-0.25, yaw_rad=0.0, thrust_n=1.05 * params.weight_n)
+    for _ in range(400):  # 1 s
+        out = sim.fly(ctl, sp, 1.0 / 400)
+    roll, pitch, _ = euler_from_quat(sim.state.attitude_q)
+    assert (roll, pitch) == pytest.approx((0.15, -0.25), abs=0.02)
+    assert out.collective_thrust_n == pytest.approx(1.05 * params.weight_n, rel=1e-6)
+    vn, ve, _ = sim.state.velocity_ned_mps
+    assert vn > 1.0 and ve > 0.5  # nose down: north; right wing down: east
+
+
+@pytest.mark.parametrize("name", ["zhao_ch6_reach", "zhao_ch6_noreach"])
+def test_the_chapter6_dash_is_flown_with_attitude_targets(name):
+    """Both runs reach the slot after the dash (the thesis's crash without reachability is NOT
+    reproduced: docs/methods/zhao2012_ch6_reach.md, "Open")."""
+    trace, metrics = simulate(load_mission(f"mission_files/{name}.yaml"))
+    assert metrics["vehicles_lost"] == [] and metrics["formation_error_final_m"] < 0.2
+    assert metrics["max_speed_mps"]["uav1"] > 3.0  # it kept up with the > 3 m/s leader
