@@ -88,6 +88,9 @@ class Trace:
     # What a planner counts per step in its PlannerStepInfo.extra["_counters"] (e.g. dmpc_relative's
     # cost checks and cost increases), summed over the run.
     planner_counters: dict[str, int] = field(default_factory=dict)
+    # What a planner saw of its vehicles' controllers per step, PlannerStepInfo.extra["_saturation"]
+    # = (t_s, {vehicle: saturated-axes bits}) (reach_mpc): the saturation windows of the metrics.
+    saturation_log: list[tuple[float, dict[str, int]]] = field(default_factory=list)
 
     def count_fallbacks(self, step_fallbacks: dict[str, str]) -> None:
         for kind in step_fallbacks.values():
@@ -102,6 +105,9 @@ class Trace:
         counters = info.extra.get("_counters") if isinstance(info.extra, dict) else None
         for name, count in (counters or {}).items():
             self.planner_counters[name] = self.planner_counters.get(name, 0) + int(count)
+        sat = info.extra.get("_saturation") if isinstance(info.extra, dict) else None
+        if sat is not None:
+            self.saturation_log.append((float(sat[0]), dict(sat[1])))
 
     def add(self, t_s: float, positions_ned_m: np.ndarray, velocities_ned_mps: np.ndarray) -> None:
         self.t_s.append(float(t_s))
@@ -355,6 +361,8 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     )
     metrics["planner_fallbacks"] = {**dict.fromkeys(FALLBACK_KINDS, 0), **trace.fallbacks}
     metrics["planner_fallbacks"]["total"] = sum(trace.fallbacks.values())
+    if trace.saturation_log:
+        metrics["saturation_windows_s"] = saturation_windows(trace.saturation_log)
     metrics["planner_counters"] = dict(trace.planner_counters)
     metrics["criteria"] = evaluate_criteria(metrics, mission, timeline)
     return metrics
@@ -516,3 +524,28 @@ def write_report(path: str, report: dict) -> None:
     with open(path, "w", encoding="utf-8") as f:
         json.dump(clean(report), f, indent=2, default=_json_default)
         f.write("\n")
+
+
+# Bits of a controller's saturated axes (vehicles/control/pid.py SAT_*): thrust, pitch moment.
+_SAT_BITS = {"thrust": 1, "pitch_moment": 4}
+
+
+def saturation_windows(log: list[tuple[float, dict[str, int]]]) -> dict[str, dict[str, list[list[float]]]]:
+    """Per vehicle and axis, the [start, end] times (s) of the planner steps at which the vehicle
+    reported that axis saturated (end = the last such step; one step alone gives [t, t])."""
+    out: dict[str, dict[str, list[list[float]]]] = {}
+    for vid in sorted({v for _, bits in log for v in bits}):
+        per_axis: dict[str, list[list[float]]] = {}
+        for axis, bit in _SAT_BITS.items():
+            windows: list[list[float]] = []
+            was = False
+            for t, bits in log:
+                on = bool(bits.get(vid, 0) & bit)
+                if on and not was:
+                    windows.append([round(t, 3), round(t, 3)])
+                elif on:
+                    windows[-1][1] = round(t, 3)
+                was = on
+            per_axis[axis] = windows
+        out[vid] = per_axis
+    return out

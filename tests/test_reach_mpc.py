@@ -18,6 +18,7 @@ from gcs.planners.base import FormationReference, PlannerContext, VehicleObserva
 from gcs.planners.reach_mpc.config import ReachMpcConfig
 from gcs.planners.reach_mpc.planner import ReachMpcPlanner
 from gcs.planners.reach_mpc.reachability import ReachabilityEnvelope, ReachFailure, min_volume_ellipsoid
+from gcs.report import saturation_windows
 from gcs.sim.batch import simulate
 from mavproto.modes import FlightMode
 from sitl.autopilot import commander as cmdr
@@ -84,7 +85,14 @@ def test_a_quad_takes_attitude_and_thrust_as_its_autopilot_does(dialect):
     assert why is None and (sp.roll_rad, sp.pitch_rad, sp.yaw_rad) == pytest.approx((0.1, -0.2, 0.3))
     assert sp.thrust_n == pytest.approx(0.5 * 4.0 * ap.sim.params.rotor_max_thrust_n)
     assert "body-rate" in quad_attitude_setpoint(ap, q, 128, 0.5)[1]
-    assert "outside [0, 1]" in quad_attitude_setpoint(ap, q, 7, 1.5)[1]
+    clamped = quad_attitude_setpoint(ap, q, 7, 1.5)[0]  # both autopilots clamp the thrust
+    assert clamped.thrust_n == pytest.approx(4.0 * ap.sim.params.rotor_max_thrust_n)
+    assert "not finite" in quad_attitude_setpoint(ap, q, 7, math.nan)[1]
+    ignored, why = quad_attitude_setpoint(ap, q, 7 | 64, 0.5)  # THROTTLE_IGNORE
+    if dialect == "ardupilot":
+        assert ignored is None and "ArduCopter stops" in why
+    else:
+        assert why is None and ignored.thrust_n == 0.0  # PX4 flies the zero-initialised thrust
     assert "unit quaternion" in quad_attitude_setpoint(ap, (1.0, 1.0, 0.0, 0.0), 7, 0.5)[1]
 
 
@@ -105,8 +113,39 @@ def test_nn_adaptive_flies_the_attitude_target_and_its_thrust():
 
 @pytest.mark.parametrize("name", ["zhao_ch6_reach", "zhao_ch6_noreach"])
 def test_the_chapter6_dash_is_flown_with_attitude_targets(name):
-    """Both runs reach the slot after the dash (the thesis's crash without reachability is NOT
-    reproduced: docs/methods/zhao2012_ch6_reach.md, "Open")."""
+    """Both runs reach the slot after the dash. The thesis's crash without reachability is NOT
+    reproduced, and no claim test asserts it: on this script the envelope never tightens the
+    bounds and nothing saturates, so such a test could not fail (docs/methods/zhao2012_ch6_reach.md,
+    "Open", measured)."""
     trace, metrics = simulate(load_mission(f"mission_files/{name}.yaml"))
     assert metrics["vehicles_lost"] == [] and metrics["formation_error_final_m"] < 0.2
     assert metrics["max_speed_mps"]["uav1"] > 3.0  # it kept up with the > 3 m/s leader
+    # The report carries the thrust and pitch-moment saturation windows the vehicle reported
+    # (none on this script at the Hummingbird's thrust/weight 2.23: the method note, "Open").
+    assert set(metrics["saturation_windows_s"]["uav1"]) == {"thrust", "pitch_moment"}
+
+
+def test_saturation_windows_join_consecutive_steps_per_axis():
+    bits = [0, 1, 5, 4, 0, 1]  # thrust = 1, pitch moment = 4
+    log = [(0.1 * k, {"a": b}) for k, b in enumerate(bits)]
+    windows = saturation_windows(log)["a"]
+    assert windows == {"thrust": [[0.1, 0.2], [0.5, 0.5]], "pitch_moment": [[0.2, 0.3]]}
+
+
+def test_the_batch_quad_reports_its_controller_hedge_to_the_planner():
+    """PCH (6.17)-(6.18) reads the hedge: the batch vehicle reports it as the SITL's PCH_HEDGE does."""
+    from gcs.sim.quad import SimQuadVehicle
+
+    mission = load_mission("mission_files/zhao_ch6_reach.yaml")
+    v = SimQuadVehicle(mission.vehicles[0], mission, 0)
+    v.take_off_to(1.0)
+    for _ in range(400):
+        v.tick(1.0 / 400)
+    v.setpoint = Setpoint(roll_rad=1.2, pitch_rad=-1.2, yaw_rad=0.0, thrust_n=14.0)  # saturates the mixer
+    seen = []
+    for _ in range(200):
+        v.tick(1.0 / 400)
+        obs = v.observation()
+        seen.append((obs.controller_saturated_axes, obs.controller_hedge_radps2))
+    assert any(bits & 1 for bits, _ in seen)  # thrust saturated (the collective gave way)
+    assert any(max(abs(h) for h in hedge) > 0.0 for _, hedge in seen)

@@ -9,10 +9,13 @@ processes (mission.seed * 1000 + index + 1).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from gcs.mission.schema import Mission, Vehicle
 from gcs.mission.vehicle_config import flight_limits, gps_spec, gusts, sensor_spec
+from gcs.planners.base import VehicleObservation
 from gcs.sim.vehicle import SimVehicle
 from vehicles.control.registry import make_controller
 from vehicles.control.setpoint import Setpoint
@@ -54,4 +57,18 @@ class SimQuadVehicle(SimVehicle):
         self.setpoint = Setpoint(position_ned_m=(0.0, 0.0, -altitude_m), yaw_rad=yaw)
 
     def tick(self, dt_s: float) -> None:
-        self.quad.fly(self.controller, self.setpoint, dt_s)
+        self.last_output = self.quad.fly(self.controller, self.setpoint, dt_s)
+
+    def observation(self) -> VehicleObservation:
+        """As SimVehicle's, with what the controller reports over MAVLink (gcs/fleet.py): its
+        saturated axes and its PCH hedge (reach_mpc's (6.17)-(6.18) read it)."""
+        obs = super().observation()
+        out = getattr(self, "last_output", None)
+        if out is None:
+            return obs
+        h0, h1, h2 = out.hedge_radps2
+        return dataclasses.replace(
+            obs,
+            controller_saturated_axes=int(out.saturated_axes),
+            controller_hedge_radps2=(float(h0), float(h1), float(h2)),
+        )

@@ -708,6 +708,11 @@ class Autopilot:
             and self.t_s - self._offboard_velocity_time_s > s.guided_timeout_s
         ):
             self._guided_stopped = True
+            if sp.is_attitude_target():  # ArduCopter angle_control_run: level, yaw kept, climb 0
+                self._offboard_sp = Setpoint(velocity_ned_mps=(math.nan, math.nan, 0.0), yaw_rad=sp.yaw_rad,
+                                             roll_rad=0.0, pitch_rad=0.0)  # fmt: skip
+                self.say(SEV_WARNING, f"Guided: no attitude target for {s.guided_timeout_s:.1f} s, levelling")
+                return
             self._offboard_sp = None
             self._hold_here()
             self.say(SEV_WARNING, f"Guided: no velocity target for {s.guided_timeout_s:.1f} s, stopping")

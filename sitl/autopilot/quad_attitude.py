@@ -1,26 +1,30 @@
 """A multicopter's SET_ATTITUDE_TARGET: attitude quaternion + collective thrust, PX4 and ArduCopter.
 
-What the real autopilots do with it (read in PX4-Autopilot's mavlink_receiver.cpp and
-ArduCopter's GCS_Mavlink.cpp / mode_guided.cpp; written here from that reading):
-- PX4 (OFFBOARD): type_mask bit 128 (ATTITUDE_IGNORE) clear -> q is the attitude setpoint;
-  bit 64 (THROTTLE_IGNORE) clear -> `thrust` is the collective thrust normalised to [0, 1] of
-  the maximum (PX4's thrust_body[2] = -thrust). Body rates (bits 0-2 clear) are taken with
-  the attitude ignored. The messages keep the offboard stream alive like position setpoints
-  (COM_OF_LOSS_T; the commander's offboard-loss check), and OFFBOARD cannot be entered
-  without the stream.
-- ArduCopter (GUIDED): attitude targets only in GUIDED; with GUID_OPTIONS bit 3
-  (SetAttTarget_InterpretThrustAsThrust) `thrust` is a normalised thrust; without it, as by
-  default, `thrust` is a climb rate: 0.5 = hold height, 0 = full descent (WPNAV_SPEED_DN), 1 =
-  full climb (PILOT_SPEED_UP); here the descent/climb limits are the vehicle's FlightLimits.
-  A target older than GUID_TIMEOUT makes the vehicle stop (ArduCopter levels and holds
-  height; ours holds position: the commander's GUIDED timeout, since an attitude target is
-  velocity-like).
+What the autopilots do with it, checked against their sources (PX4-Autopilot
+src/modules/mavlink/mavlink_receiver.cpp `handle_message_set_attitude_target`; ArduCopter
+GCS_MAVLink_Copter.cpp `handle_message_set_attitude_target` and mode_guided.cpp
+`angle_control_run`, `set_attitude_target_provides_thrust`), read in indexed copies of those
+files (the whole repositories were too large to fetch; the versions read are not pinned):
+- PX4: every target publishes offboard_control_mode (attitude), so it keeps the offboard
+  stream alive in any mode (COM_OF_LOSS_T); the attitude setpoint is flown only in OFFBOARD.
+  THROTTLE_IGNORE (bit 64) clear: thrust_body[2] = -thrust (normalised, not clamped by the
+  receiver; the attitude controller keeps it in [0, 1]; we clamp). THROTTLE_IGNORE set:
+  the setpoint's thrust stays at its zero initialisation, so PX4 flies zero thrust; ours too.
+  PX4 takes no unit-length check of q (ours refuses a non-unit q: a project check).
+- ArduCopter: taken only in a guided mode, silently ignored otherwise (ours: refused, counted).
+  THROTTLE_IGNORE set, a non-unit q (1e-3) or partly given body rates: mode_guided.init(true),
+  the vehicle stops and holds (ours: refused; the last target is flown until GUID_TIMEOUT). GUID_OPTIONS bit 3
+  (SetAttitudeTarget_ThrustAsThrust): thrust is a normalised thrust, clamped to [-1, 1]
+  (ours [0, 1]: a quad has no negative thrust); without it thrust is clamped to [0, 1] and
+  is a climb rate: 0.5 hold, 1 = WPNAV_SPEED_UP, 0 = WPNAV_SPEED_DN (ours: the vehicle's
+  FlightLimits climb/descent rates). No target for GUID_TIMEOUT (3 s): angle_control_run
+  levels roll and pitch, keeps the yaw target and holds the height (climb 0); commander.py.
 Not flown (refused with a reason, counted as a rejected setpoint): body-rate targets (a
-project limit: our attitude loops take angles), a target for a controller without an attitude
-input (only `nn_adaptive` takes one: the thesis's chapter-6 loop, docs/methods/
-zhao2012_ch6_reach.md), a quaternion that is not a finite unit quaternion, a thrust outside
-[0, 1]. The yaw of q is the heading target. The thrust becomes newtons with the airframe's
-maximum, 4 x rotor_max_thrust_n.
+project limit: our attitude loops take angles; both autopilots fly them), a target for a
+controller without an attitude input (only `nn_adaptive` takes one: the thesis's chapter-6
+loop, docs/methods/zhao2012_ch6_reach.md), a quaternion that is not a finite unit
+quaternion, a non-finite thrust. The yaw of q is the heading target. The thrust becomes
+newtons with the airframe's maximum, 4 x rotor_max_thrust_n.
 """
 
 from __future__ import annotations
@@ -50,11 +54,12 @@ def quad_attitude_setpoint(ap, q, type_mask: int, thrust: float) -> tuple[Setpoi
         return None, "the quaternion is not a finite unit quaternion"
     roll, pitch, yaw = euler_from_quat(tuple(float(x) for x in q))
     if type_mask & ATT_IGNORE_THROTTLE:
-        # No thrust: hold the height (PX4 keeps the last thrust; a project simplification).
-        return Setpoint(velocity_ned_mps=(math.nan, math.nan, 0.0), yaw_rad=yaw,
-                        roll_rad=roll, pitch_rad=pitch), None  # fmt: skip
-    if not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
-        return None, f"thrust {thrust} is outside [0, 1]"
+        if ap.dialect == "ardupilot":  # mode_guided.init(true): stop and hold
+            return None, "the thrust is ignored (type_mask bit 64): ArduCopter stops on such a target"
+        return Setpoint(yaw_rad=yaw, roll_rad=roll, pitch_rad=pitch, thrust_n=0.0), None  # PX4: zero thrust
+    if not math.isfinite(thrust):
+        return None, f"thrust {thrust} is not finite"
+    thrust = min(1.0, max(0.0, thrust))  # both autopilots clamp (module docstring)
     if ap.dialect == "ardupilot" and not _guid_options(ap) & GUID_OPTIONS_THRUST_BIT:
         lim = ap.airframe.controller.limits
         climb = (thrust - 0.5) * 2.0 * (lim.max_climb_mps if thrust >= 0.5 else lim.max_descent_mps)

@@ -114,9 +114,13 @@ class ReachMpcPlanner(Planner):
             # The model's own attitude after this step (the open-loop observer).
             x1 = mpc.a_dyn @ x0 + mpc.b_dyn @ u
             self._angles[vid] = x1[ANG]
-            out[vid] = self._command(vid, u, obs, reference.leader_yaw_rad)
+            out[vid] = self._command(vid, u, obs, reference.leader_yaw_rad, x1[ANG])
         info.solve_ms = (time.perf_counter() - t0) * 1e3
         info.extra["reach_ms"] = reach_ms
+        info.extra["_saturation"] = (
+            t_s,
+            {vid: int(o.controller_saturated_axes) for vid, o in observations.items() if vid in self._mpc},
+        )
         self.last_info = info
         return out
 
@@ -130,14 +134,19 @@ class ReachMpcPlanner(Planner):
         refs[:, 3:6] = lv
         return refs
 
-    def _command(self, vid: str, u: np.ndarray, obs: VehicleObservation, yaw_rad: float) -> SetpointCommand:
+    def _command(
+        self, vid: str, u: np.ndarray, obs: VehicleObservation, yaw_rad: float, tilt: np.ndarray
+    ) -> SetpointCommand:
         pitch, roll, a_t = float(u[0]), float(u[1]), float(u[2])
         if self.config.pch:  # (6.18): the hedge's angle equivalent, roll/pitch channels
             w2 = self.config.rm_omega_radps**2
             h_roll, h_pitch, _ = obs.controller_hedge_radps2
             roll -= h_roll / w2
             pitch -= h_pitch / w2
-        fraction = self._mass[vid] * (G_MPS2 + a_t) / self._max_thrust[vid]
+        # The thrust whose vertical component is m (g + a_T) at the commanded tilt (the inverse
+        # of the thesis's translational dynamics, 5.36): the hover model's a_T is vertical.
+        tilt_cos = max(0.3, float(np.cos(tilt[0]) * np.cos(tilt[1])))
+        fraction = self._mass[vid] * (G_MPS2 + a_t) / (tilt_cos * self._max_thrust[vid])
         return SetpointCommand(
             roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw_rad, thrust_fraction=min(1.0, max(0.0, fraction))
         )
