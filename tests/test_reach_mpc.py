@@ -149,3 +149,19 @@ def test_the_batch_quad_reports_its_controller_hedge_to_the_planner():
         seen.append((obs.controller_saturated_axes, obs.controller_hedge_radps2))
     assert any(bits & 1 for bits, _ in seen)  # thrust saturated (the collective gave way)
     assert any(max(abs(h) for h in hedge) > 0.0 for _, hedge in seen)
+
+
+def test_an_arducopter_without_attitude_targets_for_guid_timeout_levels_and_holds_height():
+    """ArduCopter's angle_control_run: after GUID_TIMEOUT without a target, roll and pitch 0,
+    yaw kept, climb 0 (sitl/autopilot/quad_attitude.py)."""
+    ap = _autopilot("ardupilot")
+    assert ap.request_mode(FlightMode.OFFBOARD) == cmdr.ACCEPTED
+    sp, _ = quad_attitude_setpoint(ap, quat_from_euler(0.1, -0.1, 0.3), 7, 0.5)
+    ap.set_offboard_setpoint(sp)
+    for _ in range(int(3.2 * 400)):
+        ap.tick()
+    held = ap._offboard_sp
+    assert held.is_attitude_target() and (held.roll_rad, held.pitch_rad, held.yaw_rad) == pytest.approx(
+        (0, 0, 0.3)
+    )
+    assert held.velocity_ned_mps[2] == 0.0
