@@ -73,7 +73,7 @@ WALL_WARN_EVERY_WALL_S = 10.0
 # Streams this GCS does not read, lowered in preflight as a MAVSDK client sets the rates it
 # needs (cheaper for the vehicles and for us; left alone with --qgc, which reads them).
 QUIET_STREAMS_HZ = {
-    MAV.MAVLINK_MSG_ID_ATTITUDE: 10.0,  # the planners read the yaw only
+    MAV.MAVLINK_MSG_ID_ATTITUDE: 10.0,  # the planners read the yaw (reach_mpc: roll, pitch too)
     MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0,
     MAV.MAVLINK_MSG_ID_VFR_HUD: 1.0,
     # Read by gcs/link/stranger_watch.py: at an interval (270 ms) no planner period divides, so
@@ -699,6 +699,7 @@ class MissionRunner:
                 v.yaw_rad,
                 v.controller_saturated_axes,
                 v.controller_hedge_radps2,
+                (v.attitude_rpy_rad[0], v.attitude_rpy_rad[1]),
             )
         return obs
 

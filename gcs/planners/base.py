@@ -39,6 +39,8 @@ class VehicleObservation:
     # What its onboard controller reports (gcs/fleet.py): saturated axes and the PCH hedge.
     controller_saturated_axes: int = 0
     controller_hedge_radps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # Its attitude estimate (roll, pitch) from ATTITUDE; NaN when not known (reach_mpc reads it).
+    roll_pitch_rad: tuple[float, float] = (math.nan, math.nan)
 
 
 @dataclass(frozen=True, slots=True)

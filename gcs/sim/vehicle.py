@@ -82,10 +82,12 @@ class SimVehicle(ABC):
     def observation(self) -> VehicleObservation:
         """What the GCS sees of it: its own navigation estimate, in the shared frame."""
         e = self.sim.estimate()
+        roll, pitch, yaw = euler_from_quat(e.attitude_q)
         return VehicleObservation(
             position_in_shared_frame(e.position_ned_m, self.home_ned_m),
             np.array(e.velocity_ned_mps),
-            euler_from_quat(e.attitude_q)[2],
+            yaw,
+            roll_pitch_rad=(roll, pitch),
         )
 
     def truth(self) -> tuple[np.ndarray, np.ndarray]:

@@ -82,7 +82,9 @@ class ReachMpcPlanner(Planner):
                     out[vid] = SetpointCommand(position_ned_m=pos, yaw_rad=reference.leader_yaw_rad)
                 continue
             offset = np.asarray(slot, float) - np.asarray(reference.leader_slot_ned_m, float)
-            x0 = np.concatenate([pos, vel, self._angles[vid]])
+            measured = np.asarray(obs.roll_pitch_rad, float)[::-1]  # (pitch, roll), the model's order
+            angles = measured if np.all(np.isfinite(measured)) else self._angles[vid]
+            x0 = np.concatenate([pos, vel, angles])
             b_pitch = b_roll = self.config.max_tilt_rad
             if self.config.reachability:
                 r0 = time.perf_counter()

@@ -5,7 +5,8 @@ subsystem is closed: it does not depend on position), in coordinates normalised 
 nominal bounds (so the safe set's box is the unit box and the ellipsoid's axes compare
 states of different units):
 1. forwards N-step reachable set of the current state: A^N z0 (+) sum_k A^k B U (a zonotope);
-2. backwards N-step reachable set of the safe set S: {z | A^N z in S (+) (-sum_k A^k B U)};
+2. backwards N-step reachable set of the safe set S: {z in S | A^N z in S (+) (-sum_k A^k B U)}
+   (the state-constrained set: a safe state is itself in S);
    both as template polyhedra (support functions, exact in each template direction: the unit
    axes and every +-e_i +- e_j), the way MPT's polytopic sets are outer-approximated;
 3. their intersection Omega, its vertices (scipy's Qhull halfspace intersection from a
@@ -82,8 +83,10 @@ class ReachabilityEnvelope:
         self.safe_h, self.safe_k = np.array(rows), np.array(offs)
         h_safe = np.array([_support(self.safe_h, self.safe_k, d) for d in self.dirs])
         # Backwards set: d . (A^N z) <= h_S(d) + h_R(d) for every template d.
-        self.back_h = self.dirs @ self.a_n
-        self.back_k = h_safe + self.h_inputs
+        # ... and inside S itself (a safe state is in S: the state-constrained backwards set is a
+        # subset of S, so S's halfspaces are part of its outer approximation).
+        self.back_h = np.vstack([self.dirs @ self.a_n, self.safe_h])
+        self.back_k = np.concatenate([h_safe + self.h_inputs, self.safe_k])
 
     def envelope(self, z0: np.ndarray) -> Envelope:
         """Steps 1-4 from the (physical) envelope state z0 = (v_N, v_E, pitch, roll)."""
