@@ -25,7 +25,7 @@ from mavsdk.asyncio.plugins.param.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry.telemetry import TelemetryAsync
 from mavsdk.plugins import mission as mission_types
 from mavsdk.plugins import mission_raw as raw_types
-from mavsdk.plugins.offboard import PositionNedYaw, VelocityNedYaw
+from mavsdk.plugins.offboard import Attitude, PositionNedYaw, VelocityNedYaw
 from mavsdk.plugins.telemetry import FlightMode
 
 SPEEDUP = 4.0
@@ -34,14 +34,15 @@ NAN = float("nan")
 
 
 @contextmanager
-def vehicles(*dialects, speedup=SPEEDUP, params=()):
-    """Start one vehicle per dialect (sysid 1, 2, ...), each streaming to its own port."""
+def vehicles(*dialects, speedup=SPEEDUP, params=(), extra=()):
+    """Start one vehicle per dialect (sysid 1, 2, ...), each streaming to its own port; `extra`:
+    more sitl arguments for every vehicle."""
     ports = free_udp_ports(len(dialects))
     procs = []
     for k, dialect in enumerate(dialects):
         argv = [sys.executable, "-m", "sitl", "--ephemeral", "--dialect", dialect, "--sysid", str(k + 1)]
         argv += ["--speedup", str(speedup), "--out", f"127.0.0.1:{ports + k}"]
-        argv += [f"--param={p}" for p in params]
+        argv += [f"--param={p}" for p in params] + list(extra)
         procs.append(subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
     try:
         yield [f"udpin://127.0.0.1:{ports + k}" for k in range(len(dialects))]
@@ -327,3 +328,34 @@ def test_several_vehicles_of_both_dialects_on_one_mavsdk_instance():
 
     with vehicles("px4", "ardupilot", "px4") as urls:
         run(fleet(urls), 90)
+
+
+def test_offboard_set_attitude_flies_an_nn_adaptive_px4_quad():
+    """MAVSDK's offboard.set_attitude (SET_ATTITUDE_TARGET, q + normalised thrust) against a PX4
+    quad flown by nn_adaptive (sitl/autopilot/quad_attitude.py): it banks to the roll asked
+    and drifts east; with the tilt-compensated hover thrust it keeps its height."""
+    hover = 1.0 / 2.23  # the Hummingbird's weight over its maximum thrust (airframe yaml)
+
+    async def fly(url):
+        mavsdk, system = await connect(url)
+        tel, act, off = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
+        await poll(tel.health_all_ok, bool, 20.0)
+        await act.set_takeoff_altitude(4.0)
+        await act.arm()
+        await act.takeoff()
+        await poll(tel.position, lambda p: p.relative_altitude_m > 3.8, 15.0)
+        roll_deg = 12.0
+        thrust = hover / math.cos(math.radians(roll_deg))
+        await off.set_attitude(Attitude(roll_deg, 0.0, 0.0, thrust))
+        await off.start()
+        await poll(tel.flight_mode, lambda m: m == FlightMode.OFFBOARD, 3.0)
+        await poll(tel.attitude_euler, lambda a: abs(a.roll_deg - roll_deg) < 2.0, 5.0)
+        await poll(tel.velocity_ned, lambda v: v.east_m_s > 1.0, 8.0)
+        assert (await tel.position()).relative_altitude_m > 3.0
+        await off.set_attitude(Attitude(0.0, -8.0, 0.0, hover / math.cos(math.radians(8.0))))
+        await poll(tel.attitude_euler, lambda a: abs(a.pitch_deg + 8.0) < 2.0 and abs(a.roll_deg) < 2.0, 5.0)
+        await poll(tel.velocity_ned, lambda v: v.north_m_s > 0.5, 8.0)
+        assert (await tel.position()).relative_altitude_m > 3.0
+
+    with vehicles("px4", extra=["--controller", "nn_adaptive"]) as (url,):
+        run(fly(url))
