@@ -18,7 +18,8 @@ origin:
   lon_deg: 103.6831
   alt_m: 20.0
 duration_s: 8.0              # the thesis's figures cover ~6 s; 8 s shows the end (our choice)
-takeoff_alt_m: 0.3           # the follower hovers just off the ground before the clock starts (ours)
+takeoff_alt_m: 0.5           # the follower hovers just off the ground before the clock starts (ours: the
+                             # lowest takeoff our SITL autopilots accept, so the file flies over MAVLink)
 vehicles:
   - id: uav1
     type: quad
@@ -32,7 +33,7 @@ leader:
   type: virtual
   motion: linear
   waypoints:
-    - {t_s: 0, ned_m: [3.0, 3.0, -0.3]}    # thesis: starts at (3, 3, 0) (our 0.3 m hover)
+    - {t_s: 0, ned_m: [3.0, 3.0, -0.5]}    # thesis: starts at (3, 3, 0) (our 0.5 m hover)
     - {t_s: 2, ned_m: [3.0, 3.0, -1.4]}    # thesis: climbs to 1.4 m in the first 2 s
     - {t_s: 3, ned_m: [6.5, 3.0, -1.4]}    # X dash from 2 s (3.5 m/s, ours: "> 3 m/s")
     - {t_s: 5, ned_m: [13.0, 6.5, -1.4]}   # Y from 3 s: 10 m in X, 3.5 m in Y in 3 s (thesis)
