@@ -57,18 +57,16 @@ class SimQuadVehicle(SimVehicle):
         self.setpoint = Setpoint(position_ned_m=(0.0, 0.0, -altitude_m), yaw_rad=yaw)
 
     def tick(self, dt_s: float) -> None:
-        self.last_output = self.quad.fly(self.controller, self.setpoint, dt_s)
+        self.quad.fly(self.controller, self.setpoint, dt_s)
 
     def observation(self) -> VehicleObservation:
-        """As SimVehicle's, with what the controller reports over MAVLink (gcs/fleet.py): its
-        saturated axes and its PCH hedge (reach_mpc's (6.17)-(6.18) read it)."""
-        obs = super().observation()
-        out = getattr(self, "last_output", None)
-        if out is None:
-            return obs
-        h0, h1, h2 = out.hedge_radps2
+        """As SimVehicle's, with what the controller reports over MAVLink (sitl/mavlink/telemetry.py
+        CTRL_SAT, PCH_HEDGE, from the same ControlReport): the axes saturated and the mean PCH
+        hedge since the last observation (reach_mpc's (6.17)-(6.18) read them)."""
+        report = self.quad.control_report
+        h0, h1, h2 = report.take_mean_hedge_radps2()
         return dataclasses.replace(
-            obs,
-            controller_saturated_axes=int(out.saturated_axes),
+            super().observation(),
+            controller_saturated_axes=int(report.take_saturated_axes()),
             controller_hedge_radps2=(float(h0), float(h1), float(h2)),
         )
