@@ -68,6 +68,7 @@ class VehicleState:
     # planner can back off a vehicle that cannot follow.
     controller_saturated_axes: int = 0
     controller_hedge_radps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    controller_nn_weight_norm: float = math.nan  # NN_WNORM (nn_adaptive), NaN: not reported
     status_texts: deque = field(default_factory=lambda: deque(maxlen=50))
     messages: int = 0
     # Every SIM_STATE payload heard, in order: equal digests mean equal true trajectories.
@@ -188,6 +189,10 @@ class Fleet:
         if _text(msg.name) == "CTRL_SAT":
             v.controller_saturated_axes = int(msg.value)
 
+    def _named_value_float(self, v: VehicleState, msg, now_s: float) -> None:
+        if _text(msg.name) == "NN_WNORM":
+            v.controller_nn_weight_norm = float(msg.value)
+
     def _debug_vect(self, v: VehicleState, msg, now_s: float) -> None:
         if _text(msg.name) == "PCH_HEDGE":
             v.controller_hedge_radps2 = (msg.x, msg.y, msg.z)
@@ -212,6 +217,7 @@ _HANDLERS = {
     "SIM_STATE": Fleet._sim_state,
     "STATUSTEXT": Fleet._statustext,
     "NAMED_VALUE_INT": Fleet._named_value_int,
+    "NAMED_VALUE_FLOAT": Fleet._named_value_float,
     "DEBUG_VECT": Fleet._debug_vect,
 }
 

@@ -88,9 +88,10 @@ class Trace:
     # What a planner counts per step in its PlannerStepInfo.extra["_counters"] (e.g. dmpc_relative's
     # cost checks and cost increases), summed over the run.
     planner_counters: dict[str, int] = field(default_factory=dict)
-    # What a planner saw of its vehicles' controllers per step, PlannerStepInfo.extra["_saturation"]
-    # = (t_s, {vehicle: saturated-axes bits}) (reach_mpc): the saturation windows of the metrics.
-    saturation_log: list[tuple[float, dict[str, int]]] = field(default_factory=list)
+    # What a planner saw of its vehicles' controllers per step, PlannerStepInfo.extra["_controller"]
+    # = (t_s, {vehicle: (saturated-axes bits, NN weight norm or NaN)}) (reach_mpc): the metrics'
+    # saturation windows and NN weight norms.
+    controller_log: list[tuple[float, dict[str, tuple[int, float]]]] = field(default_factory=list)
 
     def count_fallbacks(self, step_fallbacks: dict[str, str]) -> None:
         for kind in step_fallbacks.values():
@@ -105,9 +106,9 @@ class Trace:
         counters = info.extra.get("_counters") if isinstance(info.extra, dict) else None
         for name, count in (counters or {}).items():
             self.planner_counters[name] = self.planner_counters.get(name, 0) + int(count)
-        sat = info.extra.get("_saturation") if isinstance(info.extra, dict) else None
-        if sat is not None:
-            self.saturation_log.append((float(sat[0]), dict(sat[1])))
+        ctl = info.extra.get("_controller") if isinstance(info.extra, dict) else None
+        if ctl is not None:
+            self.controller_log.append((float(ctl[0]), dict(ctl[1])))
 
     def add(self, t_s: float, positions_ned_m: np.ndarray, velocities_ned_mps: np.ndarray) -> None:
         self.t_s.append(float(t_s))
@@ -361,8 +362,11 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     )
     metrics["planner_fallbacks"] = {**dict.fromkeys(FALLBACK_KINDS, 0), **trace.fallbacks}
     metrics["planner_fallbacks"]["total"] = sum(trace.fallbacks.values())
-    if trace.saturation_log:
-        metrics["saturation_windows_s"] = saturation_windows(trace.saturation_log)
+    if trace.controller_log:
+        metrics["saturation_windows_s"] = saturation_windows(
+            [(t, {v: bits for v, (bits, _) in per.items()}) for t, per in trace.controller_log]
+        )
+        metrics["nn_weight_norm"] = nn_weight_norms(trace.controller_log)
     metrics["planner_counters"] = dict(trace.planner_counters)
     metrics["criteria"] = evaluate_criteria(metrics, mission, timeline)
     return metrics
@@ -548,4 +552,16 @@ def saturation_windows(log: list[tuple[float, dict[str, int]]]) -> dict[str, dic
                 was = on
             per_axis[axis] = windows
         out[vid] = per_axis
+    return out
+
+
+def nn_weight_norms(log: list[tuple[float, dict[str, tuple[int, float]]]]) -> dict[str, dict]:
+    """Per vehicle whose controller reports an NN weight norm: its maximum over the run, when,
+    and the last value (Zhao 2012 Fig. 6.11: the weights stay bounded)."""
+    out: dict[str, dict] = {}
+    for vid in sorted({v for _, per in log for v in per}):
+        series = [(t, per[vid][1]) for t, per in log if vid in per and math.isfinite(per[vid][1])]
+        if series:
+            t_max, w_max = max(series, key=lambda p: p[1])
+            out[vid] = {"max": w_max, "max_t_s": round(t_max, 3), "final": series[-1][1]}
     return out

@@ -81,7 +81,14 @@ QUIET_STREAMS_HZ = {
     MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 3.7,
     MAV.MAVLINK_MSG_ID_NAMED_VALUE_INT: 1.0,
     MAV.MAVLINK_MSG_ID_DEBUG_VECT: 1.0,
+    MAV.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1.0,
 }
+# CTRL_SAT, PCH_HEDGE, NN_WNORM: left at the vehicles' 10 Hz for a planner with READS_CONTROLLER_REPORTS.
+CONTROLLER_REPORT_STREAMS = (
+    MAV.MAVLINK_MSG_ID_NAMED_VALUE_INT,
+    MAV.MAVLINK_MSG_ID_DEBUG_VECT,
+    MAV.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
+)
 # The report's phases: each runner phase counts towards one of these.
 PHASE_OF = {
     "connecting": "connect",
@@ -527,8 +534,15 @@ class MissionRunner:
                 await self.links[vid].set_param(name, value)
             await put_failsafe_on_board(self.links[vid], self.mission, vehicle)  # orphan safety
             if not self.options.gcs_link:
+                # A planner reading the controllers' reports every step (reach_mpc) keeps them at 10 Hz.
+                keep = (
+                    CONTROLLER_REPORT_STREAMS
+                    if getattr(self._planner, "READS_CONTROLLER_REPORTS", False)
+                    else ()
+                )
                 for msg_id, rate_hz in QUIET_STREAMS_HZ.items():
-                    await self.links[vid].command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz)
+                    if msg_id not in keep:
+                        await self.links[vid].command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz)
 
         await self._for_all(params)
 
@@ -700,6 +714,7 @@ class MissionRunner:
                 v.controller_saturated_axes,
                 v.controller_hedge_radps2,
                 (v.attitude_rpy_rad[0], v.attitude_rpy_rad[1]),
+                v.controller_nn_weight_norm,
             )
         return obs
 

@@ -169,8 +169,8 @@ def test_dmpc_relative_planes_form_the_case1_diamond_over_mavlink(tmp_path):
 def test_reach_mpc_flies_the_chapter6_dash_over_mavlink_with_attitude_targets(tmp_path):
     """zhao_ch6_reach.yaml in lockstep: reach_mpc's SET_ATTITUDE_TARGET (q + thrust) flown by the
     PX4-dialect quad's nn_adaptive loop keeps the slot through the > 3 m/s dash; the report
-    carries the saturation windows the vehicle reported (measured: thrust 5.9-6.8 s, in both
-    the reach and the no-reach run alike: docs/methods/zhao2012_ch6_reach.md, "Open")."""
+    carries the saturation windows the vehicle reported (measured: none, in the reach and the
+    no-reach run alike: docs/methods/zhao2012_ch6_reach.md, "Open")."""
     report = fly(MISSIONS / "zhao_ch6_reach.yaml", tmp_path)
     m = report["metrics"]
     assert m["vehicles_lost"] == [] and m["planner_fallbacks"]["total"] == 0
@@ -179,4 +179,5 @@ def test_reach_mpc_flies_the_chapter6_dash_over_mavlink_with_attitude_targets(tm
     windows = m["saturation_windows_s"]["uav1"]
     assert set(windows) == {"thrust", "pitch_moment"}
     assert all(t1 >= t0 for t0, t1 in windows["thrust"])
+    assert 0.0 < m["nn_weight_norm"]["uav1"]["max"] < 2.0  # NN_WNORM over MAVLink (batch: 1.03)
     assert report["ok"] and report["_exit"] == 0, report["_output"]

@@ -8,6 +8,7 @@ chapter-6 missions in the batch simulator. Method note: docs/methods/zhao2012_ch
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -117,12 +118,42 @@ def test_the_chapter6_dash_is_flown_with_attitude_targets(name):
     reproduced, and no claim test asserts it: on this script the envelope never tightens the
     bounds and nothing saturates, so such a test could not fail (docs/methods/zhao2012_ch6_reach.md,
     "Open", measured)."""
-    trace, metrics = simulate(load_mission(f"mission_files/{name}.yaml"))
+    trace, metrics = _ch6_flight(name)
     assert metrics["vehicles_lost"] == [] and metrics["formation_error_final_m"] < 0.2
     assert metrics["max_speed_mps"]["uav1"] > 3.0  # it kept up with the > 3 m/s leader
     # The report carries the thrust and pitch-moment saturation windows the vehicle reported
     # (none on this script at the Hummingbird's thrust/weight 2.23: the method note, "Open").
     assert set(metrics["saturation_windows_s"]["uav1"]) == {"thrust", "pitch_moment"}
+
+
+def _fly_ch6_with_nn(monkeypatch, **nn_changes):
+    """zhao_ch6_reach in the batch simulator with nn_adaptive's NnConfig changed."""
+    import vehicles.control.nn_adaptive as nn_module
+
+    build = nn_module.NnAdaptiveController.__init__
+
+    def changed(self, params, limits=None, config=None, translational_gains=None):
+        build(self, params, limits, nn_module.NnConfig(**nn_changes), translational_gains)
+
+    monkeypatch.setattr(nn_module.NnAdaptiveController, "__init__", changed)
+    mission = load_mission("mission_files/zhao_ch6_reach.yaml")
+    return simulate(mission, duration_s=5.0)[1]["nn_weight_norm"]["uav1"]  # the peak comes at 3.5 s
+
+
+@functools.cache
+def _ch6_flight(name: str):
+    return simulate(load_mission(f"mission_files/{name}.yaml"))
+
+
+def test_thanks_to_pch_the_nn_weights_stay_bounded_through_the_dash(monkeypatch):
+    """Thesis Fig. 6.11: with PCH the pitch-channel NN weights stay bounded. Measured (largest
+    channel norm ||(V, W)||): 1.03 at 3.8 s, 0.31 at the end; the same flight with PCH off
+    learns the mixer's saturation: 3.9 (and 9.5, still growing at the end, without PCH and
+    without the e-modification)."""
+    with_pch = _ch6_flight("zhao_ch6_reach")[1]["nn_weight_norm"]["uav1"]
+    assert with_pch["max"] < 2.0 and with_pch["final"] < 0.5 * with_pch["max"]
+    without_pch = _fly_ch6_with_nn(monkeypatch, pch=False)
+    assert without_pch["max"] > 2.0  # what the bound above guards
 
 
 def test_saturation_windows_join_consecutive_steps_per_axis():

@@ -426,6 +426,7 @@ STREAMED = frozenset(
         "STATUSTEXT",
         "NAMED_VALUE_INT",  # CTRL_SAT
         "DEBUG_VECT",  # PCH_HEDGE
+        "NAMED_VALUE_FLOAT",  # NN_WNORM (nn_adaptive only)
         "BAD_DATA",
     )
 )

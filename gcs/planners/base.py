@@ -41,6 +41,8 @@ class VehicleObservation:
     controller_hedge_radps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
     # Its attitude estimate (roll, pitch) from ATTITUDE; NaN when not known (reach_mpc reads it).
     roll_pitch_rad: tuple[float, float] = (math.nan, math.nan)
+    # nn_adaptive's largest NN weight norm (NN_WNORM); NaN when its controller has no NN.
+    controller_nn_weight_norm: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)

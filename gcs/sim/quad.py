@@ -10,6 +10,7 @@ processes (mission.seed * 1000 + index + 1).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -65,8 +66,10 @@ class SimQuadVehicle(SimVehicle):
         hedge since the last observation (reach_mpc's (6.17)-(6.18) read them)."""
         report = self.quad.control_report
         h0, h1, h2 = report.take_mean_hedge_radps2()
+        norms = getattr(self.controller, "weight_norms", None)
         return dataclasses.replace(
             super().observation(),
             controller_saturated_axes=int(report.take_saturated_axes()),
             controller_hedge_radps2=(float(h0), float(h1), float(h2)),
+            controller_nn_weight_norm=float(max(norms())) if norms is not None else math.nan,
         )

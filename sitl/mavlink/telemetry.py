@@ -65,6 +65,7 @@ DEFAULT_RATES_HZ = {
     MAV.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     MAV.MAVLINK_MSG_ID_NAMED_VALUE_INT: 10.0,  # CTRL_SAT: the onboard controller's saturated axes
     MAV.MAVLINK_MSG_ID_DEBUG_VECT: 10.0,  # PCH_HEDGE: its pseudo-control hedge
+    MAV.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 10.0,  # NN_WNORM: nn_adaptive's largest NN weight norm
 }
 
 
@@ -108,6 +109,7 @@ class TelemetryEncoder:
             MAV.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
             MAV.MAVLINK_MSG_ID_NAMED_VALUE_INT: self.control_saturation,
             MAV.MAVLINK_MSG_ID_DEBUG_VECT: self.control_hedge,
+            MAV.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: self.nn_weight_norm,
         }
         self._fast = {
             MAV.MAVLINK_MSG_ID_LOCAL_POSITION_NED: (
@@ -324,6 +326,14 @@ class TelemetryEncoder:
             return None
         x, y, z = report.take_mean_hedge_radps2()
         return self.mav.debug_vect_encode(b"PCH_HEDGE", self._time_boot_ms * 1000, x, y, z)
+
+    def nn_weight_norm(self):
+        """NAMED_VALUE_FLOAT "NN_WNORM": the largest of the attitude channels' NN weight norms
+        ||(V, W)|| (nn_adaptive only; Zhao 2012 Fig. 6.11 shows them bounded). None otherwise."""
+        norms = getattr(getattr(self.ap.airframe, "controller", None), "weight_norms", None)
+        if norms is None:
+            return None
+        return self.mav.named_value_float_encode(self._time_boot_ms, b"NN_WNORM", max(norms()))
 
     def sim_state(self):
         """Ground truth (position, velocity, attitude) for metrics: SIM_STATE is the standard

@@ -36,6 +36,8 @@ from gcs.planners.reach_mpc.reachability import ReachabilityEnvelope, ReachFailu
 class ReachMpcPlanner(Planner):
     Config = ReachMpcConfig
     FALLBACKS = ("reach_failed", "previous_plan", "hold")
+    # PCH reads the hedge every step: the GCS keeps CTRL_SAT / PCH_HEDGE at 10 Hz (gcs/runner.py).
+    READS_CONTROLLER_REPORTS = True
 
     def __init__(self, context: PlannerContext, config: ReachMpcConfig) -> None:
         self.context, self.config = context, config
@@ -119,9 +121,13 @@ class ReachMpcPlanner(Planner):
             out[vid] = self._command(vid, u, obs, reference.leader_yaw_rad, x1[ANG])
         info.solve_ms = (time.perf_counter() - t0) * 1e3
         info.extra["reach_ms"] = reach_ms
-        info.extra["_saturation"] = (
+        info.extra["_controller"] = (
             t_s,
-            {vid: int(o.controller_saturated_axes) for vid, o in observations.items() if vid in self._mpc},
+            {
+                vid: (int(o.controller_saturated_axes), float(o.controller_nn_weight_norm))
+                for vid, o in observations.items()
+                if vid in self._mpc
+            },
         )
         self.last_info = info
         return out
