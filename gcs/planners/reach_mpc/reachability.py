@@ -36,6 +36,9 @@ ENV = (3, 4, 6, 7)  # v_N, v_E, pitch, roll in the model's state
 PITCH, ROLL = 2, 3  # their places in z
 
 
+MIN_DEPTH = 0.02  # normalised units: a reused interior point must be this deep inside Omega
+
+
 class ReachFailure(Exception):
     """The envelope could not be computed (the reason is the message)."""
 
@@ -87,6 +90,7 @@ class ReachabilityEnvelope:
         # subset of S, so S's halfspaces are part of its outer approximation).
         self.back_h = np.vstack([self.dirs @ self.a_n, self.safe_h])
         self.back_k = np.concatenate([h_safe + self.h_inputs, self.safe_k])
+        self._interior: np.ndarray | None = None  # the last Omega's interior point (reused when inside)
 
     def envelope(self, z0: np.ndarray) -> Envelope:
         """Steps 1-4 from the (physical) envelope state z0 = (v_N, v_E, pitch, roll)."""
@@ -94,7 +98,7 @@ class ReachabilityEnvelope:
         fwd_k = self.dirs @ (self.a_n @ zn) + self.h_inputs
         h = np.vstack([self.dirs, self.back_h])
         k = np.concatenate([fwd_k, self.back_k])
-        vertices = _vertices(h, k)
+        vertices, self._interior = _vertices(h, k, self._interior)
         p, _ = min_volume_ellipsoid(vertices)
         a_mat = _sqrtm_spd(p)  # E = {z | ||A (z - c)|| <= 1}, A = P^(1/2)
         u, sv, vt = np.linalg.svd(a_mat)
@@ -116,47 +120,78 @@ def _support(h: np.ndarray, k: np.ndarray, d: np.ndarray) -> float:
     return float(-r.fun)
 
 
-def _vertices(h: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """Vertices of {z | h z <= k}; ReachFailure when it is empty or flat."""
+def _vertices(h: np.ndarray, k: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices of {z | h z <= k} and the interior point used; ReachFailure when it is empty or
+    flat. `hint` (the last step's point) is reused when it is still well inside (every
+    halfspace at least MIN_DEPTH away), which spares the Chebyshev-centre LP on most steps."""
     n = h.shape[1]
     norms = np.linalg.norm(h, axis=1)
-    c = np.zeros(n + 1)
-    c[-1] = -1.0  # maximise the Chebyshev radius
-    r = linprog(c, A_ub=np.hstack([h, norms[:, None]]), b_ub=k,
-                bounds=[(None, None)] * n + [(0.0, None)], method="highs")  # fmt: skip
-    if r.status != 0 or r.x[-1] < 1e-6:
-        raise ReachFailure("empty intersection of the forwards and backwards reachable sets")
+    if hint is not None and np.min((k - h @ hint) / norms) > MIN_DEPTH:
+        inside = hint
+    else:
+        c = np.zeros(n + 1)
+        c[-1] = -1.0  # maximise the Chebyshev radius
+        r = linprog(c, A_ub=np.hstack([h, norms[:, None]]), b_ub=k,
+                    bounds=[(None, None)] * n + [(0.0, None)], method="highs")  # fmt: skip
+        if r.status != 0 or r.x[-1] < 1e-6:
+            raise ReachFailure("empty intersection of the forwards and backwards reachable sets")
+        inside = r.x[:n]
     try:
-        hs = HalfspaceIntersection(np.hstack([h, -k[:, None]]), r.x[:n])
+        hs = HalfspaceIntersection(np.hstack([h, -k[:, None]]), inside)
     except Exception as err:  # Qhull: a flat or otherwise degenerate polytope
         raise ReachFailure(f"degenerate safe set ({type(err).__name__})") from None
     pts = hs.intersections[np.all(np.isfinite(hs.intersections), axis=1)]
     pts = np.unique(np.round(pts, 9), axis=0)
     if len(pts) <= n:
         raise ReachFailure("degenerate safe set (too few vertices)")
-    return pts
+    return pts, inside
 
 
-def min_volume_ellipsoid(points: np.ndarray, tol: float = 1e-4, max_iter: int = 2000):
-    """Khachiyan's algorithm: (P, c) with {z | (z-c)' P (z-c) <= 1} the minimum-volume
-    ellipsoid covering `points` (m, n) to relative tolerance `tol` (the solution of 6.15)."""
+def min_volume_ellipsoid(points: np.ndarray, tol: float = 1e-2, max_iter: int = 2000):
+    """Khachiyan's algorithm with Todd and Yildirim's away steps (the Wolfe-Atwood variant):
+    (P, c) with {z | (z-c)' P (z-c) <= 1} the minimum-volume ellipsoid covering `points`
+    (m, n) (the solution of 6.15). Stops when every point's Mahalanobis value M_j is within
+    (1 +- tol)(n + 1) (the optimality conditions; the ellipsoid grown by tol covers every point),
+    which the away steps reach in a few dozen iterations where plain Khachiyan took thousands."""
     m, n = points.shape
+    d = n + 1.0
     q = np.vstack([points.T, np.ones(m)])  # (n+1, m)
     u = np.full(m, 1.0 / m)
-    for _ in range(max_iter):
-        x = q @ (u[:, None] * q.T)
-        try:
-            mvals = np.einsum("ij,ji->i", q.T, np.linalg.solve(x, q))
-        except np.linalg.LinAlgError:
-            raise ReachFailure("degenerate ellipsoid (flat vertex set)") from None
+    xinv = mvals = None
+    for it in range(max_iter):
+        if it % 50 == 0:  # exact (X^-1, M) now and then; rank-one updates in between
+            try:
+                xinv = np.linalg.inv(q @ (u[:, None] * q.T))
+            except np.linalg.LinAlgError:
+                raise ReachFailure("degenerate ellipsoid (flat vertex set)") from None
+            mvals = np.einsum("ij,jk,ki->i", q.T, xinv, q)
+        assert xinv is not None and mvals is not None
         j = int(np.argmax(mvals))
-        step = (mvals[j] - n - 1.0) / ((n + 1.0) * (mvals[j] - 1.0))
-        new_u = (1.0 - step) * u
-        new_u[j] += step
-        done = np.linalg.norm(new_u - u) < tol
-        u = new_u
-        if done:
+        support = np.flatnonzero(u > 0.0)
+        i = int(support[np.argmin(mvals[support])])
+        up, down = mvals[j] / d - 1.0, 1.0 - mvals[i] / d
+        if max(up, down) <= tol:
             break
+        if up >= down:  # towards the point farthest outside: X' = (1-s) X + s q_j q_j'
+            step = (mvals[j] - d) / (d * (mvals[j] - 1.0))
+            a, k, sign = step / (1.0 - step), j, 1.0
+            u *= 1.0 - step
+            u[j] += step
+            scale = 1.0 / (1.0 - step)
+        else:  # away from the point deepest inside: X' = (1+s) X - s q_i q_i'
+            step = min((d - mvals[i]) / (d * (mvals[i] - 1.0)), u[i] / (1.0 - u[i]))
+            a, k, sign = step / (1.0 + step), i, -1.0
+            u *= 1.0 + step
+            u[i] = max(u[i] - step, 0.0)
+            scale = 1.0 / (1.0 + step)
+        # Sherman-Morrison: (X + sign a q_k q_k')^-1, then the common factor.
+        hk = xinv @ q[:, k]
+        g = q.T @ hk
+        denom = 1.0 + sign * a * mvals[k]
+        if denom <= 1e-12:
+            raise ReachFailure("degenerate ellipsoid (flat vertex set)")
+        xinv = scale * (xinv - (sign * a / denom) * np.outer(hk, hk))
+        mvals = scale * (mvals - (sign * a / denom) * g * g)
     c = points.T @ u
     cov = points.T @ (u[:, None] * points) - np.outer(c, c)
     try:
