@@ -41,7 +41,7 @@ HEARD_TIMEOUT_S = 10.0  # simulated; lockstep: a vehicle sends its first heartbe
 # Streams this GCS does not read, lowered in preflight as a MAVSDK client sets the rates it
 # needs (cheaper for the vehicles and for us; left alone with --qgc, which reads them).
 QUIET_STREAMS_HZ = {
-    MAV.MAVLINK_MSG_ID_ATTITUDE: 10.0,  # the planners read the yaw only
+    MAV.MAVLINK_MSG_ID_ATTITUDE: 10.0,  # the planners read the yaw (reach_mpc: roll, pitch too)
     MAV.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0,
     MAV.MAVLINK_MSG_ID_VFR_HUD: 1.0,
     # Read by gcs/link/stranger_watch.py: at an interval (270 ms) no planner period divides, so
@@ -49,7 +49,14 @@ QUIET_STREAMS_HZ = {
     MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 3.7,
     MAV.MAVLINK_MSG_ID_NAMED_VALUE_INT: 1.0,
     MAV.MAVLINK_MSG_ID_DEBUG_VECT: 1.0,
+    MAV.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1.0,
 }
+# CTRL_SAT, PCH_HEDGE, NN_WNORM: left at the vehicles' 10 Hz for a planner with READS_CONTROLLER_REPORTS.
+CONTROLLER_REPORT_STREAMS = (
+    MAV.MAVLINK_MSG_ID_NAMED_VALUE_INT,
+    MAV.MAVLINK_MSG_ID_DEBUG_VECT,
+    MAV.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
+)
 
 
 class MissionAborted(Exception):
@@ -132,8 +139,11 @@ async def preflight(r: MissionRunner) -> None:
             await r.links[vid].set_param(name, value)
         await put_failsafe_on_board(r.links[vid], r.mission, vehicle)  # orphan safety
         if not r.options.gcs_link:
+            # A planner reading the controllers' reports every step (reach_mpc) keeps them at 10 Hz.
+            keep = CONTROLLER_REPORT_STREAMS if getattr(r._planner, "READS_CONTROLLER_REPORTS", False) else ()
             for msg_id, rate_hz in QUIET_STREAMS_HZ.items():
-                await r.links[vid].command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz)
+                if msg_id not in keep:
+                    await r.links[vid].command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz)
 
     await r._for_all(params)
 

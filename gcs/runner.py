@@ -473,6 +473,8 @@ class MissionRunner:
                 v.yaw_rad,
                 v.controller_saturated_axes,
                 v.controller_hedge_radps2,
+                (v.attitude_rpy_rad[0], v.attitude_rpy_rad[1]),
+                v.controller_nn_weight_norm,
             )
         return obs
 

@@ -9,10 +9,14 @@ processes (mission.seed * 1000 + index + 1).
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import numpy as np
 
 from gcs.mission.schema import Mission, Vehicle
 from gcs.mission.vehicle_config import flight_limits, gps_spec, gusts, sensor_spec
+from gcs.planners.base import VehicleObservation
 from gcs.sim.vehicle import SimVehicle
 from vehicles.control.registry import make_controller
 from vehicles.control.setpoint import Setpoint
@@ -55,3 +59,17 @@ class SimQuadVehicle(SimVehicle):
 
     def tick(self, dt_s: float) -> None:
         self.quad.fly(self.controller, self.setpoint, dt_s)
+
+    def observation(self) -> VehicleObservation:
+        """As SimVehicle's, with what the controller reports over MAVLink (sitl/mavlink/telemetry.py
+        CTRL_SAT, PCH_HEDGE, from the same ControlReport): the axes saturated and the mean PCH
+        hedge since the last observation (reach_mpc's (6.17)-(6.18) read them)."""
+        report = self.quad.control_report
+        h0, h1, h2 = report.take_mean_hedge_radps2()
+        norms = getattr(self.controller, "weight_norms", None)
+        return dataclasses.replace(
+            super().observation(),
+            controller_saturated_axes=int(report.take_saturated_axes()),
+            controller_hedge_radps2=(float(h0), float(h1), float(h2)),
+            controller_nn_weight_norm=float(max(norms())) if norms is not None else math.nan,
+        )

@@ -427,9 +427,13 @@ class Autopilot:
         self._offboard_sp = sp
         self._offboard_sp_time_s = self.t_s
         # A velocity-like target (velocity, acceleration or a plane's attitude orders) must keep coming.
-        if sp.is_attitude_order() or (
-            any(math.isfinite(v) for v in sp.velocity_ned_mps + sp.acceleration_ned_mps2)
-            and not all(math.isfinite(v) for v in sp.position_ned_m)
+        if (
+            sp.is_attitude_order()
+            or sp.is_attitude_target()
+            or (
+                any(math.isfinite(v) for v in sp.velocity_ned_mps + sp.acceleration_ned_mps2)
+                and not all(math.isfinite(v) for v in sp.position_ned_m)
+            )
         ):
             self._offboard_velocity_time_s = self.t_s
         if self.mode is FlightMode.OFFBOARD:
@@ -704,6 +708,11 @@ class Autopilot:
             and self.t_s - self._offboard_velocity_time_s > s.guided_timeout_s
         ):
             self._guided_stopped = True
+            if sp.is_attitude_target():  # ArduCopter angle_control_run: level, yaw kept, climb 0
+                self._offboard_sp = Setpoint(velocity_ned_mps=(math.nan, math.nan, 0.0), yaw_rad=sp.yaw_rad,
+                                             roll_rad=0.0, pitch_rad=0.0)  # fmt: skip
+                self.say(SEV_WARNING, f"Guided: no attitude target for {s.guided_timeout_s:.1f} s, levelling")
+                return
             self._offboard_sp = None
             self._hold_here()
             self.say(SEV_WARNING, f"Guided: no velocity target for {s.guided_timeout_s:.1f} s, stopping")
