@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from gcs.runner import MissionRunner
 
 LANDED_STATE_IN_AIR = 2
+TAKEOFF_TRIES = 4  # NAV_TAKEOFF exchanges, each after arming again (a vehicle that disarmed on the ground)
 PRE_OFFBOARD_STREAM_S = 1.0  # PX4 wants a setpoint stream before it accepts OFFBOARD
 HOME_TIMEOUT_S = 30.0  # simulated; the vehicles need a few seconds for their first fix
 HEARD_TIMEOUT_S = 10.0  # simulated; lockstep: a vehicle sends its first heartbeat in its first frame
@@ -156,18 +157,31 @@ async def arm_all(r: MissionRunner) -> None:
                 timeout_s=5.0,
             )
             return
-        deadline = r.clock.now_s() + 20.0
-        while True:
-            try:
-                await r.links[vid].command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-                return
-            except CommandFailed as err:
-                # Pre-arm checks still running (position fix): try again, like a pilot would.
-                if err.reason != "TEMPORARILY_REJECTED" or r.clock.now_s() > deadline:
-                    raise
-                await r.clock.sleep(0.5)
+        await arm_one(r, vid)
 
     await r._for_all(arm)
+
+
+async def arm_one(r: MissionRunner, vid: str) -> None:
+    deadline = r.clock.now_s() + 20.0
+    while True:
+        try:
+            await r.links[vid].command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+            return
+        except CommandFailed as err:
+            # Pre-arm checks still running (position fix): try again, like a pilot would.
+            if err.reason != "TEMPORARILY_REJECTED" or r.clock.now_s() > deadline:
+                raise
+            await r.clock.sleep(0.5)
+
+
+def takeoff_refusal_may_pass(err: CommandFailed, v) -> bool:
+    """A takeoff refusal that arming again may cure: the vehicle says it is disarmed (a recent
+    STATUSTEXT, or its heartbeat), or it refused for now (TEMPORARILY_REJECTED: PX4's answer
+    when disarmed, whose STATUSTEXT a lossy link may have lost). ArduPilot's FAILED counts only
+    with such evidence (it also means "not in GUIDED")."""
+    said = " ".join(text for _, _, text in list(v.status_texts)[-3:]).lower()
+    return "disarmed" in said or not v.armed or err.reason == "TEMPORARILY_REJECTED"
 
 
 async def take_off_all(r: MissionRunner) -> None:
@@ -191,22 +205,21 @@ async def take_off_all(r: MissionRunner) -> None:
             # PX4: param7 is AMSL; the vehicle holds (TAKEOFF -> HOLD) when done.
             assert v.home is not None, "takeoff follows the home wait"
             done, param7 = FlightMode.HOLD, v.home.alt_m + alt
-        for attempt in range(3):
+        for attempt in range(TAKEOFF_TRIES):
             try:
                 await link.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, param7)
                 break
             except CommandFailed as err:
                 # On the ground a vehicle disarms itself after a while (COM_DISARM_PRFLT),
-                # which a lossy link's slow arming of the others can outlast: arm it again.
-                if (
-                    attempt == 2
-                    or "disarmed"
-                    not in err.reason.lower()
-                    + " ".join(text for _, _, text in list(v.status_texts)[-3:]).lower()
-                ):
+                # which a lossy link's slow arming of the others can outlast. Its refusal says
+                # so (PX4 TEMPORARILY_REJECTED, ArduPilot FAILED, with "Takeoff denied: disarmed"
+                # in a STATUSTEXT that a lossy link may lose too, as it may the heartbeat that
+                # shows it disarmed): arm it again (a no-op on an armed vehicle) and retry.
+                # DENIED (a bad altitude) is final.
+                if attempt == TAKEOFF_TRIES - 1 or not takeoff_refusal_may_pass(err, v):
                     raise
-                r._log(f"{vid}: takeoff refused while disarmed; arming it again")
-                await link.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+                r._log(f"{vid}: takeoff refused ({err.reason}); arming it again and retrying")
+                await arm_one(r, vid)
         # EXTENDED_SYS_STATE says TAKEOFF until the vehicle itself decides the climb is over,
         # so a stale mode in an earlier heartbeat cannot fool us.
         await r._wait_until(

@@ -5,10 +5,8 @@ from __future__ import annotations
 import inspect
 import math
 import os
-import random
 import re
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -17,6 +15,8 @@ from contextlib import contextmanager
 
 import pytest
 from pymavlink import mavutil
+
+from gcs.sim.ports import free_udp_ports  # noqa: F401  (the tests import it from here)
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -131,33 +131,6 @@ def pytest_collection_modifyitems(config, items) -> None:
         slow = SLOW_TESTS.get(os.path.basename(item.nodeid.split("::", 1)[0]), {})
         if item.originalname in slow or item.name in slow:
             item.add_marker(pytest.mark.slow)
-
-
-def free_udp_ports(count: int) -> int:
-    """A base port such that base..base+count-1 and their lockstep ports (+1000) are free on
-    127.0.0.1 right now. Drawn below the kernel's ephemeral range (32768 on): the vehicles bind
-    ephemeral ports, and a fleet of another test (another worker) must not hold our block."""
-    from mavproto.lockstep import LOCKSTEP_PORT_OFFSET
-
-    draw = random.SystemRandom()
-    for _ in range(200):
-        base = draw.randrange(20000, 32768 - LOCKSTEP_PORT_OFFSET - count)
-        socks = []
-        try:
-            for port in [
-                *range(base, base + count),
-                *range(base + LOCKSTEP_PORT_OFFSET, base + LOCKSTEP_PORT_OFFSET + count),
-            ]:
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free block of UDP ports")
 
 
 def vehicle_processes_streaming_to(base_port: int, count: int = 1) -> list[int]:

@@ -15,6 +15,8 @@ from gcs.web.access import check_token, is_loopback
 from gcs.web.dashboard import Dashboard
 from tests.test_dashboard import TIMEOUT_S, HeadlessClient, connect, free_port, make_runner, own_origin
 
+pytestmark = pytest.mark.faults  # the fault tier: ./scripts/test.sh -m faults
+
 
 async def press_land(url: str, origin: str | None, runner, **kwargs) -> None:
     """Connect like viser's client, wait for the replay, click Land and wait for the runner to see it."""

@@ -14,11 +14,11 @@ here yet: it gets through the preflight now, but a PX4 quad disarms itself on th
 from __future__ import annotations
 
 import pytest
-from fault_flight import fly_through_proxy
 
 from gcs.mission.generated import grid_mission
+from gcs.sim.fault_flight import fly_through_proxy
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.faults]
 
 
 def short_grid(name: str) -> dict:
@@ -77,3 +77,9 @@ def test_a_vehicle_whose_link_is_cut_for_5_s_takes_its_failsafe_and_rejoins_whil
     assert report["metrics"]["min_separation_m"] > 3.0
     assert report["metrics"]["formation_error_final_m"] < 0.5, report["metrics"]["formation_error_final_m"]
     assert report["ok"] and report["_exit"] == 0, report["_output"]
+
+
+def test_three_quads_complete_the_mission_through_40_percent_loss_and_100_ms_delay_at_1x(tmp_path):
+    report = fly_through_proxy(short_grid("loss40"), tmp_path, loss=0.4, delay_s=0.1, seed=1)
+    assert 0.36 < dropped_share(report) < 0.44
+    assert_landed_and_complete(report)

@@ -8,7 +8,7 @@ import pytest
 from conftest import free_udp_ports
 
 from gcs.clock import WallClock
-from gcs.link.retry import FIXED_4_TRIES
+from gcs.link.retry import FIXED_4_TRIES, Backoff
 from gcs.link.vehicle_link import CommandFailed, open_link
 from mavproto.codec import MAV, DatagramParser, new_mavlink
 
@@ -146,3 +146,56 @@ def test_a_position_estimate_is_moved_to_now_at_its_velocity_up_to_half_a_second
     assert np.allclose(
         stale, [1.0 + 2.0 * ESTIMATE_EXTRAPOLATION_MAX_S, 2.0, -5.0 - ESTIMATE_EXTRAPOLATION_MAX_S]
     )
+
+
+@pytest.mark.faults
+def test_an_exchange_goes_on_past_its_tries_while_the_vehicle_is_still_heard(monkeypatch):
+    # A lossy link: the vehicle streams (here its heartbeat, every 10 ms) but five commands in a
+    # row get no answer. With 3 tries for a quiet vehicle, the exchange still goes on (up to 8)
+    # because the vehicle is heard; once it is quiet, it stops at 3.
+    from gcs.link import vehicle_link
+
+    quick = Backoff(first_s=0.05, factor=1.0, max_s=0.05, tries=3, tries_while_heard=8)
+    monkeypatch.setattr(vehicle_link, "HEARD_RECENTLY_WALL_S", 0.03)
+
+    def chatty(vehicle):
+        async def body(link):
+            async def chatter():
+                while True:
+                    vehicle.heartbeat()
+                    await asyncio.sleep(0.01)
+
+            task = asyncio.ensure_future(chatter())
+            try:
+                await link.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, backoff=quick)
+            finally:
+                task.cancel()
+
+        return body
+
+    results = [None] * 5 + [MAV.MAV_RESULT_ACCEPTED]
+    port = free_udp_ports(1)
+    vehicle = ScriptedVehicle(port, results)
+
+    async def run(body):
+        link = await open_link("uav1", 1, port, WallClock(10.0), lambda vid, msg: None)
+        server = asyncio.ensure_future(vehicle.serve())
+        try:
+            vehicle.heartbeat()
+            await asyncio.wait_for(link.peer_seen.wait(), 2.0)
+            await body(link)
+        finally:
+            server.cancel()
+            link.transport.close()
+
+    asyncio.run(run(chatty(vehicle)))
+    assert vehicle.confirmations == [0, 1, 2, 3, 4, 5]
+    vehicle.sock.close()
+
+    async def quiet(link):
+        await asyncio.sleep(0.1)  # nothing heard for longer than HEARD_RECENTLY_WALL_S
+        with pytest.raises(CommandFailed, match="no COMMAND_ACK after 3 tries"):
+            await link.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, backoff=quick)
+
+    silent = asyncio.run(with_link([None] * 5 + [MAV.MAV_RESULT_ACCEPTED], quiet))
+    assert silent.confirmations == [0, 1, 2]

@@ -10,6 +10,8 @@ import pytest
 from gcs.link.retry import FIXED_4_TRIES, LOSSY_LINK, Backoff
 from gcs.link_health import ANY_MESSAGE_TIMEOUT_S, HEARTBEAT_TIMEOUT_S, LinkTimeouts, link_silence
 
+pytestmark = pytest.mark.faults  # the fault tier: ./scripts/test.sh -m faults
+
 
 def test_any_message_keeps_the_link_up_while_heartbeats_are_lost():
     # Five heartbeats in a row lost (20 % loss does this now and then), telemetry still coming.
@@ -45,8 +47,33 @@ def test_the_lossy_link_backoff_grows_to_its_cap_and_fails_rarely_at_40_percent_
     assert p_fail < 1e-3
     assert (1 - 0.6**2) ** FIXED_4_TRIES.tries > 0.15  # what the issue measured failing
     assert LOSSY_LINK.total_s < 30.0  # a dead vehicle's command fails within half a minute
+    # While the vehicle is heard, loss is what silences an exchange: it goes on longer, so a
+    # mission's ~60 exchanges at 40 % loss all get through but in about 1 run of 1e6.
+    assert 60 * (1 - 0.6**2) ** LOSSY_LINK.most_tries < 2e-6
+    assert LOSSY_LINK.total_while_heard_s < 90.0
 
 
 def test_a_backoff_that_makes_no_sense_is_refused():
     with pytest.raises(ValueError, match="tries >= 1"):
         Backoff(tries=0)
+    with pytest.raises(ValueError, match="tries_while_heard >= tries"):
+        Backoff(tries=16, tries_while_heard=4)
+
+
+def test_a_takeoff_refused_for_now_is_retried_after_arming_again_even_when_the_reason_was_lost():
+    # At 40 % loss PX4's "Takeoff denied: disarmed" STATUSTEXT and the heartbeat that shows the
+    # vehicle disarmed may both be lost: TEMPORARILY_REJECTED alone is reason to arm again.
+    from gcs.fleet import VehicleState
+    from gcs.link.vehicle_link import CommandFailed
+    from gcs.phases import takeoff_refusal_may_pass
+
+    v = VehicleState(id="uav1", sysid=1)
+    v.armed = True  # what the last heartbeat that got through said
+    refusal = CommandFailed("uav1", "MAV_CMD_NAV_TAKEOFF", "TEMPORARILY_REJECTED")
+    assert takeoff_refusal_may_pass(refusal, v)
+    denied = CommandFailed("uav1", "MAV_CMD_NAV_TAKEOFF", "DENIED")
+    assert not takeoff_refusal_may_pass(denied, v)  # a bad altitude: final
+    failed = CommandFailed("uav1", "MAV_CMD_NAV_TAKEOFF", "FAILED")
+    assert not takeoff_refusal_may_pass(failed, v)  # ArduPilot's FAILED without evidence
+    v.status_texts.append((1.0, 2, "Takeoff denied: disarmed"))
+    assert takeoff_refusal_may_pass(failed, v)

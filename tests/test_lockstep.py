@@ -134,6 +134,7 @@ def test_a_different_seed_changes_the_trajectory_digest(tmp_path):
     assert runs[0]["trajectory_digest"] != runs[1]["trajectory_digest"]
 
 
+@pytest.mark.faults
 def test_a_vehicle_killed_mid_mission_is_dropped_and_the_other_two_finish(tmp_path):
     data = grid_mission(3, duration_s=30.0, seed=5, name="kill_one")
     mission = write_mission(tmp_path, data)

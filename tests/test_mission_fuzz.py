@@ -25,6 +25,8 @@ from gcs.mission.fields import MAX_ALT_M, MAX_DURATION_S, MAX_RANGE_M, MAX_SPEED
 from gcs.mission.loader import MissionError, load_mission, parse_mission
 from gcs.mission.schema import Mission
 
+pytestmark = pytest.mark.faults  # the fault tier: ./scripts/test.sh -m faults
+
 MISSIONS = sorted((Path(__file__).parent.parent / "mission_files").glob("*.yaml"))
 SEED = 14
 CASES_PER_MISSION = 16  # x 19 missions: ~300 cases

@@ -23,6 +23,8 @@ from sitl.autopilot.param_sets import param_definitions
 from sitl.autopilot.params import ParamTable
 from sitl.autopilot.settings import Action, settings_from_params
 
+pytestmark = pytest.mark.faults  # the fault tier: ./scripts/test.sh -m faults
+
 MISSION = "mission_files/liao2014_reconfiguration.yaml"  # 3 quads
 PLANES = "mission_files/zhu2017_consensus.yaml"  # uav1, uav2 PX4 planes, uav3 an ArduPilot plane
 

@@ -13,6 +13,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from mavproto.signing import Verifier, key_from_text, now_timestamp
 
+pytestmark = pytest.mark.faults  # the fault tier: ./scripts/test.sh -m faults
+
 PASSPHRASE = "correct horse battery staple"
 MAVPROXY_PASSPHRASE = "hunter2-fleet"  # MAVProxy's `signing key` takes one word (its args[0])
 ARM = mavlink2.MAV_CMD_COMPONENT_ARM_DISARM

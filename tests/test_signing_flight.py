@@ -21,7 +21,7 @@ from pymavlink import mavutil
 
 from gcs.mission.generated import grid_mission
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.faults]
 
 
 def _mission(tmp_path: Path, duration_s: float, name: str) -> Path:

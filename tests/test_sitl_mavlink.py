@@ -128,6 +128,7 @@ def test_every_command_is_acknowledged_with_the_right_result(vehicle):
     assert vehicle.command(M.MAV_CMD_REQUEST_MESSAGE, math.inf).result == DENIED
 
 
+@pytest.mark.faults
 def test_messages_for_another_system_are_ignored(vehicle):
     vehicle.wait_fix()
     assert vehicle.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=7, timeout_wall_s=1.0) is None
@@ -1337,6 +1338,7 @@ def signed_with_random_key(msg, rng: random.Random) -> bytes:
     return msg.pack(signer)
 
 
+@pytest.mark.faults
 @pytest.mark.parametrize("dialect", DIALECTS)
 def test_frames_with_a_wrong_crc_extra_or_an_unverifiable_signature_are_never_acted_on(dialect):
     """Valid frames of the messages that change something, once with the checksum of another

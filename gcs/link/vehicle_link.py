@@ -21,6 +21,7 @@ import struct
 import time
 from collections import deque
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,7 @@ from gcs.clock import Clock, LockstepClock
 from gcs.fleet import MESSAGE_IDS_LATEST_ONLY, MESSAGE_IDS_USED
 from gcs.frames import command_in_home_frame
 from gcs.link.attitude_orders import attitude_order_messages
-from gcs.link.retry import LOSSY_LINK, Backoff
+from gcs.link.retry import HEARD_RECENTLY_WALL_S, LOSSY_LINK, Backoff
 from gcs.link.stranger_watch import StrangerWatch
 from gcs.planners.base import SetpointCommand
 from mavproto import fastcodec
@@ -249,11 +250,18 @@ class VehicleLink(asyncio.DatagramProtocol):
             )
         )
 
-    async def _exchange(self, waiters: dict, key, send, backoff: Backoff):
+    async def _exchange(self, waiters: dict, key, send, backoff: Backoff) -> tuple[Any, int]:
         """Send, wait for the matching reply (the backoff's waits, wall seconds), resend on
-        silence. Returns the reply's value, or None when every try went unanswered."""
+        silence. Returns the reply's value (None when every try went unanswered: `tries` of
+        them once the vehicle is quiet, up to `tries_while_heard` while it is still heard) and
+        the tries made."""
         loop = asyncio.get_running_loop()
-        for attempt, wait_s in enumerate(backoff.waits_s()):
+        tries = 0
+        for attempt, wait_s in enumerate(backoff.waits_s(backoff.most_tries)):
+            quiet_s = time.monotonic() - self._peer_heard_wall_s
+            if attempt >= backoff.tries and quiet_s > HEARD_RECENTLY_WALL_S:
+                break  # the vehicle itself is silent: a lost link, not a lost reply
+            tries = attempt + 1
             fut = loop.create_future()
             waiters[key] = fut
             sent_us = self.clock.now_us if isinstance(self.clock, LockstepClock) else 0
@@ -262,14 +270,14 @@ class VehicleLink(asyncio.DatagramProtocol):
                 while True:
                     done, _ = await asyncio.wait({fut}, timeout=wait_s)
                     if done:
-                        return fut.result()
+                        return fut.result(), tries
                     # In lockstep the vehicle answers in the frame after the send: until that
                     # frame is in, silence says nothing about the network (the machine is slow).
                     if not (isinstance(self.clock, LockstepClock) and self.clock.now_us <= sent_us):
                         break
             finally:
                 waiters.pop(key, None)
-        return None
+        return None, tries
 
     async def command(self, command: int, *params: float, backoff: Backoff = LOSSY_LINK) -> None:
         """COMMAND_LONG with retries (`confirmation` counts them); raises CommandFailed unless ACCEPTED."""
@@ -281,11 +289,11 @@ class VehicleLink(asyncio.DatagramProtocol):
         def send(attempt: int) -> None:
             self.send(self.mav.command_long_encode(self.sysid, 1, command, min(attempt, 255), *p))
 
-        result = await self._exchange(self._ack_waiters, command, send, backoff)
+        result, attempts = await self._exchange(self._ack_waiters, command, send, backoff)
         if result is None:
-            raise CommandFailed(
-                self.vehicle_id, what, f"no COMMAND_ACK after {backoff.tries} tries ({backoff.total_s:.1f} s)"
-            )
+            waited_s = backoff.total_of_s(attempts)
+            why = f"no COMMAND_ACK after {attempts} tries ({waited_s:.1f} s)"
+            raise CommandFailed(self.vehicle_id, what, why)
         if result != MAV.MAV_RESULT_ACCEPTED:
             raise CommandFailed(self.vehicle_id, what, RESULT_NAMES.get(result, f"result {result}"))
 
@@ -303,11 +311,11 @@ class VehicleLink(asyncio.DatagramProtocol):
         def send(_attempt: int) -> None:
             self.send(self.mav.param_set_encode(self.sysid, 1, name.encode(), wire, kind))
 
-        echoed = await self._exchange(self._param_waiters, name, send, backoff)
+        echoed, attempts = await self._exchange(self._param_waiters, name, send, backoff)
         if echoed is None:
-            raise CommandFailed(
-                self.vehicle_id, what, f"no PARAM_VALUE after {backoff.tries} tries ({backoff.total_s:.1f} s)"
-            )
+            waited_s = backoff.total_of_s(attempts)
+            why = f"no PARAM_VALUE after {attempts} tries ({waited_s:.1f} s)"
+            raise CommandFailed(self.vehicle_id, what, why)
         if int32_bytewise:
             echoed = float(struct.unpack("<i", struct.pack("<f", echoed))[0])
         if not math.isclose(echoed, value, rel_tol=1e-6, abs_tol=1e-6):
