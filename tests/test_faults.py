@@ -6,9 +6,10 @@ measured at 1x wall time, where a lost heartbeat costs a real second).
 What they guard: link health from everything heard (gcs/link_health.py; a 3 s heartbeat rule
 dropped a vehicle at 20 % loss) and the lossy-link backoff of commands and parameters
 (gcs/link/retry.py; 4 x 0.5 s failed the preflight at 40 % loss), and per-vehicle degradation
-(gcs/degradation.py, gcs/recovery.py: a cut vehicle's own failsafe and its rejoin). The 40 % flight is not
-here yet: it gets through the preflight now, but a PX4 quad disarms itself on the ground
-(COM_DISARM_PRFLT) before its slow take-off exchange is through.
+(gcs/degradation.py, gcs/recovery.py: a cut vehicle's own failsafe and its rejoin). At 40 % loss
+an exchange goes on while the vehicle is still heard (gcs/link/retry.py), and a quad that disarmed
+itself on the ground (COM_DISARM_PRFLT) while the others' arming crawled through is armed again
+when it refuses its takeoff (gcs/phases.py).
 """
 
 from __future__ import annotations
@@ -80,6 +81,16 @@ def test_a_vehicle_whose_link_is_cut_for_5_s_takes_its_failsafe_and_rejoins_whil
 
 
 def test_three_quads_complete_the_mission_through_40_percent_loss_and_100_ms_delay_at_1x(tmp_path):
-    report = fly_through_proxy(short_grid("loss40"), tmp_path, loss=0.4, delay_s=0.1, seed=1)
-    assert 0.36 < dropped_share(report) < 0.44
-    assert_landed_and_complete(report)
+    # Measured (loaded machine): ~65 s wall, of which the preflight's ~15 exchanges per vehicle
+    # take 20-30 s. Formation cut to 6 s for the suite's time (benchmarks/bench_faults.py flies 10).
+    data = short_grid("loss40")
+    data["duration_s"] = 6.0
+    report = fly_through_proxy(data, tmp_path, loss=0.4, delay_s=0.1, seed=1)
+    assert 0.36 < dropped_share(report) < 0.44  # two datagrams in five lost, both ways
+    assert_landed_and_complete(report, 6.0)
+    outcomes = {o["id"]: o["ended"] for o in report["vehicle_outcomes"]}
+    assert outcomes == dict.fromkeys(("uav1", "uav2", "uav3"), "landed and disarmed"), outcomes
+    # Completing is the claim; the formation error may be degraded, and the report says how much.
+    assert report["metrics"]["formation_error_final_m"] is not None
+    print(f"40 % loss: formation error at the end {report['metrics']['formation_error_final_m']:.3f} m")
+    assert report["_exit"] == 0, report["_output"]
