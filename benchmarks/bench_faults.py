@@ -191,6 +191,9 @@ def print_notes(name: str, report: dict) -> None:
     failed = [k for k, c in report["metrics"]["criteria"].items() if not c["held"]]
     if failed:
         notes.append(f"criteria not met: {', '.join(failed)}")
+    phases = report.get("phases", {})
+    if phases:
+        notes.append("wall s by phase: " + ", ".join(f"{k} {v['wall_s']:.0f}" for k, v in phases.items()))
     for note in notes:
         print(f"- {name}: {note}")
 

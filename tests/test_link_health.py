@@ -48,9 +48,9 @@ def test_the_lossy_link_backoff_grows_to_its_cap_and_fails_rarely_at_40_percent_
     assert (1 - 0.6**2) ** FIXED_4_TRIES.tries > 0.15  # what the issue measured failing
     assert LOSSY_LINK.total_s < 30.0  # a dead vehicle's command fails within half a minute
     # While the vehicle is heard, loss is what silences an exchange: it goes on longer, so a
-    # mission's ~60 exchanges at 40 % loss all get through but in about 1 run of 1e6.
-    assert 60 * (1 - 0.6**2) ** LOSSY_LINK.most_tries < 2e-6
-    assert LOSSY_LINK.total_while_heard_s < 90.0
+    # mission's ~60 exchanges at 40 % loss all get through but in about 1 run of 1e10.
+    assert 60 * (1 - 0.6**2) ** LOSSY_LINK.most_tries < 1e-9
+    assert LOSSY_LINK.total_while_heard_s <= 30.0
 
 
 def test_a_backoff_that_makes_no_sense_is_refused():

@@ -250,18 +250,20 @@ class VehicleLink(asyncio.DatagramProtocol):
             )
         )
 
-    async def _exchange(self, waiters: dict, key, send, backoff: Backoff) -> tuple[Any, int]:
-        """Send, wait for the matching reply (the backoff's waits, wall seconds), resend on
-        silence. Returns the reply's value (None when every try went unanswered: `tries` of
-        them once the vehicle is quiet, up to `tries_while_heard` while it is still heard) and
-        the tries made."""
+    async def _exchange(self, waiters: dict, key, send, backoff: Backoff) -> tuple[Any, int, float]:
+        """Send, wait for the matching reply, resend on silence (gcs/link/retry.py): while the
+        vehicle is heard, silence is loss and the wait stays `first_s`; once it is quiet, the
+        wait grows and the exchange ends after `tries`. Returns the reply's value (None when
+        every try went unanswered), the tries made and the seconds waited (the planned waits)."""
         loop = asyncio.get_running_loop()
-        tries = 0
-        for attempt, wait_s in enumerate(backoff.waits_s(backoff.most_tries)):
-            quiet_s = time.monotonic() - self._peer_heard_wall_s
-            if attempt >= backoff.tries and quiet_s > HEARD_RECENTLY_WALL_S:
+        tries, waited_s, quiet_wait_s = 0, 0.0, backoff.first_s
+        for attempt in range(backoff.most_tries):
+            heard = time.monotonic() - self._peer_heard_wall_s <= HEARD_RECENTLY_WALL_S
+            if attempt >= backoff.tries and not heard:
                 break  # the vehicle itself is silent: a lost link, not a lost reply
-            tries = attempt + 1
+            wait_s = backoff.first_s if heard else quiet_wait_s
+            quiet_wait_s = min(quiet_wait_s * backoff.factor, backoff.max_s)
+            tries, waited_s = attempt + 1, waited_s + wait_s
             fut = loop.create_future()
             waiters[key] = fut
             sent_us = self.clock.now_us if isinstance(self.clock, LockstepClock) else 0
@@ -270,14 +272,14 @@ class VehicleLink(asyncio.DatagramProtocol):
                 while True:
                     done, _ = await asyncio.wait({fut}, timeout=wait_s)
                     if done:
-                        return fut.result(), tries
+                        return fut.result(), tries, waited_s
                     # In lockstep the vehicle answers in the frame after the send: until that
                     # frame is in, silence says nothing about the network (the machine is slow).
                     if not (isinstance(self.clock, LockstepClock) and self.clock.now_us <= sent_us):
                         break
             finally:
                 waiters.pop(key, None)
-        return None, tries
+        return None, tries, waited_s
 
     async def command(self, command: int, *params: float, backoff: Backoff = LOSSY_LINK) -> None:
         """COMMAND_LONG with retries (`confirmation` counts them); raises CommandFailed unless ACCEPTED."""
@@ -289,9 +291,8 @@ class VehicleLink(asyncio.DatagramProtocol):
         def send(attempt: int) -> None:
             self.send(self.mav.command_long_encode(self.sysid, 1, command, min(attempt, 255), *p))
 
-        result, attempts = await self._exchange(self._ack_waiters, command, send, backoff)
+        result, attempts, waited_s = await self._exchange(self._ack_waiters, command, send, backoff)
         if result is None:
-            waited_s = backoff.total_of_s(attempts)
             why = f"no COMMAND_ACK after {attempts} tries ({waited_s:.1f} s)"
             raise CommandFailed(self.vehicle_id, what, why)
         if result != MAV.MAV_RESULT_ACCEPTED:
@@ -311,9 +312,8 @@ class VehicleLink(asyncio.DatagramProtocol):
         def send(_attempt: int) -> None:
             self.send(self.mav.param_set_encode(self.sysid, 1, name.encode(), wire, kind))
 
-        echoed, attempts = await self._exchange(self._param_waiters, name, send, backoff)
+        echoed, attempts, waited_s = await self._exchange(self._param_waiters, name, send, backoff)
         if echoed is None:
-            waited_s = backoff.total_of_s(attempts)
             why = f"no PARAM_VALUE after {attempts} tries ({waited_s:.1f} s)"
             raise CommandFailed(self.vehicle_id, what, why)
         if int32_bytewise:
