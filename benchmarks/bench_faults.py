@@ -1,7 +1,7 @@
 """Faults a fleet meets, flown end to end: per fault, did the mission complete, how close did
 the vehicles come, how well did the formation hold, and what did each vehicle do.
 
-Run: .venv/bin/python benchmarks/bench_faults.py [SCENARIO ...] [--list]
+Run: .venv/bin/python benchmarks/bench_faults.py [SCENARIO ...] [--list] [--quick]
 Every scenario flies 3 PX4 quads (gcs.mission.generated.grid_mission(3), 3 m take-off) at 1x
 on the wall clock as a fleet launched by hand, `gcs run --attach --clock wall` through the lossy
 UDP proxy (gcs/sim/fault_flight.py, gcs/sim/lossy_proxy.py), as tests/test_faults.py does.
@@ -202,6 +202,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenarios", nargs="*", help=f"of: {', '.join(SCENARIOS)} (default: all)")
     parser.add_argument("--list", action="store_true", help="list the scenarios and exit")
+    parser.add_argument("--quick", action="store_true", help="only the first scenario (checks the script)")
     args = parser.parse_args()
     if args.list:
         for name, sc in SCENARIOS.items():
@@ -210,7 +211,7 @@ def main() -> None:
     unknown = [s for s in args.scenarios if s not in SCENARIOS]
     if unknown:
         parser.error(f"unknown scenario(s) {unknown}; known: {list(SCENARIOS)}")
-    names = args.scenarios or list(SCENARIOS)
+    names = args.scenarios or list(SCENARIOS)[: 1 if args.quick else None]
     print(
         f"python {platform.python_version()}, nproc {os.cpu_count()}, "
         f"load average {os.getloadavg()[0]:.2f}; 3 PX4 quads at 1x (wall clock), 3 m take-off"
