@@ -1,5 +1,5 @@
 """Faults a user meets, over real MAVLink: a lossy link between the GCS and three PX4 quads
-(tests/lossy_proxy.py: each datagram dropped with probability p, seeded, and delayed, both
+(gcs/sim/lossy_proxy.py: each datagram dropped with probability p, seeded, and delayed, both
 ways), flown as a fleet launched by hand and `gcs run --attach --clock wall` (the issue
 measured at 1x wall time, where a lost heartbeat costs a real second).
 
