@@ -21,6 +21,7 @@ import struct
 import time
 from collections import deque
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,7 @@ from gcs.clock import Clock, LockstepClock
 from gcs.fleet import MESSAGE_IDS_LATEST_ONLY, MESSAGE_IDS_USED
 from gcs.frames import command_in_home_frame
 from gcs.link.attitude_orders import attitude_order_messages
-from gcs.link.retry import LOSSY_LINK, Backoff
+from gcs.link.retry import HEARD_RECENTLY_WALL_S, LOSSY_LINK, Backoff
 from gcs.link.stranger_watch import StrangerWatch
 from gcs.planners.base import SetpointCommand
 from mavproto import fastcodec
@@ -249,11 +250,20 @@ class VehicleLink(asyncio.DatagramProtocol):
             )
         )
 
-    async def _exchange(self, waiters: dict, key, send, backoff: Backoff):
-        """Send, wait for the matching reply (the backoff's waits, wall seconds), resend on
-        silence. Returns the reply's value, or None when every try went unanswered."""
+    async def _exchange(self, waiters: dict, key, send, backoff: Backoff) -> tuple[Any, int, float]:
+        """Send, wait for the matching reply, resend on silence (gcs/link/retry.py): while the
+        vehicle is heard, silence is loss and the wait stays `first_s`; once it is quiet, the
+        wait grows and the exchange ends after `tries`. Returns the reply's value (None when
+        every try went unanswered), the tries made and the seconds waited (the planned waits)."""
         loop = asyncio.get_running_loop()
-        for attempt, wait_s in enumerate(backoff.waits_s()):
+        tries, waited_s, quiet_wait_s = 0, 0.0, backoff.first_s
+        for attempt in range(backoff.most_tries):
+            heard = time.monotonic() - self._peer_heard_wall_s <= HEARD_RECENTLY_WALL_S
+            if attempt >= backoff.tries and not heard:
+                break  # the vehicle itself is silent: a lost link, not a lost reply
+            wait_s = backoff.first_s if heard else quiet_wait_s
+            quiet_wait_s = min(quiet_wait_s * backoff.factor, backoff.max_s)
+            tries, waited_s = attempt + 1, waited_s + wait_s
             fut = loop.create_future()
             waiters[key] = fut
             sent_us = self.clock.now_us if isinstance(self.clock, LockstepClock) else 0
@@ -262,14 +272,14 @@ class VehicleLink(asyncio.DatagramProtocol):
                 while True:
                     done, _ = await asyncio.wait({fut}, timeout=wait_s)
                     if done:
-                        return fut.result()
+                        return fut.result(), tries, waited_s
                     # In lockstep the vehicle answers in the frame after the send: until that
                     # frame is in, silence says nothing about the network (the machine is slow).
                     if not (isinstance(self.clock, LockstepClock) and self.clock.now_us <= sent_us):
                         break
             finally:
                 waiters.pop(key, None)
-        return None
+        return None, tries, waited_s
 
     async def command(self, command: int, *params: float, backoff: Backoff = LOSSY_LINK) -> None:
         """COMMAND_LONG with retries (`confirmation` counts them); raises CommandFailed unless ACCEPTED."""
@@ -281,11 +291,10 @@ class VehicleLink(asyncio.DatagramProtocol):
         def send(attempt: int) -> None:
             self.send(self.mav.command_long_encode(self.sysid, 1, command, min(attempt, 255), *p))
 
-        result = await self._exchange(self._ack_waiters, command, send, backoff)
+        result, attempts, waited_s = await self._exchange(self._ack_waiters, command, send, backoff)
         if result is None:
-            raise CommandFailed(
-                self.vehicle_id, what, f"no COMMAND_ACK after {backoff.tries} tries ({backoff.total_s:.1f} s)"
-            )
+            why = f"no COMMAND_ACK after {attempts} tries ({waited_s:.1f} s)"
+            raise CommandFailed(self.vehicle_id, what, why)
         if result != MAV.MAV_RESULT_ACCEPTED:
             raise CommandFailed(self.vehicle_id, what, RESULT_NAMES.get(result, f"result {result}"))
 
@@ -303,11 +312,10 @@ class VehicleLink(asyncio.DatagramProtocol):
         def send(_attempt: int) -> None:
             self.send(self.mav.param_set_encode(self.sysid, 1, name.encode(), wire, kind))
 
-        echoed = await self._exchange(self._param_waiters, name, send, backoff)
+        echoed, attempts, waited_s = await self._exchange(self._param_waiters, name, send, backoff)
         if echoed is None:
-            raise CommandFailed(
-                self.vehicle_id, what, f"no PARAM_VALUE after {backoff.tries} tries ({backoff.total_s:.1f} s)"
-            )
+            why = f"no PARAM_VALUE after {attempts} tries ({waited_s:.1f} s)"
+            raise CommandFailed(self.vehicle_id, what, why)
         if int32_bytewise:
             echoed = float(struct.unpack("<i", struct.pack("<f", echoed))[0])
         if not math.isclose(echoed, value, rel_tol=1e-6, abs_tol=1e-6):
