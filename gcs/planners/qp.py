@@ -98,10 +98,17 @@ class SparseQp:
             kwargs["u"] = self.u
         if Px is not None:
             kwargs["Px"] = np.asarray(Px, dtype=float)
+            self.P.data[:] = kwargs["Px"]  # kept in step: data() hands the current problem on
         if Ax is not None:
             kwargs["Ax"] = np.asarray(Ax, dtype=float)
+            self.A.data[:] = kwargs["Ax"]
         if kwargs:
             self._solver.update(**kwargs)
+
+    def data(self) -> tuple[sp.csc_matrix, np.ndarray, sp.csc_matrix, np.ndarray, np.ndarray]:
+        """The problem as last loaded (P upper triangle, q, A, l, u): for gcs.planners.miqp,
+        which solves it again with mixed-integer rows in place of some of its rows."""
+        return self.P, self.q, self.A, self.l, self.u
 
     def warm_start(self, x: np.ndarray, y: np.ndarray | None = None) -> None:
         """Primal (and dual) starting point of the next solve."""

@@ -14,9 +14,10 @@ from pydantic_core import PydanticCustomError
 
 from gcs.mission.fields import NonNegative, Positive
 from gcs.planners.base import PlannerConfig
+from gcs.planners.obstacle_method import ObstacleMethodFields
 
 
-class CentralMpcConfig(PlannerConfig):
+class CentralMpcConfig(PlannerConfig, ObstacleMethodFields):
     """A centralized formation MPC over the stacked fleet (the baseline Zhao decentralizes)."""
 
     leader_type: ClassVar[Literal["vehicle"]] = "vehicle"

@@ -12,9 +12,10 @@ from pydantic import Field
 
 from gcs.mission.fields import NonNegative, Positive
 from gcs.planners.base import PlannerConfig
+from gcs.planners.obstacle_method import ObstacleMethodFields
 
 
-class HoldMpcConfig(PlannerConfig):
+class HoldMpcConfig(PlannerConfig, ObstacleMethodFields):
     """Zhao 2012 ch. 5: input-hold, variable-horizon MPC over a fast onboard loop."""
 
     type: Literal["hold_mpc"]

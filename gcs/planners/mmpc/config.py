@@ -13,12 +13,13 @@ from pydantic_core import PydanticCustomError
 from gcs.mission.fields import NonNegative, Positive, Problems
 from gcs.mission.fields import unknown_vehicle as _unknown
 from gcs.planners.base import PlannerConfig
+from gcs.planners.obstacle_method import ObstacleMethodFields
 
 if TYPE_CHECKING:
     from gcs.planners.quad_model import AxisLoop
 
 
-class MmpcConfig(PlannerConfig):
+class MmpcConfig(PlannerConfig, ObstacleMethodFields):
     """Zhao 2012 ch. 4: multiplexed robust decentralized MPC with obstacles and splits."""
 
     leader_type: ClassVar[Literal["vehicle"]] = "vehicle"
@@ -106,6 +107,13 @@ class MmpcConfig(PlannerConfig):
         ratio = self.sample_time_s / self.slot_s
         if self.d_com_m <= self.d_safe_m:
             raise PydanticCustomError("range", "d_com_m must exceed d_safe_m", {})
+        if self.obstacle_method == "miqp" and self.sample_point_obstacles:
+            raise PydanticCustomError(
+                "obstacle_method",
+                "obstacle_method 'miqp' imposes its binaries per segment; sample_point_obstacles "
+                "is a convexified variant: choose one",
+                {},
+            )
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise PydanticCustomError(
                 "slot", "sample_time_s ({ts}) must be a whole number of slots ({slot})",

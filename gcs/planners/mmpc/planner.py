@@ -43,6 +43,7 @@ from gcs.planners.mmpc.constraints import (
     sense_obstacles,
 )
 from gcs.planners.mmpc.fallbacks import choose_fallback, vehicles_near
+from gcs.planners.mmpc.miqp_solve import solve_with_binaries
 from gcs.planners.mmpc.model import (
     LEADER_ROLE,
     PredictionModel,
@@ -132,6 +133,7 @@ class MmpcPlanner(Planner):
         self.stats = SolveStats()
         self.obstacle_geometry = ObstacleGeometry()
         self._mission_obstacles = context.obstacles
+        self.real_time = context.real_time  # MIQP: a wall-time limit only when racing the clock
         self._seen: dict[str, tuple[np.ndarray, np.ndarray, float]] = {}  # id -> (p, v, time first seen)
 
     def prepare(self) -> None:
@@ -368,6 +370,10 @@ class MmpcPlanner(Planner):
                 if rescue.ok:
                     res = rescue
                     info.extra.setdefault("rescued", []).append(i)
+            if cfg.obstacle_method == "miqp" and rows.active:
+                counters = info.extra.setdefault("_counters", {})
+                res = solve_with_binaries(qp, cfg, solve, rows, res, self.real_time, counters)
+                info.solve_ms += res.solve_ms
         info.extra["status"][i] = res.status
         return res
 
