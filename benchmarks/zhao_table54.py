@@ -29,8 +29,12 @@ horizon H (blocks). "Formation error" (the thesis does not define it): per run t
 |p - (leader + slot)| over its last 4 s (after acquisition), then the mean over runs. The last
 line is
     mean_ratio X max_ratio Y error_proposed_m A error_conventional_m B
+    ... mean_ratio_miqp X2 max_ratio_miqp Y2
 with X, Y = conventional / proposed (N = 5) mean and max whole-update times (thesis: 13.5, 17.4)
-and A, B the formation errors (thesis: 0.13, 0.06 m). Printed as measured, nothing tuned to match.
+and A, B the formation errors (thesis: 0.13, 0.06 m); X2, Y2 the same ratios with an obstacle on
+the way solved with the thesis's face binaries (obstacle_method: miqp, --miqp-runs runs,
+--miqp-nodes nodes). `--h-study` prints only the mean-H study of the README (what is averaged,
+where the follower starts). Printed as measured, nothing tuned to match.
 """
 
 from __future__ import annotations
@@ -64,12 +68,12 @@ RUN_S = 12.0
 ERROR_WINDOW_S = 4.0
 
 
-def initial_conditions(runs: int, seed: int):
+def initial_conditions(runs: int, seed: int, dist_m: tuple[float, float] = (1.0, 4.0)):
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(runs):
         bearing = rng.uniform(0.0, 2.0 * math.pi)
-        dist = rng.uniform(1.0, 4.0)
+        dist = rng.uniform(*dist_m)
         dz = rng.uniform(-0.8, 0.8)
         heading = rng.uniform(0.0, 2.0 * math.pi)
         offset = np.array([dist * math.cos(bearing), dist * math.sin(bearing), dz])
@@ -78,7 +82,7 @@ def initial_conditions(runs: int, seed: int):
     return out
 
 
-def fly(config: HoldMpcConfig, offset, leader_vel) -> dict:
+def fly(config: HoldMpcConfig, offset, leader_vel, obstacles=()) -> dict:
     params = QuadParams()
     start = LEADER_START + SLOT + offset
     sim = SimulatedQuad(params, hover_state(tuple(start), params), gps=GpsSpec(fix_delay_s=0.0))
@@ -90,6 +94,7 @@ def fly(config: HoldMpcConfig, offset, leader_vel) -> dict:
     dt = 1.0 / PHYSICS_RATE_HZ
     update_ms, cpu_ms, qp_ms, phases, horizons, err_sq = [], [], [], [], [], []
     fallbacks = 0
+    counters: dict[str, int] = {}
     sp = None
     for k in range(int(RUN_S * PHYSICS_RATE_HZ)):
         t = k * dt
@@ -97,7 +102,7 @@ def fly(config: HoldMpcConfig, offset, leader_vel) -> dict:
             s = sim.state
             leader = LEADER_START + leader_vel * t
             ref = FormationReference(
-                leader, 0.0, {"f": SLOT}, np.zeros(3), leader_velocity_ned_mps=leader_vel
+                leader, 0.0, {"f": SLOT}, np.zeros(3), leader_velocity_ned_mps=leader_vel, obstacles=obstacles
             )
             obs = {"f": VehicleObservation(np.array(s.position_ned_m), np.array(s.velocity_ned_mps), 0.0)}
             t0, c0 = time.perf_counter(), time.thread_time()
@@ -113,6 +118,8 @@ def fly(config: HoldMpcConfig, offset, leader_vel) -> dict:
                 phases.append("+".join(dict.fromkeys(entry[0] for entry in log)) or "none")
                 horizons.append(info.extra["horizon_blocks"]["f"])
             fallbacks += len(info.fallbacks)
+            for name, count in info.extra.get("_counters", {}).items():
+                counters[name] = counters.get(name, 0) + count
             acc = cmd.acceleration_ned_mps2
             sp = Setpoint(
                 tuple(cmd.position_ned_m),
@@ -131,7 +138,40 @@ def fly(config: HoldMpcConfig, offset, leader_vel) -> dict:
         "horizons": horizons,
         "error_m": math.sqrt(sum(err_sq) / len(err_sq)),
         "fallbacks": fallbacks,
+        "counters": counters,
     }
+
+
+def obstacle_between(offset) -> tuple:
+    """Project choice (the thesis gives no obstacle of these runs): a 0.4 m box, 0.3 m margin,
+    half-way between the follower's start and its slot, across the straight way."""
+    from gcs.obstacles import Prism
+    from gcs.planners.base import ActiveObstacle
+
+    mid = (LEADER_START + SLOT + 0.5 * offset)[:2]
+    sq = np.array([[-0.2, -0.2], [0.2, -0.2], [0.2, 0.2], [-0.2, 0.2]]) + mid
+    return (ActiveObstacle("box", Prism(sq, 0.0, 5.0), False, 0.3),)
+
+
+def mean_h_until_acquired(horizons) -> float:
+    """Mean H over the updates until the first H = 1 (the target set reached)."""
+    cut = horizons.index(1) + 1 if 1 in horizons else len(horizons)
+    return statistics.fmean(horizons[:cut])
+
+
+def h_study(runs: int, seed: int) -> None:
+    """The mean-H gap, measured: mean H over the whole 12 s run and until acquisition, for the
+    benchmark's initial distances (1-4 m) and farther ones (4-8 m)."""
+    print("Mean H (blocks) by what is averaged and where the follower starts")
+    print(f"{'N':>3} {'start m':>8} {'whole run':>10} {'to acquisition':>15} {'H max':>6}")
+    for dist in ((1.0, 4.0), (4.0, 8.0)):
+        ics = initial_conditions(runs, seed, dist)
+        for n in (5, 6, 7):
+            rs = [fly(HoldMpcConfig(type="hold_mpc", hold_steps=n), off, lv) for off, lv in ics]
+            whole = statistics.fmean(h for r in rs for h in r["horizons"])
+            acq = statistics.fmean(mean_h_until_acquired(r["horizons"]) for r in rs)
+            hmax = max(max(r["horizons"]) for r in rs)
+            print(f"{n:>3} {dist[0]:>3.0f}-{dist[1]:<4.0f} {whole:10.1f} {acq:15.1f} {hmax:6d}", flush=True)
 
 
 def stats(values) -> tuple[float, float, float, float]:
@@ -150,8 +190,14 @@ def main(argv=None) -> int:
         help="what the MPC streams: x_m plus the plan's acceleration (default, the a_r of (5.37)) or "
         "position + velocity only (the thesis's Xbee uplink)",
     )
+    ap.add_argument("--miqp-runs", type=int, default=2, help="runs of the obstacle rows (MIQP is slow)")
+    ap.add_argument("--miqp-nodes", type=int, default=50, help="miqp_max_nodes of the obstacle rows")
+    ap.add_argument("--h-study", action="store_true", help="only the mean-H study (README)")
     args = ap.parse_args(argv)
     runs = args.runs or (5 if args.quick else 50)
+    if args.h_study:
+        h_study(runs, args.seed)
+        return 0
     ics = initial_conditions(runs, args.seed)
     uplink = {"acceleration_feedforward": args.uplink == "pos_vel_acc"}
     configs = [(f"proposed N={n}", HoldMpcConfig(type="hold_mpc", hold_steps=n, **uplink)) for n in (5, 6, 7)]
@@ -230,11 +276,45 @@ def main(argv=None) -> int:
     print()
     mean_ratio = row["conventional"][2] / row["proposed"][2]
     max_ratio = row["conventional"][0] / row["proposed"][0]
+    miqp = obstacle_rows(ics[: args.miqp_runs], args.miqp_nodes, uplink)
     print(
         f"mean_ratio {mean_ratio:.1f} max_ratio {max_ratio:.1f} "
-        f"error_proposed_m {row['proposed'][4]:.3f} error_conventional_m {row['conventional'][4]:.3f}"
+        f"error_proposed_m {row['proposed'][4]:.3f} error_conventional_m {row['conventional'][4]:.3f} "
+        f"mean_ratio_miqp {miqp[0]:.1f} max_ratio_miqp {miqp[1]:.1f}"
     )
     return 0
+
+
+def obstacle_rows(ics, max_nodes: int, uplink: dict) -> tuple[float, float]:
+    """Table 5.4 with an obstacle on the way (obstacle_between), both MPCs, convexified and MIQP
+    (the thesis's binaries); returns the MIQP conventional / proposed mean and max ratios."""
+    print()
+    print(f"Table 5.4 with an obstacle ({len(ics)} runs, miqp_max_nodes {max_nodes}), whole update")
+    print(f"{'':>26} {'max ms':>9} {'min ms':>8} {'mean ms':>9} {'std ms':>8} {'error m':>8} | counters")
+    out = {}
+    for label, extra in (("proposed", {}), ("conventional", {"fixed_horizon_steps": 50})):
+        for method in ("convexified", "miqp"):
+            cfg = HoldMpcConfig(
+                type="hold_mpc",
+                hold_steps=5,
+                obstacle_method=method,
+                miqp_max_nodes=max_nodes,
+                **extra,
+                **uplink,
+            )
+            rs = [fly(cfg, off, lv, obstacle_between(off)) for off, lv in ics]
+            ms = [m for r in rs for m in r["update_ms"]]
+            counters: dict[str, int] = {}
+            for r in rs:
+                for k, v in r["counters"].items():
+                    counters[k] = counters.get(k, 0) + v
+            mx, mn, mean, sd = stats(ms)
+            err = statistics.fmean(r["error_m"] for r in rs)
+            out[(label, method)] = (mx, mean)
+            name = f"{label} {method}"
+            print(f"{name:>26} {mx:9.2f} {mn:8.3f} {mean:9.2f} {sd:8.2f} {err:8.3f} | {counters}", flush=True)
+    conv, prop = out[("conventional", "miqp")], out[("proposed", "miqp")]
+    return conv[1] / prop[1], conv[0] / prop[0]
 
 
 if __name__ == "__main__":

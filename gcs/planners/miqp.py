@@ -44,14 +44,14 @@ _X_REG = 1e-8
 
 @dataclass(frozen=True)
 class Disjunction:
-    """Points (each a tuple of d variable columns) that must all lie on the safe side of one
-    common face among the eligible ones: normal.x >= lower[k, j] at point k for face j."""
+    """Points (point k's position = maps[k] @ x) that must all lie on the safe side of one
+    common face among the eligible ones: normal_j . p_k >= lower[k, j]."""
 
-    cols: tuple[tuple[int, ...], ...]
+    maps: tuple[np.ndarray, ...]  # each (d, n): the point's position as a linear map of x
     normals: np.ndarray  # (F, d) unit outward normals
     lower: np.ndarray  # (points, F) right-hand sides, margins included
     eligible: np.ndarray  # (F,) bool: faces that may be chosen (e.g. the current position is outside)
-    box_lo: np.ndarray  # (d,) bound of every point's position (4.19): the big M
+    box_lo: np.ndarray  # (points, d) bounds of each point's position (4.19): the big M
     box_hi: np.ndarray
 
 
@@ -174,18 +174,18 @@ class _Dense:
         sense = [np.where(np.isclose(l[keep], u[keep]), _EQ, 0)]
         disj, col = [], 0
         for d in disjunctions:
-            nf, dims = len(d.normals), len(d.box_lo)
+            nf, dims = len(d.normals), d.normals.shape[1]
             disj.append((d, col))
-            box_min = _box_min(d.normals, d.box_lo, d.box_hi)  # (F,) min of a_j.x over the box
-            for k, cols in enumerate(d.cols):
+            for k, pmap in enumerate(d.maps):
+                box_min = _box_min(d.normals, d.box_lo[k], d.box_hi[k])  # (F,) min of a_j.p over the box
                 big_m = np.maximum(0.0, d.lower[k] - box_min)  # (F,)
                 block = np.zeros((nf + dims, n + nb))
-                block[:nf, list(cols)] = d.normals
+                block[:nf, :n] = d.normals @ pmap
                 block[np.arange(nf), n + col + np.arange(nf)] = -big_m
-                block[nf + np.arange(dims), list(cols)] = 1.0  # (4.19): the bounds M relies on
+                block[nf:, :n] = pmap  # (4.19): the bounds M relies on
                 rows.append(block)
-                lo.append(np.concatenate([d.lower[k] - big_m, d.box_lo]))
-                hi.append(np.concatenate([np.full(nf, _INF), d.box_hi]))
+                lo.append(np.concatenate([d.lower[k] - big_m, d.box_lo[k]]))
+                hi.append(np.concatenate([np.full(nf, _INF), d.box_hi[k]]))
                 sense.append(np.zeros(nf + dims))
             total = np.zeros((1, n + nb))
             total[0, n + col : n + col + nf] = d.eligible.astype(float)
@@ -216,7 +216,7 @@ class _Dense:
         or leaves its box (it cannot be the incumbent)."""
         beta = np.zeros(self.nb)
         for d, col in self.disj:
-            pts = np.array([x[list(c)] for c in d.cols])
+            pts = np.array([m @ x for m in d.maps])
             if np.any(pts < d.box_lo - _FEAS_TOL) or np.any(pts > d.box_hi + _FEAS_TOL):
                 return None
             room = np.min(pts @ d.normals.T - d.lower, axis=0)  # (F,)

@@ -20,6 +20,7 @@ from gcs.planners.hold_mpc.config import HoldMpcConfig
 from gcs.planners.hold_mpc.constraints import Envelope, TightenedConstraints
 from gcs.planners.hold_mpc.fallback import held_terminal_law_start, terminal_law_plan, terminal_law_steps
 from gcs.planners.hold_mpc.horizon_qp import HorizonQp
+from gcs.planners.hold_mpc.miqp_solve import solve_with_binaries
 from gcs.planners.hold_mpc.model import NU, NX, Q_DIAG, R_DIAG, HoldModel
 from gcs.planners.hold_mpc.plan import Plan, SearchLogEntry, SolveReport
 from gcs.planners.hold_mpc.references import (
@@ -61,6 +62,8 @@ class HoldMpc:
         self.search = HorizonSearch(config.max_horizon_blocks)
         self.last_plan: Plan | None = None
         self._log: list[SearchLogEntry] = []
+        self.real_time = False  # set by the planner: the MIQP's wall-time limit only when racing the clock
+        self.miqp_counters: dict[str, int] = {}  # obstacle_method miqp: what the planner reports
 
     # The model and the constraints, as the tests and the linear loops use them.
     @property
@@ -188,6 +191,14 @@ class HoldMpc:
             warm = self._warm_start(qp, update.x0, update.t0_s, refs, phase)
             qp.set_max_iter(cap)
             sol = qp.solve(update.x0, refs, obs_rows, warm)
+            if c.obstacle_method == "miqp" and update.obstacles:
+                speed = max(c.max_horizontal_speed_mps, c.max_vertical_speed_mps)
+                limit_s = c.miqp_time_limit_s if self.real_time else None
+                margins = self.limits.position_margins()
+                sol = solve_with_binaries(
+                    qp, update.x0, update.obstacles, obs_rows, margins, sol,
+                    (speed, c.model_step_s, c.miqp_max_nodes, limit_s), self.miqp_counters,
+                )  # fmt: skip
             status = sol.status
             self._log.append((phase, blocks, sol.solve_ms, sol.iterations, status))
             total_ms += sol.solve_ms

@@ -357,7 +357,6 @@ class HorizonQp:
     ) -> HorizonSolution:
         """refs (T+1, 12) reference states; obstacles: list of (G (T,3), h (T,), margins (T+1,3));
         warm: the primal and (when known) dual warm start."""
-        t_steps, nb, blocks = self.t_steps, self.nb, self.blocks
         q = self._linear_cost(refs)
         lo, up = self._bounds(x0, refs)
         ax = self._obstacle_coefficients(obstacles, lo)
@@ -372,13 +371,17 @@ class HorizonQp:
         if not res.ok or res.status != "solved" or z is None:
             return HorizonSolution(None, None, res.solve_ms, res.status, res.iterations)
         self.last_y = res.y if res.y is not None and len(res.y) == self.m else None
-        u = z[: self.nu].reshape(blocks, NU)
-        xb = z[self.nu :].reshape(blocks + 1, NX)
-        fine = np.einsum("jmn,bn->bjm", self.apow[:nb], xb[:-1]) + np.einsum("jmn,bn->bjm", self.gsum[:nb], u)
-        xs = np.vstack([fine.reshape(t_steps, NX), xb[-1:]])
-        xs[0] = x0
+        xs, u = self.trajectory(z, x0)
         self.last_x = z
         return HorizonSolution(xs, u, res.solve_ms, res.status, res.iterations)
+
+    def trajectory(self, z: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The fine states (T+1, 12) and held inputs (H, 4) of a solution z."""
+        nb, u, xb = self.nb, z[: self.nu].reshape(self.blocks, NU), z[self.nu :].reshape(self.blocks + 1, NX)
+        fine = np.einsum("jmn,bn->bjm", self.apow[:nb], xb[:-1]) + np.einsum("jmn,bn->bjm", self.gsum[:nb], u)
+        xs = np.vstack([fine.reshape(self.t_steps, NX), xb[-1:]])
+        xs[0] = x0
+        return xs, u
 
 
 def _shifted_row(row: RowKey, blocks: int, steps: int) -> RowKey | None:

@@ -87,6 +87,7 @@ class _StepRecord:
     updated: list[str] = field(default_factory=list)
     status: str | None = None  # of the last failed search
     solve_ms: float = 0.0
+    counters: dict[str, int] = field(default_factory=dict)  # obstacle_method miqp's
 
     def info(self) -> PlannerStepInfo:
         """last_info.extra: horizon_blocks, cost, solves per vehicle, search (per vehicle every QP
@@ -102,6 +103,8 @@ class _StepRecord:
         if self.status is not None:
             extra["status"] = self.status
         extra["horizon"] = self.horizon
+        if self.counters:
+            extra["_counters"] = self.counters
         return PlannerStepInfo(
             solve_ms=self.solve_ms, extra=extra, predicted_ned_m=self.predicted, fallbacks=self.fallbacks
         )
@@ -132,7 +135,9 @@ class HoldMpcPlanner(Planner):
         spec = context.vehicle(vehicle_id)
         if not isinstance(spec.model, QuadParams):
             raise ValueError(f"hold_mpc flies quads: {vehicle_id} is a {spec.kind} ({spec.airframe})")
-        return HoldMpc(self.config, spec.model, spec.limits)
+        core = HoldMpc(self.config, spec.model, spec.limits)
+        core.real_time = context.real_time
+        return core
 
     def prepare(self) -> None:
         """Build every horizon's QP, without obstacles and with up to as many as the mission has,
@@ -193,6 +198,9 @@ class HoldMpcPlanner(Planner):
         rep = core.solve(x0, leader.position, leader.velocity, offset, t_s, leader.obstacles)
         record.solve_ms += rep.solve_ms
         record.solves[vid] = rep.solves
+        for name, count in core.miqp_counters.items():
+            record.counters[name] = record.counters.get(name, 0) + count
+        core.miqp_counters.clear()
         record.search[vid] = rep.log
         if rep.ok and rep.plan is not None:
             self.plans[vid] = rep.plan

@@ -27,6 +27,7 @@ def disjunctions(
     reach = 2.0 * solve.max_speed_mps * n * config.sample_time_s
     p0 = solve.x0[:d]
     box_lo, box_hi = p0 - reach, p0 + reach
+    nv = qp.nv
     out = []
     for a_h, b_h in rows.active:
         m0 = p0 @ a_h.T - b_h
@@ -41,8 +42,13 @@ def disjunctions(
             box_min = np.sum(np.where(a_h > 0, a_h * box_lo, a_h * box_hi), axis=1)
             if np.any(eligible & np.all(box_min[None, :] >= lower, axis=0)):
                 continue  # no position in the box can meet the obstacle on this segment
-            cols = tuple(tuple(qp.ix(s, k) for k in range(d)) for s in points)
-            out.append(Disjunction(cols, a_h, lower, eligible, box_lo, box_hi))
+            maps = []
+            for s in points:
+                m = np.zeros((d, nv))
+                m[np.arange(d), [qp.ix(s, k) for k in range(d)]] = 1.0
+                maps.append(m)
+            lo, hi = np.tile(box_lo, (len(points), 1)), np.tile(box_hi, (len(points), 1))
+            out.append(Disjunction(tuple(maps), a_h, lower, eligible, lo, hi))
     return out
 
 
