@@ -95,3 +95,41 @@ def test_mission_validation_names_a_bad_obstacle_method_field(planner_text, fiel
         parse_mission(text)
     problems = "\n".join(info.value.problems)
     assert field in problems and words in problems, problems
+
+
+def test_real_time_flights_stop_the_search_on_wall_time_and_count_it():
+    # Racing the clock (context.real_time), a search over its wall-time limit flies the best plan
+    # found so far (the convexified one here: the limit is below one relaxation) and is counted.
+    from dataclasses import replace
+
+    from gcs.obstacles import Prism
+    from gcs.planners.base import ActiveObstacle, FormationReference, Group, PlannerContext
+    from gcs.planners.mmpc.config import MmpcConfig
+    from gcs.planners.mmpc.planner import MmpcPlanner
+    from gcs.sim.linear_fleet import simulate_fleet
+
+    block = Prism(np.array([[4.0, -1.0], [6.0, -1.0], [6.0, 3.0], [4.0, 3.0]]), 0.0, 30.0)
+    ref = FormationReference(
+        leader_position_ned_m=TARGET,
+        leader_yaw_rad=0.0,
+        slots_ned_m={"uav1": np.zeros(3)},
+        leader_slot_ned_m=np.zeros(3),
+        groups=(Group("uav1", ("uav1",), TARGET),),
+        obstacles=(ActiveObstacle("block", block, False, 0.3),),
+    )
+
+    def final_miss(real_time: bool, limit_s: float) -> tuple[float, dict]:
+        ctx = replace(PlannerContext.for_vehicles(["uav1"]), real_time=real_time)
+        planner = MmpcPlanner(ctx, MmpcConfig(type="mmpc", obstacle_method="miqp", miqp_time_limit_s=limit_s))
+        run = simulate_fleet(planner, lambda t: ref, {"uav1": np.array([0.0, 0.0, -5.0])}, 6.0)
+        counters: dict = {}
+        for info in run.infos:
+            for k, v in info.extra.get("_counters", {}).items():
+                counters[k] = counters.get(k, 0) + v
+        return float(np.linalg.norm(run.positions_ned_m["uav1"][-1] - TARGET)), counters
+
+    miss_rt, counters_rt = final_miss(True, 1e-9)
+    miss_lockstep, counters_lockstep = final_miss(False, 1e-9)  # lockstep: no wall-time limit
+    assert counters_rt.get("miqp_timeouts", 0) > 0 and counters_rt.get("miqp_improved", 0) == 0
+    assert miss_rt > 10.0  # stopped in front of the block, as the convexified plan does
+    assert counters_lockstep.get("miqp_timeouts", 0) == 0 and miss_lockstep < 0.5
