@@ -133,3 +133,12 @@ def test_real_time_flights_stop_the_search_on_wall_time_and_count_it():
     assert counters_rt.get("miqp_timeouts", 0) > 0 and counters_rt.get("miqp_improved", 0) == 0
     assert miss_rt > 10.0  # stopped in front of the block, as the convexified plan does
     assert counters_lockstep.get("miqp_timeouts", 0) == 0 and miss_lockstep < 0.5
+
+
+def test_central_mpc_refuses_miqp_with_a_clear_message():
+    from pydantic import ValidationError
+
+    from gcs.planners.central_mpc.config import CentralMpcConfig
+
+    with pytest.raises(ValidationError, match="not implemented for central_mpc"):
+        CentralMpcConfig(type="central_mpc", obstacle_method="miqp")

@@ -85,6 +85,17 @@ class CentralMpcConfig(PlannerConfig, ObstacleMethodFields):
         return 2.0 * self.max_speed_mps * self.sample_time_s
 
     @model_validator(mode="after")
+    def _obstacle_method(self) -> CentralMpcConfig:
+        if self.obstacle_method == "miqp":
+            raise PydanticCustomError(
+                "obstacle_method",
+                "obstacle_method 'miqp' is not implemented for central_mpc yet (mmpc and hold_mpc have it): "
+                "use 'convexified'",
+                {},
+            )
+        return self
+
+    @model_validator(mode="after")
     def _delays_within_a_sample(self) -> CentralMpcConfig:
         if not all(delay < self.sample_time_s for delay in self.model_delay_s):
             raise PydanticCustomError(

@@ -53,7 +53,7 @@ def disjunctions(
     QP rows they replace."""
     p0 = x0[POS]
     t_steps = qp.t_steps
-    maps = [None] + [position_map(qp, k) for k in range(1, t_steps + 1)]
+    maps = [np.zeros((3, qp.nvar))] + [position_map(qp, k) for k in range(1, t_steps + 1)]  # x_0: fixed
     reach = 2.0 * speed_mps * step_s * np.arange(t_steps + 1) + BOX_SLACK_M
     out, drop = [], []
     for o, (a, b) in enumerate(obstacles):
