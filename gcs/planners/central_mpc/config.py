@@ -14,9 +14,10 @@ from pydantic_core import PydanticCustomError
 
 from gcs.mission.fields import NonNegative, Positive
 from gcs.planners.base import PlannerConfig
+from gcs.planners.obstacle_method import ObstacleMethodFields
 
 
-class CentralMpcConfig(PlannerConfig):
+class CentralMpcConfig(PlannerConfig, ObstacleMethodFields):
     """A centralized formation MPC over the stacked fleet (the baseline Zhao decentralizes)."""
 
     leader_type: ClassVar[Literal["vehicle"]] = "vehicle"
@@ -82,6 +83,17 @@ class CentralMpcConfig(PlannerConfig):
         if self.pair_range_m is not None:
             return float(self.pair_range_m)
         return 2.0 * self.max_speed_mps * self.sample_time_s
+
+    @model_validator(mode="after")
+    def _obstacle_method(self) -> CentralMpcConfig:
+        if self.obstacle_method == "miqp":
+            raise PydanticCustomError(
+                "obstacle_method",
+                "obstacle_method 'miqp' is not implemented for central_mpc yet (mmpc and hold_mpc have it): "
+                "use 'convexified'",
+                {},
+            )
+        return self
 
     @model_validator(mode="after")
     def _delays_within_a_sample(self) -> CentralMpcConfig:
