@@ -57,6 +57,7 @@ class Degradation:
         self.policy = policy
         self.records = {vid: VehicleRecord(vid) for vid in ids}
         self.errors: list[tuple[float, str]] = []  # every error of the run, in order
+        self.no_rejoin: set[str] = set()  # taken out by the operator (gcs/operator_commands.py)
 
     @property
     def out(self) -> dict[str, tuple[float, str]]:
@@ -86,7 +87,8 @@ class Degradation:
 
     def may_rejoin(self, vid: str, armed: bool) -> bool:
         """Out, the mission lets it rejoin, and it is still flying (a landed vehicle stays down)."""
-        return self.policy.rejoin and self.records[vid].out_since_s is not None and armed
+        r = self.records[vid]
+        return self.policy.rejoin and r.out_since_s is not None and armed and vid not in self.no_rejoin
 
     def rejoin(self, vid: str, t_s: float) -> None:
         r = self.records[vid]

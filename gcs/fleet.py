@@ -63,6 +63,8 @@ class VehicleState:
     first_time_boot: tuple[float, float] | None = None  # (vehicle time, GCS time) at first contact
     clock_lag_s: float = 0.0  # how far the vehicle's simulated time lags the GCS clock
     load_permille: int = 0
+    battery_remaining_pct: int = -1  # SYS_STATUS; -1: the vehicle does not say
+    battery_voltage_v: float = math.nan
     # The onboard controller's saturation (CTRL_SAT bits: 1 thrust, 2 roll, 4 pitch, 8 yaw, over
     # the last report period) and pseudo-control hedge (PCH_HEDGE, rad/s^2 roll/pitch/yaw), so a
     # planner can back off a vehicle that cannot follow.
@@ -172,6 +174,8 @@ class Fleet:
         v.gps_ok = bool(msg.onboard_control_sensors_health & SENSOR_GPS)
         v.prearm_ok = bool(msg.onboard_control_sensors_health & PREARM_CHECK)
         v.load_permille = msg.load
+        v.battery_remaining_pct = msg.battery_remaining
+        v.battery_voltage_v = msg.voltage_battery * 1e-3 if msg.voltage_battery != 0xFFFF else math.nan
 
     def _extended_sys_state(self, v: VehicleState, msg, now_s: float) -> None:
         v.landed_state = msg.landed_state

@@ -48,6 +48,7 @@ from gcs.mission.vehicle_config import (
     AIRBORNE_START_S,
     airborne_fleet,
 )
+from gcs.operator_commands import OperatorCommands
 from gcs.phases import MissionAborted
 from gcs.planners.base import Planner, PlannerStepInfo, SetpointCommand, VehicleObservation
 from gcs.recovery import command_failsafe, rejoin
@@ -144,6 +145,7 @@ class MissionRunner:
         self.last_commands: dict[str, SetpointCommand] = {}
         self._operator_go = {name: asyncio.Event() for name in ("arm", "takeoff", "start")}
         self._land_now = asyncio.Event()
+        self.operator = OperatorCommands(self)  # the dashboard's commands (gcs/operator_commands.py)
         self._armed_by_us = False
         self.planner_tick_late_max_s = 0.0
         self._planner: Planner | None = None  # built in preflight
@@ -265,7 +267,10 @@ class MissionRunner:
             try:
                 # Land only what this run armed: never command vehicles it refused to fly.
                 if self._armed_by_us and any(self.fleet[v].armed for v in self.flying_ids):
-                    await phases.land_all(self)
+                    if self.operator.fleet_return:
+                        await self.operator.return_all()
+                    else:
+                        await phases.land_all(self)
             except (CommandFailed, TimeoutError, MissionAborted, ClockFailed) as err:
                 error = error or str(err)
                 self._log(f"FAILED while landing: {err}")
@@ -504,6 +509,7 @@ class MissionRunner:
         for k in range(k0, steps + 1):
             t_mission = k * period_s
             await self.clock.sleep_until(t0 + t_mission)
+            t0 += await self.operator.hold_while_held()  # Hold: the mission clock stands still
             now = self.clock.now_s()
             # How late this tick runs (simulated s): at speed-up K a stall of d wall seconds is
             # K d here, and the vehicles fail over after COM_OF_LOSS_T without setpoints.

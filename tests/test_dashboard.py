@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import html
 import math
+import re
 import socket
 import time
 import urllib.request
@@ -247,10 +249,19 @@ class HeadlessClient:
     def markdowns(self) -> list[str]:
         return [g["props"]["_markdown"] for g in self.gui.values() if g["type"] == "GuiMarkdownMessage"]
 
+    def htmls(self) -> list[str]:
+        return [g["props"]["content"] for g in self.gui.values() if g["type"] == "GuiHtmlMessage"]
+
     def table_row(self, vid: str) -> str:
-        rows = [line for md in self.markdowns() for line in md.splitlines() if line.startswith(f"| {vid} |")]
+        """The vehicle's row of the table (an HTML table in a scrolling box), as "| a | b | ... |"."""
+        rows = [
+            m.group(1)
+            for h in self.htmls()
+            for m in re.finditer(rf'<tr data-vehicle="{re.escape(vid)}">(.*?)</tr>', h)
+        ]
         assert len(rows) == 1, f"expected one table row for {vid}, got {rows}"
-        return rows[0]
+        cells = [html.unescape(c) for c in re.findall(r"<td>(.*?)</td>", rows[0])]
+        return "| " + " | ".join(cells) + " |"
 
 
 def own_origin(dashboard: Dashboard) -> str:
@@ -371,7 +382,8 @@ def check_scene(client: HeadlessClient, runner: MissionRunner) -> None:
 
 def check_panel(client: HeadlessClient) -> None:
     labels = {g["props"]["label"] for g in client.gui.values() if g["type"] == "GuiButtonMessage"}
-    assert {"Arm", "Take off", "Start", "Land"} <= labels
+    assert {"Arm", "Take off", "Start", "Hold", "Resume", "Land", "Return home"} <= labels
+    assert {"Vehicle Hold", "Vehicle Land", "Vehicle Return"} <= labels
     text = "\n".join(client.markdowns())
     assert "formation" in text and "30.0 s" in text
     for vid, (mode, armed, landed, gps_ok, _, _) in FLEET.items():
@@ -384,8 +396,13 @@ def check_panel(client: HeadlessClient) -> None:
     assert "uav2 WARN: Takeoff detected" in text
 
 
-def test_fleet_buttons_reach_the_runner_loop(fleet):
+def answers(client: HeadlessClient) -> str:
+    return "\n".join(md for md in client.markdowns() if "no command yet" in md or "```" in md)
+
+
+def test_fleet_buttons_ask_for_confirmation_then_reach_the_runner_loop(fleet):
     runner, _ = fleet
+    runner.options.operator = True  # the run waits for the operator's Arm, Take off, Start
     events = {
         "Arm": runner._operator_go["arm"],
         "Take off": runner._operator_go["takeoff"],
@@ -398,17 +415,33 @@ def test_fleet_buttons_reach_the_runner_loop(fleet):
         try:
             async with viewer(dashboard) as client:
                 await client.announce_camera()
+                await client.click("Land")  # asked, then cancelled: nothing is sent
+                await client.until(lambda: any("Confirm to send" in md for md in client.markdowns()), "the ask")
+                await client.click("Cancel")
+                await asyncio.sleep(0.3)
+                assert not runner._land_now.is_set()
                 for label, event in events.items():
                     assert not event.is_set()
                     await client.click(label)
+                    await client.until(
+                        lambda label=label: any(f"**{label}** acts on all 3" in md for md in client.markdowns()),
+                        f"the confirmation asked for {label}",
+                    )
+                    await asyncio.sleep(0.3)
+                    assert not event.is_set()  # a fleet-wide command waits for Confirm
+                    await client.click("Confirm")
                     await asyncio.wait_for(event.wait(), TIMEOUT_S)
+                # Twice in a row: answered in the panel, not sent again.
+                await client.click("Arm")
+                await client.click("Confirm")
+                await client.until(lambda: "Arm: not sent: requested already" in answers(client), "the answer")
         finally:
             dashboard.stop()
 
     asyncio.run(scenario())
 
 
-def test_without_a_loop_buttons_call_request_directly(fleet):
+def test_without_a_loop_buttons_act_directly(fleet):
     runner, _ = fleet
     dashboard = Dashboard(runner, port=free_port())  # no running loop here: nothing to hand over to
 
@@ -416,6 +449,8 @@ def test_without_a_loop_buttons_call_request_directly(fleet):
         async with viewer(dashboard) as client:
             await client.announce_camera()
             await client.click("Land")
+            await client.until(lambda: any("Confirm to send" in md for md in client.markdowns()), "the ask")
+            await client.click("Confirm")
             deadline = time.monotonic() + TIMEOUT_S
             while not runner._land_now.is_set() and time.monotonic() < deadline:
                 await asyncio.sleep(0.01)

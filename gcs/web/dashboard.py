@@ -54,18 +54,23 @@ from __future__ import annotations
 
 import asyncio
 import functools
+import html
 import math
 import threading
 import traceback
 from collections import deque
+from typing import Any
 
 import numpy as np
 import viser
 
 from gcs.link_health import link_silence
 from gcs.mission.vehicle_config import AIRBORNE_START_S, boots_in_flight, plane_params
-from gcs.runner import MissionRunner
 from gcs.web.access import DashboardAccess, guarded_serve, is_loopback, new_token
+from gcs.web.control_panel import ControlPanel
+from gcs.web.plots import LINES_MAX, LivePlots
+from gcs.web.source import DashboardSource
+from gcs.web.timeline_bar import mission_events, timeline_html
 from vehicles.frames import ned_to_enu, quat_from_euler, quat_ned_frd_to_enu_flu
 
 REFRESH_PERIOD_WALL_S = 0.1
@@ -74,12 +79,16 @@ TRAIL_SAMPLE_S = 0.5  # simulated; so a trail holds TRAIL_MAX_POINTS at most
 TRAIL_MAX_POINTS = int(TRAIL_WINDOW_S / TRAIL_SAMPLE_S) + 1
 STATUS_TEXT_LINES = 8
 EVENT_LINES = 6
+TABLE_COLUMNS = ("vehicle", "mode", "armed", "link (s)", "landed", "GPS", "plan")
 GRID_MARGIN_M = 20.0
 
 LANDED_STATE_NAMES = {0: "unknown", 1: "on ground", 2: "in air", 3: "taking off", 4: "landing"}
 SEVERITY_NAMES = ("EMERG", "ALERT", "CRIT", "ERROR", "WARN", "NOTICE", "INFO", "DEBUG")
-# (button label, runner.request action)
-FLEET_ACTIONS = (("Arm", "arm"), ("Take off", "takeoff"), ("Start", "start"), ("Land", "land"))
+# The initial view: vertical field of view, and how high above the horizon it looks down from.
+CAMERA_FOV_RAD = math.radians(60.0)
+CAMERA_ELEVATION_RAD = math.radians(50.0)
+FRAME_RADIUS_MIN_M = 4.0  # a 2 m hover is framed as some 8 m across, not zoomed onto one vehicle
+LABEL_STAGGER = 3  # labels of neighbouring vehicles sit at 3 heights, so a tight group's do not overlap
 PALETTE_RGB = (
     (31, 119, 180),
     (255, 127, 14),
@@ -193,7 +202,7 @@ def _finite_rows(points) -> np.ndarray:
     return a[np.all(np.isfinite(a), axis=1)]
 
 
-def scene_extent_ned_m(runner: MissionRunner) -> np.ndarray:
+def scene_extent_ned_m(runner: DashboardSource) -> np.ndarray:
     """The points the scene must hold, (K, 3) NED: the leader's path, the spawns, the obstacles'
     footprints; for planes booted in flight their straight flight before t = 0 (AIRBORNE_START_S
     at cruise on the spawn heading); for a leader flown on heading/speed commands (pair_mpc) its
@@ -249,6 +258,26 @@ def _cell(value: object) -> str:
     return str(value).replace("|", "\\|")
 
 
+def framing(points_enu_m: np.ndarray) -> dict[str, Any]:
+    """The initial camera that frames `points_enu_m` (K, 3): it looks at the middle of their box
+    from the south, CAMERA_ELEVATION_RAD above the horizon, far enough that the sphere around
+    the box fits the vertical field of view; near and far planes in proportion."""
+    low, high = points_enu_m.min(axis=0), points_enu_m.max(axis=0)
+    center = (low + high) / 2
+    radius = max(FRAME_RADIUS_MIN_M, float(np.linalg.norm(high - low)) / 2)
+    distance = radius / math.sin(CAMERA_FOV_RAD / 2)
+    el = CAMERA_ELEVATION_RAD
+    position = center + distance * np.array([0.0, -math.cos(el), math.sin(el)])
+    far = max(1000.0, 2.0 * (distance + radius))
+    return {
+        "look_at": tuple(float(x) for x in center),
+        "position": tuple(float(x) for x in position),
+        "fov": CAMERA_FOV_RAD,
+        "far": far,
+        "near": max(0.01, 1e-5 * far),
+    }
+
+
 class Dashboard:
     """Serves the dashboard of `runner` on http://host:port (the next free port if that one is taken).
 
@@ -259,13 +288,13 @@ class Dashboard:
     """
 
     def __init__(
-        self, runner: MissionRunner, port: int = 8080, host: str = "127.0.0.1", token: str | None = None
+        self, runner: DashboardSource, port: int = 8080, host: str = "127.0.0.1", token: str | None = None
     ) -> None:
         self.runner = runner
         try:
             self._loop: asyncio.AbstractEventLoop | None = asyncio.get_running_loop()
         except RuntimeError:
-            self._loop = None  # no loop (tests): buttons call runner.request directly
+            self._loop = None  # no loop (tests): commands run in viser's callback thread
         if token is None and not is_loopback(host):
             token = new_token()
         self.access = DashboardAccess(host, token)
@@ -316,13 +345,11 @@ class Dashboard:
             fade_distance=3.0 * span,  # the grid stays drawn out to the far side of the mission
             position=(float(center[0]), float(center[1]), 0.0),
         )
-        # Start the view above and south of the mission area, looking at its middle; the far plane
-        # beyond the far corner of the grid, the near one in proportion (depth precision).
-        camera = self.server.initial_camera
-        camera.look_at = (float(center[0]), float(center[1]), 0.0)
-        camera.position = (float(center[0]), float(center[1]) - 0.6 * span, 0.5 * span)
-        camera.far = max(1000.0, 4.0 * span)
-        camera.near = max(0.01, 1e-4 * span)
+        # Start the view above and south of the mission, framing what it names (framing()).
+        camera, view = self.server.initial_camera, framing(known)
+        camera.far, camera.near, camera.fov = view["far"], view["near"], view["fov"]
+        camera.look_at, camera.position = view["look_at"], view["position"]
+        self.initial_view = view
         scene.add_line_segments(
             "/leader/path", _segments(waypoints_enu_m), LEADER_RGB, thickness=2.0, thickness_units="screen"
         )
@@ -331,6 +358,8 @@ class Dashboard:
         leader_text = "leader" if leader_vehicle is None else f"{leader_vehicle} target"
         scene.add_label("/leader/position/label", leader_text, position=(0.0, 0.0, 0.6 * k))
         self._vehicles, self._bodies, self._trail_lines, self._slots, self._plans = {}, {}, {}, {}, {}
+        self._labels: dict = {}
+        self.labels_shown = len(self.runner.ids) <= LINES_MAX  # a big fleet starts without labels
         for vid, vehicle in zip(self.runner.ids, mission.vehicles, strict=True):
             color = self._color(vid)
             self._vehicles[vid] = scene.add_frame(f"/fleet/{vid}", show_axes=False, visible=False)
@@ -340,7 +369,11 @@ class Dashboard:
             self._bodies[vid] = scene.add_mesh_simple(
                 f"/fleet/{vid}/body", vertices, faces, color=color, side="double", scale=k
             )
-            scene.add_label(f"/fleet/{vid}/label", vid, position=(0.0, 0.0, 0.7 * k))
+            stagger = 0.7 + 0.6 * (self.runner.ids.index(vid) % LABEL_STAGGER)
+            self._labels[vid] = scene.add_label(
+                f"/fleet/{vid}/label", vid, position=(0.0, 0.0, stagger * k), visible=self.labels_shown
+            )
+            self._bodies[vid].on_click(functools.partial(self._on_vehicle_click, vid))
             self._trail_lines[vid] = scene.add_line_segments(
                 f"/trails/{vid}",
                 np.zeros((1, 2, 3)),
@@ -422,31 +455,43 @@ class Dashboard:
         gui = self.server.gui
         with gui.add_folder("Run"):
             self._run_md = gui.add_markdown("")
-            self.buttons = {}
-            for label, action in FLEET_ACTIONS:
-                button = gui.add_button(label, color="red" if action == "land" else None)
-                button.on_click(functools.partial(self._on_button, action))
-                self.buttons[action] = button
+            self._events_bar = mission_events(self.runner.mission)
+            self._timeline_html = gui.add_html("")
+        self.control = ControlPanel(gui, self.runner, self._dispatch)
+        with gui.add_folder("Plots"):
+            self.plots = LivePlots(gui, self.runner, PALETTE_RGB)
         with gui.add_folder("Vehicles"):
-            self._table_md = gui.add_markdown("")
-        with gui.add_folder("Status texts"):
+            self._labels_box = gui.add_checkbox("Labels in the scene", initial_value=self.labels_shown)
+            self._labels_box.on_update(lambda _event: self._show_labels(self._labels_box.value))
+            self._table_html = gui.add_html("")
+        with gui.add_folder("Status texts", expand_by_default=False):
             self._texts_md = gui.add_markdown("")
         with gui.add_folder("Events", expand_by_default=False):
             self._events_md = gui.add_markdown("")
 
-    # ------------------------------------------------------------------ operator
-    def _on_button(self, action: str, _event: object) -> None:
-        self._request(action)
+    def _on_vehicle_click(self, vehicle_id: str, _event: object) -> None:
+        self.control.select(vehicle_id)
+        self._wake.set()
 
-    def _request(self, action: str) -> None:
-        """Runs on viser's callback threads; runner.request must run on the runner's loop."""
+    def _show_labels(self, shown: bool) -> None:
+        self.labels_shown = shown
+        with self.server.atomic():
+            for label in self._labels.values():
+                label.visible = shown
+
+    # ------------------------------------------------------------------ operator
+    def _dispatch(self, fn, *args) -> bool:
+        """Run fn(*args) on the runner's loop (viser's callbacks run on other threads); without a
+        loop (tests), here. False when the loop is closed: the run is over."""
         if self._loop is None:
-            self.runner.request(action)
-            return
-        try:
-            self._loop.call_soon_threadsafe(self.runner.request, action)
-        except RuntimeError:  # the loop is closed: the run is over, nothing is left to command
-            print(f"gcs dashboard: '{action}' ignored, the run is over", flush=True)
+            fn(*args)
+        else:
+            try:
+                self._loop.call_soon_threadsafe(fn, *args)
+            except RuntimeError:
+                return False
+        self._wake.set()
+        return True
 
     # ------------------------------------------------------------------ refresh
     def _refresh_loop(self) -> None:
@@ -481,7 +526,12 @@ class Dashboard:
             for node, obstacle in zip(self._obstacle_nodes, runner.timeline.obstacles, strict=True):
                 node.visible = t_mission_s >= obstacle.appears_s  # a pop-up exists from its time on
             self._set_markdown(self._run_md, self._run_text(now_s, t_mission_s, groups, info))
-            self._set_markdown(self._table_md, self._table_text(now_s, info))
+            self._set_html(self._table_html, self._table_html_text(info))
+            self._set_html(
+                self._timeline_html, timeline_html(self._events_bar, runner.mission.duration_s, t_mission_s)
+            )
+            self.plots.update(runner)
+            self.control.refresh(now_s)
             self._set_markdown(self._texts_md, self._status_texts())
             events = runner.status.events[-EVENT_LINES:]
             self._set_markdown(self._events_md, "```\n" + "\n".join(events) + "\n```" if events else "none")
@@ -544,6 +594,11 @@ class Dashboard:
             line.visible = len(trail) >= 2
 
     @staticmethod
+    def _set_html(handle, text: str) -> None:
+        if handle.content != text:
+            handle.content = text
+
+    @staticmethod
     def _set_markdown(handle, text: str) -> None:
         if handle.content != text:  # re-sending an unchanged panel would still cost a message
             handle.content = text
@@ -567,12 +622,16 @@ class Dashboard:
             lines.append(f"**Error:** {status.error}")
         return "  \n".join(lines)
 
-    def _table_text(self, now_s: float, info) -> str:
-        # plan: this step's planner fallback ("previous_plan", "terminal_law", "hold") or ok.
+    def _table_html_text(self, info) -> str:
+        """One row per vehicle, in a box that scrolls (both ways) inside the panel, so no column
+        is cut off. link: GCS-clock seconds since anything was heard (gcs/link_health.py); plan: this
+        step's planner fallback ("previous_plan", "terminal_law", "hold") or ok."""
         fallbacks = info.fallbacks if info is not None else {}
-        rows = ["| vehicle | mode | armed | link | landed | GPS | plan |", "|---|---|---|---|---|---|---|"]
+        now_s = self.runner.clock.now_s()
+        head = "".join(f"<th>{h}</th>" for h in TABLE_COLUMNS)
+        rows = []
         for v in self.runner.fleet:
-            age_s = now_s - v.last_heard_s  # since anything was heard (gcs/link_health.py)
+            age_s = now_s - v.last_heard_s  # GCS clock (simulated s in lockstep); wall s: the details
             if math.isinf(age_s):
                 link = "none"
             elif v.id in self.runner.lost or link_silence(now_s, v.last_heard_s, v.last_heartbeat_s):
@@ -582,8 +641,16 @@ class Dashboard:
             landed = LANDED_STATE_NAMES.get(v.landed_state, f"? {v.landed_state}")
             plan = fallbacks.get(v.id, "ok") if info is not None else "-"
             cells = (v.id, v.mode, "yes" if v.armed else "no", link, landed, "ok" if v.gps_ok else "no", plan)
-            rows.append("| " + " | ".join(_cell(c) for c in cells) + " |")
-        return "\n".join(rows)
+            rows.append(
+                f'<tr data-vehicle="{html.escape(v.id)}">'
+                + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells)
+                + "</tr>"
+            )
+        return (
+            '<div style="overflow:auto;max-height:320px;max-width:100%;">'
+            '<table style="font-size:0.75em;border-collapse:collapse;white-space:nowrap;">'
+            f"<thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table></div>"
+        )
 
     def _status_texts(self) -> str:
         texts = [(t_s, v.id, sev, text) for v in self.runner.fleet for t_s, sev, text in list(v.status_texts)]
