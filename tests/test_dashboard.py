@@ -220,14 +220,14 @@ class HeadlessClient:
         elif "props" in m and "uuid" in m:
             self.gui[m["uuid"]] = m
 
-    async def until(self, predicate, what: str) -> None:
-        deadline = time.monotonic() + TIMEOUT_S
+    async def until(self, predicate, what: str, timeout_s: float = TIMEOUT_S) -> None:
+        deadline = time.monotonic() + timeout_s
         while not predicate():
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 raise AssertionError(f"the dashboard never showed {what}")
-            try:
-                data = await asyncio.wait_for(self.ws.recv(), remaining)
+            try:  # look again at least every 0.2 s (the predicate may watch the runner)
+                data = await asyncio.wait_for(self.ws.recv(), min(remaining, 0.2))
             except TimeoutError:
                 continue
             for m in decode_frame(data):
