@@ -416,7 +416,9 @@ def test_fleet_buttons_ask_for_confirmation_then_reach_the_runner_loop(fleet):
             async with viewer(dashboard) as client:
                 await client.announce_camera()
                 await client.click("Land")  # asked, then cancelled: nothing is sent
-                await client.until(lambda: any("Confirm to send" in md for md in client.markdowns()), "the ask")
+                await client.until(
+                    lambda: any("Confirm to send" in md for md in client.markdowns()), "the ask"
+                )
                 await client.click("Cancel")
                 await asyncio.sleep(0.3)
                 assert not runner._land_now.is_set()
@@ -424,7 +426,9 @@ def test_fleet_buttons_ask_for_confirmation_then_reach_the_runner_loop(fleet):
                     assert not event.is_set()
                     await client.click(label)
                     await client.until(
-                        lambda label=label: any(f"**{label}** acts on all 3" in md for md in client.markdowns()),
+                        lambda label=label: any(
+                            f"**{label}** acts on all 3" in md for md in client.markdowns()
+                        ),
                         f"the confirmation asked for {label}",
                     )
                     await asyncio.sleep(0.3)
@@ -434,7 +438,9 @@ def test_fleet_buttons_ask_for_confirmation_then_reach_the_runner_loop(fleet):
                 # Twice in a row: answered in the panel, not sent again.
                 await client.click("Arm")
                 await client.click("Confirm")
-                await client.until(lambda: "Arm: not sent: requested already" in answers(client), "the answer")
+                await client.until(
+                    lambda: "Arm: not sent: requested already" in answers(client), "the answer"
+                )
         finally:
             dashboard.stop()
 

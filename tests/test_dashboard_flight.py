@@ -82,9 +82,17 @@ def test_hold_resume_vehicle_land_refusal_and_fleet_land_from_the_page(tmp_path)
                     screen_pos=(0.5, 0.5),
                     modifier=None,
                 )
-                await client.until(lambda: any("**uav3**" in md for md in client.markdowns()), "uav3's details")
+                await client.until(
+                    lambda: any("**uav3**" in md for md in client.markdowns()), "uav3's details"
+                )
                 details = next(md for md in client.markdowns() if "**uav3**" in md)
-                for word in ("**Mode:** OFFBOARD", "**armed:** yes", "**Battery:**", "**GPS:** ok", "wall s ago"):
+                for word in (
+                    "**Mode:** OFFBOARD",
+                    "**armed:** yes",
+                    "**Battery:**",
+                    "**GPS:** ok",
+                    "wall s ago",
+                ):
                     assert word in details
                 await client.click("Vehicle Land")
                 await client.until(lambda: not fleet["uav3"].armed, "uav3 landed", timeout_s=60.0)

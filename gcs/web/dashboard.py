@@ -55,6 +55,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import html
+import itertools
 import math
 import threading
 import traceback
@@ -88,6 +89,7 @@ SEVERITY_NAMES = ("EMERG", "ALERT", "CRIT", "ERROR", "WARN", "NOTICE", "INFO", "
 CAMERA_FOV_RAD = math.radians(60.0)
 CAMERA_ELEVATION_RAD = math.radians(50.0)
 FRAME_RADIUS_MIN_M = 4.0  # a 2 m hover is framed as some 8 m across, not zoomed onto one vehicle
+FRAME_FILL = 0.85  # the mission fills at most this much of the field of view (a border around it)
 LABEL_STAGGER = 3  # labels of neighbouring vehicles sit at 3 heights, so a tight group's do not overlap
 PALETTE_RGB = (
     (31, 119, 180),
@@ -260,14 +262,37 @@ def _cell(value: object) -> str:
 
 def framing(points_enu_m: np.ndarray) -> dict[str, Any]:
     """The initial camera that frames `points_enu_m` (K, 3): it looks at the middle of their box
-    from the south, CAMERA_ELEVATION_RAD above the horizon, far enough that the sphere around
-    the box fits the vertical field of view; near and far planes in proportion."""
+    from the south, CAMERA_ELEVATION_RAD above the horizon, from the nearest distance at which
+    every point is inside FRAME_FILL of the vertical field of view, up and across (so any
+    window at least as wide as tall shows them all); a box of FRAME_RADIUS_MIN_M is the least it
+    frames. Near and far planes in proportion."""
     low, high = points_enu_m.min(axis=0), points_enu_m.max(axis=0)
     center = (low + high) / 2
-    radius = max(FRAME_RADIUS_MIN_M, float(np.linalg.norm(high - low)) / 2)
-    distance = radius / math.sin(CAMERA_FOV_RAD / 2)
+    r = FRAME_RADIUS_MIN_M
+    cube = center + r * np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
+    points = np.vstack([points_enu_m, cube])
+    radius = float(np.max(np.linalg.norm(points - center, axis=1)))
     el = CAMERA_ELEVATION_RAD
-    position = center + distance * np.array([0.0, -math.cos(el), math.sin(el)])
+    back = np.array([0.0, -math.cos(el), math.sin(el)])  # from the middle towards the camera
+    forward = -back
+    right = np.cross(forward, (0.0, 0.0, 1.0))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    limit = math.tan(FRAME_FILL * CAMERA_FOV_RAD / 2)
+
+    def fits(distance: float) -> bool:
+        v = points - (center + distance * back)
+        depth = v @ forward
+        if np.any(depth <= 0):
+            return False
+        return bool(np.all(np.abs(v @ up) <= limit * depth) and np.all(np.abs(v @ right) <= limit * depth))
+
+    lo, hi = 0.0, radius / math.sin(FRAME_FILL * CAMERA_FOV_RAD / 2)  # the sphere fits at hi
+    for _ in range(40):
+        mid = (lo + hi) / 2
+        lo, hi = (lo, mid) if fits(mid) else (mid, hi)
+    distance = hi
+    position = center + distance * back
     far = max(1000.0, 2.0 * (distance + radius))
     return {
         "look_at": tuple(float(x) for x in center),

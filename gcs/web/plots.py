@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-MAX_POINTS = 400
+MAX_POINTS = 1000
 MIN_SAMPLE_S = 0.2  # mission seconds
 PUSH_PERIOD_WALL_S = 0.5
 LINES_MAX = 12
