@@ -22,6 +22,7 @@ from test_dashboard import (
     zhu_route_mission,
 )
 
+from gcs.mission.generated import grid_mission
 from gcs.mission.loader import load_mission, parse_mission
 from gcs.runner import MissionRunner, RunOptions
 from gcs.web.dashboard import Dashboard, scene_extent_ned_m
@@ -241,6 +242,40 @@ def test_labels_stand_at_staggered_heights_and_can_be_hidden():
                     lambda: not any(client.scene[f"/fleet/{vid}/label"]["visible"] for vid in runner.ids),
                     "the labels hidden",
                 )
+        finally:
+            dashboard.stop()
+
+    asyncio.run(scenario())
+
+
+def test_a_100_vehicle_fleet_gets_median_and_max_bands_and_starts_without_labels():
+    mission = parse_mission(yaml.safe_dump(grid_mission(100)), "100 vehicles")
+    runner = MissionRunner(mission, RunOptions())
+    n = len(runner.ids)
+    offsets_m = 0.01 * np.arange(n)  # vehicle k flies 0.01 k m north of its slot, at 0.02 k m/s
+
+    async def scenario() -> None:
+        dashboard = Dashboard(runner, port=free_port())
+        try:
+            async with viewer(dashboard) as client:
+                assert not any(client.scene[f"/fleet/{vid}/label"]["visible"] for vid in runner.ids)
+                for k in range(30):
+                    t_s = k * dashboard.plots.sample_s
+                    targets = runner.timeline.targets_ned_m(t_s)
+                    pos = np.array([targets[vid] for vid in runner.ids]) + np.outer(
+                        offsets_m, (1.0, 0.0, 0.0)
+                    )
+                    vel = np.outer(2.0 * offsets_m, (1.0, 0.0, 0.0))
+                    runner.trace.add(t_s, pos, vel)
+                dashboard.refresh()
+                await client.until(lambda: len(uplots(client)["speed (m/s)"]["data"][0]) == 30, "30 points")
+                for title, scale in (("slot error (m)", 1.0), ("speed (m/s)", 2.0)):
+                    chart = uplots(client)[title]
+                    x, median, top = chart["data"]  # one median and one max line, not 100 lines
+                    assert [s["label"] for s in chart["series"]] == ["mission time (s)", "median", "max"]
+                    assert chart["bands"] == [{"series": [2, 1], "fill": "rgba(214, 39, 40, 0.15)"}]
+                    np.testing.assert_allclose(median, scale * np.median(offsets_m), atol=1e-9)
+                    np.testing.assert_allclose(top, scale * offsets_m.max(), atol=1e-9)
         finally:
             dashboard.stop()
 
