@@ -122,6 +122,8 @@ class OperatorCommands:
             self._resume.set()
             home = ", every vehicle returns home" if self.fleet_return else ", every vehicle lands"
             self.answer(label, "accepted: ending the flight" + home)
+            if not self.fleet_return and _has_loop():
+                asyncio.ensure_future(self._watch_landing(label))
 
     def _gate(self, action: str, label: str) -> None:
         r = self.runner
@@ -133,11 +135,8 @@ class OperatorCommands:
             return
         r._operator_go[action].set()
         self.answer(label, "requested")
-        try:
-            asyncio.get_running_loop()
-        except RuntimeError:
-            return
-        asyncio.ensure_future(self._watch_gate(action, label))
+        if _has_loop():
+            asyncio.ensure_future(self._watch_gate(action, label))
 
     async def _watch_gate(self, action: str, label: str) -> None:
         """The gate's phase succeeds (the next phase comes) or the run fails with the vehicle and why."""
@@ -151,6 +150,14 @@ class OperatorCommands:
             self.answer(label, f"refused: {r.status.error}")
         else:
             self.answer(label, "accepted by every vehicle")
+
+    async def _watch_landing(self, label: str) -> None:
+        """The fleet's Land: once the run is over, say who could not be landed and why."""
+        r = self.runner
+        while r.status.phase != "done":
+            await asyncio.sleep(0.1)
+        failed = [text for _, text in r.degradation.errors if "could not be landed" in text]
+        self.answer(label, f"refused: {'; '.join(failed)}" if failed else "every vehicle landed")
 
     # ------------------------------------------------------------------ per vehicle
     def _vehicle(self, action: str, vid: str) -> None:
@@ -243,3 +250,11 @@ class OperatorCommands:
         for result in results:
             if isinstance(result, BaseException):
                 raise result
+
+
+def _has_loop() -> bool:
+    try:
+        asyncio.get_running_loop()
+    except RuntimeError:
+        return False
+    return True

@@ -17,12 +17,15 @@ from tests.test_dashboard import TIMEOUT_S, HeadlessClient, connect, free_port, 
 
 
 async def press_land(url: str, origin: str | None, runner, **kwargs) -> None:
-    """Connect like viser's client, wait for the replay, click Land and wait for the runner to see it."""
+    """Connect like viser's client, wait for the replay, click Land, confirm it and wait for the
+    runner to see it."""
     async with connect(url, origin, **kwargs) as ws:
         client = HeadlessClient(ws)
         await client.until(lambda: client.replayed, "the end of its replay")
         await client.announce_camera()
         await client.click("Land")
+        await client.until(lambda: any("Confirm to send" in md for md in client.markdowns()), "the ask")
+        await client.click("Confirm")
         await asyncio.wait_for(runner._land_now.wait(), TIMEOUT_S)
 
 

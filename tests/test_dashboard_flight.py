@@ -107,6 +107,7 @@ def test_hold_resume_vehicle_land_refusal_and_fleet_land_from_the_page(tmp_path)
                 )
                 await fleet_command(client, "Land")
                 report = await asyncio.wait_for(run, 90)
+                await client.until(lambda: "Land: every vehicle landed" in answers(client), "Land's outcome")
         finally:
             dashboard.stop()
             if not run.done():
