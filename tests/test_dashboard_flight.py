@@ -118,3 +118,42 @@ def test_hold_resume_vehicle_land_refusal_and_fleet_land_from_the_page(tmp_path)
     assert report["error"] == "landing requested by the operator"
     assert all(not v["armed"] for v in report["vehicles"])
     assert vehicle_processes_streaming_to(base, 3) == []
+
+
+def test_return_home_from_the_page_brings_every_vehicle_down_at_its_home(tmp_path):
+    mission = load_mission("mission_files/liao2014_reconfiguration.yaml")
+    base = free_udp_ports(3)
+    options = RunOptions(speedup=None, base_port=base, log_dir=tmp_path / "logs")
+
+    async def scenario():
+        runner = MissionRunner(mission, options)
+        run = asyncio.ensure_future(runner.run())
+        dashboard = Dashboard(runner, port=free_port())
+        try:
+            async with viewer(dashboard) as client:
+                await client.announce_camera()
+                await client.until(
+                    lambda: runner.status.phase == "formation" and runner.status.mission_time_s > 8.0,
+                    "8 s of formation",
+                    timeout_s=120.0,
+                )
+                away = {v.id: v.position_ned_m.copy() for v in runner.fleet}
+                await fleet_command(client, "Return home")
+                report = await asyncio.wait_for(run, 120)
+                await client.until(
+                    lambda: "Return home: every vehicle is home" in answers(client), "Return home's outcome"
+                )
+                return report, away, {v.id: v.position_ned_m.copy() for v in runner.fleet}
+        finally:
+            dashboard.stop()
+            if not run.done():
+                run.cancel()
+
+    report, away, end = asyncio.run(scenario())
+    assert all(not v["armed"] for v in report["vehicles"])
+    for v in mission.vehicles:
+        spawn = np.asarray(v.spawn_ned_m)
+        assert np.linalg.norm(away[v.id][:2] - spawn[:2]) > 3.0  # it had flown off
+        assert np.linalg.norm(end[v.id][:2] - spawn[:2]) < 1.5, v.id  # and landed back at home
+        assert abs(end[v.id][2] - spawn[2]) < 0.3
+    assert vehicle_processes_streaming_to(base, 3) == []
