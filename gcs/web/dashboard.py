@@ -1,5 +1,12 @@
 """Browser dashboard of a mission run, served by viser on this machine.
 
+It shows a DashboardSource (gcs/web/source.py): the live MissionRunner, or a replay. The panel's
+pieces are in their own modules: the command panel (control_panel.py, commands through
+gcs/operator_commands.py), the live plots (plots.py), the mission timeline (timeline_bar.py).
+Vehicle labels stand at LABEL_STAGGER heights (neighbours' labels do not overlap) and a
+checkbox hides them; a fleet of more than LINES_MAX starts without them. Clicking a vehicle's
+body selects it in the command panel.
+
 The scene is drawn in ENU (+z up, viser's default); every NED quantity is converted here, once,
 with vehicles.frames. A daemon thread pulls the runner's state about 10 times per wall second.
 Every scene node and GUI element is created once and then updated in place inside
@@ -32,7 +39,8 @@ Scale: the scene spans what the mission names (`scene_extent_ned_m`: the leader'
 spawns, the obstacles, where airborne planes fly before t = 0 and where a leader flown on
 heading/speed commands goes), from a few metres to a 10 km route. The grid's cells and sections
 are powers of ten of that span (sections about a fifth to a half of it, ten cells each), the
-initial camera stands off by the span with its far plane beyond it, and every marker (bodies,
+initial camera frames those points (`framing`: from the south, 50 degrees up, as near as keeps
+every point inside 85 % of its 60 degree view, at least an 8 m box), and every marker (bodies,
 slots, the leader, group targets, label offsets) is drawn `marker_scale(span)` times its size:
 1 up to a 150 m scene, then span / 150, so a 2.4 m plane glyph is some 10 px across on an 800 px
 view of a 10 km mission instead of a speck (the quads' scenes of tens of metres keep their true
