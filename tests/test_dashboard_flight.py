@@ -105,6 +105,22 @@ def test_hold_resume_vehicle_land_refusal_and_fleet_land_from_the_page(tmp_path)
                     lambda: "uav3 Return: refused: uav3 TEMPORARILY_REJECTED" in answers(client),
                     "the refusal with its MAV_RESULT",
                 )
+                # uav2's own Hold, picked in the dropdown: it loiters where it is, uav1 flies on.
+                (dropdown,) = [u for u, g in client.gui.items() if g["type"] == "GuiDropdownMessage"]
+                await client.send("GuiUpdateMessage", uuid=dropdown, updates={"value": "uav2"})
+                await client.until(
+                    lambda: any("**uav2**" in md for md in client.markdowns()), "uav2's details"
+                )
+                await client.click("Vehicle Hold")
+                await client.until(lambda: "uav2 Hold: accepted" in answers(client), "uav2 Hold's answer")
+                await client.until(lambda: fleet["uav2"].mode == "AUTO.LOITER", "uav2 in hold")
+                since_s = runner.clock.now_s()  # it brakes (a few metres), then stays
+                await client.until(lambda: runner.clock.now_s() > since_s + 4.0, "uav2 to stop")
+                there, since_s = fleet["uav2"].position_ned_m.copy(), runner.clock.now_s()
+                await client.until(lambda: runner.clock.now_s() > since_s + 5.0, "5 s of uav2's hold")
+                assert np.linalg.norm(fleet["uav2"].position_ned_m - there) < 0.5
+                assert fleet["uav2"].mode == "AUTO.LOITER" and fleet["uav1"].mode == "OFFBOARD"
+                assert runner.status.phase == "formation"
                 await fleet_command(client, "Land")
                 report = await asyncio.wait_for(run, 90)
                 await client.until(lambda: "Land: every vehicle landed" in answers(client), "Land's outcome")
