@@ -7,8 +7,9 @@ What each does (gcs/runner.py calls the hooks marked "runner hook"):
 - Hold pauses the formation: the mission clock stops (the planner is not stepped, no trace
   sample is taken, so the metrics do not count the pause) and every vehicle still in the
   formation is sent a position setpoint at where it was when Hold came, in OFFBOARD, every
-  0.1 simulated s; Resume goes on from the same mission time. (A plane cannot stop: it is sent
-  the same setpoint and flies its own way about it; project choice, no paper covers it.)
+  0.1 simulated s; Resume goes on from the same mission time. (A plane cannot stop: given a
+  position-only setpoint it loiters around the point at its loiter radius, sitl/autopilot/
+  plane_airframe.py, as PX4 does; project choice, no paper covers holding a formation.)
 - Land ends the flight (every vehicle lands, as before); Return home ends it with a
   RETURN_TO_LAUNCH to each armed vehicle instead, then waits until each has landed at home
   (a plane is left returning, as gcs/phases.land_all leaves ArduPlane).
@@ -17,7 +18,8 @@ What each does (gcs/runner.py calls the hooks marked "runner hook"):
 
 Answers (`answers`, newest last) say "accepted", or the vehicle and the MAV_RESULT it was refused
 with (VehicleLink.command's CommandFailed reason); a command while no vehicle is connected, or
-the same one again while it is under way, is answered at once and not sent.
+the same one again while it is under way (a vehicle's own command: or once it has accepted
+it), is answered at once and not sent.
 """
 
 from __future__ import annotations
@@ -71,6 +73,7 @@ class OperatorCommands:
         self._resume = asyncio.Event()
         self._pending: set[str] = set()  # commands under way ("hold", "uav3 land", ...)
         self.operator_out: set[str] = set()  # vehicles the operator took out of the formation
+        self._accepted: dict[str, str] = {}  # vehicle -> its last accepted command
 
     # ------------------------------------------------------------------ answers
     def answer(self, command: str, text: str) -> None:
@@ -176,6 +179,9 @@ class OperatorCommands:
         if key in self._pending:
             self.answer(label, "not sent: the same command is under way")
             return
+        if self._accepted.get(vid) == action:
+            self.answer(label, f"not sent: {vid} accepted it already")
+            return
         self._pending.add(key)
         asyncio.ensure_future(self._send_vehicle(action, vid, label, key))
 
@@ -199,6 +205,7 @@ class OperatorCommands:
                 p2, p3 = v.codec.set_mode_params(FlightMode.HOLD)
                 base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_SAFETY_ARMED
                 await link.command(MAV.MAV_CMD_DO_SET_MODE, base, p2, p3)
+            self._accepted[vid] = action
             self.answer(label, "accepted")
         except CommandFailed as err:
             self.answer(label, f"refused: {vid} {err.reason}")

@@ -97,6 +97,10 @@ def test_hold_resume_vehicle_land_refusal_and_fleet_land_from_the_page(tmp_path)
                 await client.click("Vehicle Land")
                 await client.until(lambda: not fleet["uav3"].armed, "uav3 landed", timeout_s=60.0)
                 assert "uav3 Land: accepted" in answers(client)
+                await client.click("Vehicle Land")  # twice in a row: answered, not sent
+                await client.until(
+                    lambda: "uav3 Land: not sent: uav3 accepted it already" in answers(client), "the answer"
+                )
                 assert fleet["uav1"].armed and fleet["uav2"].armed and runner.status.phase == "formation"
                 assert fleet["uav1"].mode == "OFFBOARD" and fleet["uav2"].mode == "OFFBOARD"
                 # A refused command: uav3 is on the ground, PX4 refuses RTL.
@@ -118,7 +122,7 @@ def test_hold_resume_vehicle_land_refusal_and_fleet_land_from_the_page(tmp_path)
                 await client.until(lambda: runner.clock.now_s() > since_s + 4.0, "uav2 to stop")
                 there, since_s = fleet["uav2"].position_ned_m.copy(), runner.clock.now_s()
                 await client.until(lambda: runner.clock.now_s() > since_s + 5.0, "5 s of uav2's hold")
-                assert np.linalg.norm(fleet["uav2"].position_ned_m - there) < 0.5
+                assert np.linalg.norm(fleet["uav2"].position_ned_m - there) < HOLD_TOLERANCE_M
                 assert fleet["uav2"].mode == "AUTO.LOITER" and fleet["uav1"].mode == "OFFBOARD"
                 assert runner.status.phase == "formation"
                 await fleet_command(client, "Land")
