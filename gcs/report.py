@@ -139,6 +139,50 @@ def _percentile(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else math.nan
 
 
+def formation_targets(
+    timeline: MissionTimeline, ids: list[str], t_s: float, pos: np.ndarray, vel: np.ndarray
+):
+    """At one sample (positions and velocities (n, 3) of `ids`): the reference; where each vehicle
+    should be (its group's anchor plus its slot: a virtual leader's, or where the group's leading
+    vehicle actually is); whether it leads its group; its group's index; and its slot's distance
+    from its group leader's slot. A course-frame formation's slots turn with the course its
+    leading vehicle flies (unknown once it is lost: then the a-priori one)."""
+    n = len(ids)
+    index_of = {vid: i for i, vid in enumerate(ids)}
+    lead = timeline.leader_vehicle
+    yaw = None
+    if timeline.course_frame and lead is not None and np.all(np.isfinite(vel[index_of[lead], :2])):
+        yaw = math.atan2(vel[index_of[lead], 1], vel[index_of[lead], 0])
+    ref = timeline.reference(t_s, yaw)
+    desired = np.full((n, 3), np.nan)
+    leading = np.zeros(n, dtype=bool)
+    group_of = np.full(n, -1, dtype=int)
+    slot_offset = np.zeros(n)
+    for gi, g in enumerate(ref.groups):
+        if g.leader_id is None:  # virtual leader: the slot offset from the leader itself
+            leader_slot = ref.leader_slot_ned_m
+            anchor = ref.leader_position_ned_m - leader_slot
+        else:  # a vehicle leader: the slot offset from where that leader actually is
+            leader_slot = ref.slots_ned_m[g.leader_id]
+            anchor = pos[index_of[g.leader_id]] - leader_slot
+            leading[index_of[g.leader_id]] = True
+        for vid in g.member_ids:
+            if vid in index_of:
+                group_of[index_of[vid]] = gi
+                desired[index_of[vid]] = anchor + ref.slots_ned_m[vid]
+                slot_offset[index_of[vid]] = np.linalg.norm(ref.slots_ned_m[vid] - leader_slot)
+    return ref, desired, leading, group_of, slot_offset
+
+
+def slot_errors_at(timeline: MissionTimeline, ids: list[str], t_s: float, pos: np.ndarray, vel: np.ndarray):
+    """(n,) each vehicle's distance from its slot at one sample (the report's slot error); NaN
+    for a group's leading vehicle (it has none) and a lost one (NaN position)."""
+    _, desired, leading, _, _ = formation_targets(timeline, ids, t_s, pos, vel)
+    err = np.linalg.norm(pos - desired, axis=1)
+    err[leading] = np.nan
+    return err
+
+
 def compute_metrics(trace: Trace, mission: Mission) -> dict:
     timeline = MissionTimeline(mission)
     ids = trace.vehicle_ids
@@ -181,31 +225,12 @@ def compute_metrics(trace: Trace, mission: Mission) -> dict:
     same_group = np.ones((len(t), len(pairs)), dtype=bool)
     desired = np.empty_like(pos)  # where each vehicle should be (the slot error)
     slot_offset = np.zeros((len(t), n))  # how far each slot is from its group leader's
-    index_of = {vid: i for i, vid in enumerate(ids)}
-    group_of = np.empty(n, dtype=int)
     leading = np.zeros((len(t), n), dtype=bool)  # vehicle leaders of their group at that sample
-    lead = timeline.leader_vehicle
-    course_of = ids.index(lead) if timeline.course_frame and lead is not None else None
     for k, tk in enumerate(t):
-        # One reference per sample: slots, groups and leader from it; a course-frame formation's
-        # slots turn with the course its leader flew (unknown once it is lost: the a-priori one).
-        yaw = None
-        if course_of is not None and np.all(np.isfinite(vel[k, course_of, :2])):
-            yaw = math.atan2(vel[k, course_of, 1], vel[k, course_of, 0])
-        ref = timeline.reference(tk, yaw)
+        ref, desired[k], leading[k], group_of, slot_offset[k] = formation_targets(
+            timeline, ids, float(tk), pos[k], vel[k]
+        )
         slot_stack[k] = np.stack([ref.slots_ned_m[v] for v in ids])
-        for gi, g in enumerate(ref.groups):
-            if g.leader_id is None:  # virtual leader: the slot offset from the leader itself
-                leader_slot = ref.leader_slot_ned_m
-                anchor = ref.leader_position_ned_m - leader_slot
-            else:  # a vehicle leader: the slot offset from where that leader actually is
-                leader_slot = ref.slots_ned_m[g.leader_id]
-                anchor = pos[k, index_of[g.leader_id]] - leader_slot
-                leading[k, index_of[g.leader_id]] = True
-            for vid in g.member_ids:
-                group_of[index_of[vid]] = gi
-                desired[k, index_of[vid]] = anchor + ref.slots_ned_m[vid]
-                slot_offset[k, index_of[vid]] = np.linalg.norm(ref.slots_ned_m[vid] - leader_slot)
         if pairs:
             same_group[k] = (group_of[pi] == group_of[pj]) & both[k]
 

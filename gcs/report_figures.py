@@ -24,7 +24,7 @@ from matplotlib.patches import Polygon
 
 from gcs.mission.schema import Mission
 from gcs.mission.timeline import MissionTimeline
-from gcs.report import Trace
+from gcs.report import Trace, slot_errors_at
 
 MANY_VEHICLES = 12  # more than this: aggregate lines
 MAX_POINTS = 2000  # samples drawn per line at most
@@ -122,30 +122,13 @@ def altitude(trace: Trace, mission: Mission) -> Figure:
 
 
 def slot_errors(trace: Trace, mission: Mission) -> tuple[np.ndarray, np.ndarray]:
-    """Each vehicle's distance from its slot relative to its group's leader at each sample,
-    (T, n), NaN for a group's leading vehicle (it has no slot error) and for a lost vehicle: the
-    definition of gcs/report.py's slot error, at every sample instead of after settling."""
+    """Each vehicle's slot error at each sample, (T, n) (gcs/report.py's definition, at every
+    sample instead of after settling): NaN for a group's leading vehicle and a lost one."""
     timeline = MissionTimeline(mission)
     t, pos = np.array(trace.t_s), np.stack(trace.truth_ned_m)
     vel = np.stack(trace.truth_velocity_ned_mps)
     ids = mission.vehicle_ids
-    index = {vid: i for i, vid in enumerate(ids)}
-    lead = timeline.leader_vehicle
-    course_of = ids.index(lead) if timeline.course_frame and lead is not None else None
-    err = np.full((len(t), len(ids)), np.nan)
-    for k, tk in enumerate(t):
-        yaw = None
-        if course_of is not None and np.all(np.isfinite(vel[k, course_of, :2])):
-            yaw = math.atan2(vel[k, course_of, 1], vel[k, course_of, 0])
-        ref = timeline.reference(float(tk), yaw)
-        for g in ref.groups:
-            if g.leader_id is None:
-                anchor = ref.leader_position_ned_m - ref.leader_slot_ned_m
-            else:
-                anchor = pos[k, index[g.leader_id]] - ref.slots_ned_m[g.leader_id]
-            for vid in g.member_ids:
-                if vid != g.leader_id:
-                    err[k, index[vid]] = np.linalg.norm(pos[k, index[vid]] - anchor - ref.slots_ned_m[vid])
+    err = np.stack([slot_errors_at(timeline, ids, float(tk), pos[k], vel[k]) for k, tk in enumerate(t)])
     return t, err
 
 

@@ -215,7 +215,8 @@ def test_report_counts_fallbacks_obstacle_hits_and_only_same_group_pairs():
     trace.count_fallbacks({"w1": "previous_plan", "w2": "hold"})
     trace.count_fallbacks({"w1": "previous_plan"})
     m = compute_metrics(trace, mission)
-    assert m["planner_fallbacks"] == {"previous_plan": 2, "terminal_law": 0, "hold": 1, "total": 3}
+    expected = {"previous_plan": 2, "terminal_law": 0, "hold": 1, "reach_failed": 0, "total": 3}
+    assert m["planner_fallbacks"] == expected
     assert m["obstacle_violations"] > 0 and "l:tri" in m["obstacle_violations_by_vehicle"]
     assert m["criteria"]["no_obstacle_violations"]["held"] is False
     # w2 and w3 sit 6 m south of where the whole vee wants them: that counts while the fleet is

@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from gcs.report import slot_errors_at
+
 MAX_POINTS = 1000
 MIN_SAMPLE_S = 0.2  # mission seconds
 PUSH_PERIOD_WALL_S = 0.5
@@ -34,29 +36,6 @@ CHART_HEIGHT_PX = 170
 def _hex(rgb) -> str:
     r, g, b = rgb
     return f"#{r:02x}{g:02x}{b:02x}"
-
-
-def slot_errors_at(timeline, ids: list[str], t_s: float, pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
-    """(n,) distance of each vehicle from its slot relative to its group's anchor; NaN for a
-    group's leading vehicle (no slot error) and a lost one (NaN position)."""
-    index = {vid: i for i, vid in enumerate(ids)}
-    lead = timeline.leader_vehicle
-    yaw = None
-    if timeline.course_frame and lead is not None:
-        v = vel[index[lead]]
-        if np.all(np.isfinite(v[:2])):
-            yaw = math.atan2(v[1], v[0])
-    ref = timeline.reference(float(t_s), yaw)
-    err = np.full(len(ids), np.nan)
-    for g in ref.groups:
-        if g.leader_id is None:
-            anchor = ref.leader_position_ned_m - ref.leader_slot_ned_m
-        else:
-            anchor = pos[index[g.leader_id]] - ref.slots_ned_m[g.leader_id]
-        for vid in g.member_ids:
-            if vid != g.leader_id and vid in index:
-                err[index[vid]] = np.linalg.norm(pos[index[vid]] - anchor - ref.slots_ned_m[vid])
-    return err
 
 
 def closest_pair_m(pos: np.ndarray) -> float:
