@@ -44,6 +44,7 @@ class VehicleRecord:
     last_position_ned_m: list[float] | None = None
     last_mode: str = ""
     rejoins: int = 0
+    at_landing: dict | None = None  # where it was and in which mode when the fleet's landing began
     history: list[tuple[float, str]] = field(default_factory=list)  # (simulated s, what happened)
 
 
@@ -66,18 +67,33 @@ class Degradation:
     def in_formation(self) -> list[str]:
         return [vid for vid in self.ids if self.records[vid].out_since_s is None]
 
-    def drop(self, vid: str, t_s: float, why: str, position_ned_m=None, mode: str = "") -> str | None:
-        """Take `vid` out of the formation; returns the failsafe to command (None: already out)."""
+    def drop(
+        self, vid: str, t_s: float, why: str, position_ned_m=None, mode: str = "", failsafe: bool = True
+    ) -> str | None:
+        """Take `vid` out of the formation; returns the failsafe to command (None: already out,
+        or `failsafe` False: the landing could not reach it, there is nothing more to command)."""
         r = self.records[vid]
         if r.out_since_s is not None:
             return None
         r.out_since_s, r.why = t_s, why
-        r.last_position_ned_m = None if position_ned_m is None else [float(x) for x in position_ned_m]
+        r.last_position_ned_m = _floats(position_ned_m)
         r.last_mode = mode
+        if not failsafe:
+            r.history.append((t_s, f"lost: {why}"))
+            self.error(t_s, f"{vid}: {why}")
+            return None
         r.failsafe, r.failsafe_result = self.policy.failsafe, "pending"
         r.history.append((t_s, f"out of the formation: {why}; failsafe {self.policy.failsafe}"))
         self.error(t_s, f"{vid}: {why}")
         return self.policy.failsafe
+
+    def at_landing(self, vid: str, t_s: float, position_ned_m, mode: str) -> None:
+        """Where the vehicle was, and in which mode, when the fleet's landing began."""
+        self.records[vid].at_landing = {
+            "sim_time_s": t_s,
+            "position_ned_m": _floats(position_ned_m),
+            "mode": mode,
+        }
 
     def failsafe_done(self, vid: str, t_s: float, result: str) -> None:
         r = self.records[vid]
@@ -125,10 +141,15 @@ class Degradation:
                 "last_position_ned_m": r.last_position_ned_m,
                 "last_mode": r.last_mode or None,
                 "rejoins": r.rejoins,
+                "at_landing": r.at_landing,
                 "history": [{"sim_time_s": t, "event": e} for t, e in r.history],
             }
             for vid, r in self.records.items()
         ]
+
+
+def _floats(xs) -> list[float] | None:
+    return None if xs is None else [float(x) for x in xs]
 
 
 def how_it_ended(v, out: bool, handed_back: bool) -> str:

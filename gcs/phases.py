@@ -15,6 +15,7 @@ import time
 from typing import TYPE_CHECKING
 
 from gcs.clock import LockstepClock
+from gcs.link.retry import Backoff
 from gcs.link.vehicle_link import CommandFailed
 from gcs.link_health import HEARTBEAT_TIMEOUT_S
 from gcs.mission.failsafe import put_failsafe_on_board
@@ -289,11 +290,57 @@ async def keep_streaming(r: MissionRunner, commands: dict[str, SetpointCommand])
         await r.clock.sleep(0.1)
 
 
+# The landing never abandons a vehicle (issue 14). One that does not answer is asked again
+# until LAND_REACH_DEADLINE_S (simulated) after the landing began: longer than a vehicle's own
+# data-link-loss failsafe (PX4 COM_DL_LOSS_T 10 s by default, our failsafe.link_loss_timeout_s)
+# plus its own landing from a few metres (PX4 MPC_LAND_SPEED 0.7 m/s), so a vehicle whose link
+# comes back in that time is landed by us, and one that took its own failsafe is seen disarmed.
+# Each try is short (LAND_TRY, ~8 wall s) so that a link back after a long cut is noticed soon.
+LAND_REACH_DEADLINE_S = 60.0
+LAND_TRY = Backoff(first_s=0.5, factor=1.5, max_s=2.0, tries=6)
+
+
+def _process_exit(r: MissionRunner, vid: str) -> int | None:
+    """The exit code of a launched vehicle's process that has exited (None: running, or attached)."""
+    if r.processes is None:
+        return None
+    k = r.ids.index(vid)
+    return next((code for i, code in r.processes.poll_dead() if i == k), None)
+
+
+async def land_vehicle(r: MissionRunner, vid: str, deadline_s: float) -> None:
+    """NAV_LAND until it is accepted or the deadline passes (a refusal is final), then wait for
+    the vehicle to disarm. A vehicle that disarms meanwhile (its own failsafe) is done."""
+    v, link = r.fleet[vid], r.links[vid]
+    # From where it is (a plane's route may have climbed far above the take-off height).
+    height_m = r.mission.takeoff_alt_m
+    if v.position_ned_m is not None and v.home_offset_ned_m is not None:
+        height_m = max(height_m, float(v.home_offset_ned_m[2] - v.position_ned_m[2]))
+    told = False
+    while v.armed:
+        code = _process_exit(r, vid)
+        if code is not None:
+            raise OSError(f"{vid}: its process exited (code {code}); it cannot be landed")
+        try:
+            await link.command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0, backoff=LAND_TRY)
+            break
+        except CommandFailed as err:
+            if not err.reason.startswith("no COMMAND_ACK") or r.clock.now_s() > deadline_s:
+                raise
+            if not told:
+                told = True
+                r._log(f"{vid}: out of reach; asking it to land again until t = {deadline_s:.0f} s")
+    await r._wait_until(f"{vid} to land and disarm", lambda: not v.armed, timeout_s=height_m / 0.5 + 30.0)
+
+
 async def land_all(r: MissionRunner) -> None:
     r._set_phase("landing")
-    # Every vehicle last heard armed, those out of reach too: their land command retries
-    # until its backoff gives up (gcs/link/retry.py); the reachable ones must disarm.
+    # Every vehicle last heard armed, those out of reach too (land_vehicle); the reachable ones
+    # must disarm.
     airborne = [vid for vid in r.ids if r.fleet[vid].armed]
+    deadline_s = r.clock.now_s() + LAND_REACH_DEADLINE_S
+    for vid in airborne:
+        r.degradation.at_landing(vid, r.clock.now_s(), r.fleet[vid].position_ned_m, r.fleet[vid].mode)
 
     async def land(vid: str) -> None:
         v = r.fleet[vid]
@@ -304,31 +351,42 @@ async def land_all(r: MissionRunner) -> None:
             await r._wait_until(f"{vid} to return to launch", lambda: v.mode_is(FlightMode.RTL), 5.0)
             r.handed_back.append(vid)
             return
-        # From where it is (a plane's route may have climbed far above the take-off height).
-        height_m = r.mission.takeoff_alt_m
-        if v.position_ned_m is not None and v.home_offset_ned_m is not None:
-            height_m = max(height_m, float(v.home_offset_ned_m[2] - v.position_ned_m[2]))
-        await r.links[vid].command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0)
-        await r._wait_until(f"{vid} to land and disarm", lambda: not v.armed, timeout_s=height_m / 0.5 + 30.0)
+        await land_vehicle(r, vid, deadline_s)
 
     r._land_now.clear()
     results = await asyncio.gather(*(land(v) for v in airborne), return_exceptions=True)
     failed = [(vid, r) for vid, r in zip(airborne, results) if isinstance(r, BaseException)]
+    # A vehicle lost before (out of the formation, its failsafe taken) not landed is in its
+    # outcome; one that was still with us and could not be landed fails the run too.
+    unexpected = [(vid, err) for vid, err in failed if vid not in r.lost]
+    r.not_landed = [vid for vid, _ in failed]
     for vid, err in failed:
         r._log(f"{vid}: could not be landed: {err}")
         r.degradation.error(r.clock.now_s(), f"{vid}: could not be landed: {err}")
-    failed = [(vid, err) for vid, err in failed if vid not in r.lost]
-    if failed:
-        raise failed[0][1]
+        if vid not in r.lost:  # what we last knew of it goes in its outcome
+            v = r.fleet[vid]
+            r.degradation.drop(
+                vid, r.clock.now_s(), f"could not be landed: {err}", v.position_ned_m, v.mode, failsafe=False
+            )
     if r.handed_back:
         landed = [vid for vid in airborne if vid not in r.handed_back]
         r._log(
             f"{', '.join(r.handed_back)} returning to launch (ArduPlane has no land command)"
             + (f"; {', '.join(landed)} landed and disarmed" if landed else "")
         )
+    elif not failed:
+        r._log("all vehicles landed and disarmed")
     else:
+        down = [vid for vid in airborne if not r.fleet[vid].armed]
         r._log(
-            "all vehicles landed and disarmed"
-            if not r.lost
-            else "every vehicle still heard landed and disarmed"
+            f"landed and disarmed: {', '.join(down) or 'none'}; "
+            f"not landed: {', '.join(vid for vid, _ in failed)} (see the report's vehicle_outcomes)"
         )
+    if unexpected:
+        raise LandingIncomplete(
+            f"{', '.join(vid for vid, _ in unexpected)} could not be landed: {unexpected[0][1]}"
+        )
+
+
+class LandingIncomplete(Exception):
+    """Some vehicle could not be landed (each one's error is in the report, in order)."""

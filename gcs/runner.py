@@ -48,7 +48,7 @@ from gcs.mission.vehicle_config import (
     AIRBORNE_START_S,
     airborne_fleet,
 )
-from gcs.phases import MissionAborted
+from gcs.phases import LandingIncomplete, MissionAborted
 from gcs.planners.base import Planner, PlannerStepInfo, SetpointCommand, VehicleObservation
 from gcs.recovery import command_failsafe, rejoin
 from gcs.report import Trace, compute_metrics, criteria_held, timing_metrics
@@ -110,6 +110,10 @@ class RunStatus:
     warnings: list[str] = field(default_factory=list)  # strangers on a vehicle's link (see the log)
 
 
+def _floats(xs) -> list[float] | None:
+    return None if xs is None else [float(x) for x in xs]
+
+
 class MissionRunner:
     def __init__(self, mission: Mission, options: RunOptions) -> None:
         self.mission = mission
@@ -155,6 +159,7 @@ class MissionRunner:
         self._last_wall_warning = -math.inf
         self._conflicts_told: set[tuple[str, int]] = set()
         self.formation_after_boot_s: float | None = None  # a fleet booted in flight: when t = 0 came
+        self.not_landed: list[str] = []  # vehicles the landing could not bring down (phases.land_all)
         self.handed_back: list[str] = []  # planes left in RTL at the end instead of landed (ArduPlane)
 
     # ------------------------------------------------------------------ operator hooks
@@ -252,7 +257,7 @@ class MissionRunner:
                 # Land only what this run armed: never command vehicles it refused to fly.
                 if self._armed_by_us and any(self.fleet[v].armed for v in self.flying_ids):
                     await phases.land_all(self)
-            except (CommandFailed, TimeoutError, MissionAborted, ClockFailed) as err:
+            except (CommandFailed, TimeoutError, MissionAborted, ClockFailed, LandingIncomplete) as err:
                 error = error or str(err)
                 self._log(f"FAILED while landing: {err}")
             self.status.error = error
@@ -311,7 +316,12 @@ class MissionRunner:
     def _on_vehicle_lost(self, vid: str, why: str) -> None:
         """One vehicle is out: its failsafe (in the background), the rest fly on (or abort)."""
         v = self.fleet[vid]
-        action = self.degradation.drop(vid, self.clock.now_s(), why, v.position_ned_m, v.mode)
+        landing = self.status.phase == "landing"  # then the landing is its action (phases.land_vehicle)
+        action = self.degradation.drop(vid, self.clock.now_s(), why, v.position_ned_m, v.mode, not landing)
+        if landing:
+            self._log(f"{vid}: {why}")
+            self._notify()
+            return
         if action is None:
             return
         self._log(f"{vid}: {why}; out of the formation, failsafe {action}; flying on without it")
@@ -581,7 +591,8 @@ class MissionRunner:
         if flown and len(self.trace.t_s) >= 2:
             metrics = compute_metrics(self.trace, self.mission)
             metrics["truth_source"] = self.truth_source
-        ok = not error and metrics is not None and criteria_held(metrics)
+        # A vehicle left in the air is never a good run, however well the formation flew.
+        ok = not error and metrics is not None and criteria_held(metrics) and not self.not_landed
         digests = {v.id: v.sim_state_digest.hexdigest() for v in self.fleet}
         fleet_digest = hashlib.sha256("".join(digests[vid] for vid in self.ids).encode()).hexdigest()
         return {
@@ -594,6 +605,7 @@ class MissionRunner:
             "clock": self._clock_report(),
             "trajectory_digest": fleet_digest,
             "phases": self._phases(),
+            "not_landed": self.not_landed,
             "vehicles_lost": [
                 {"id": vid, "sim_time_s": t_s, "reason": why} for vid, (t_s, why) in self.lost.items()
             ],
@@ -604,6 +616,9 @@ class MissionRunner:
                     "port": self.options.base_port + k,
                     "mode": v.mode,
                     "armed": v.armed,
+                    # last heard, in the mission's frame, and its home there
+                    "position_ned_m": _floats(v.position_ned_m),
+                    "home_ned_m": _floats(v.home_offset_ned_m),
                     "link_lost": v.id in self.lost,
                     "clock_lag_s": v.clock_lag_s,
                     "load_permille": v.load_permille,  # the vehicle's own CPU use (SYS_STATUS load)

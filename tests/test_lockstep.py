@@ -134,6 +134,7 @@ def test_a_different_seed_changes_the_trajectory_digest(tmp_path):
     assert runs[0]["trajectory_digest"] != runs[1]["trajectory_digest"]
 
 
+@pytest.mark.faults
 def test_a_vehicle_killed_mid_mission_is_dropped_and_the_other_two_finish(tmp_path):
     data = grid_mission(3, duration_s=30.0, seed=5, name="kill_one")
     mission = write_mission(tmp_path, data)
@@ -167,9 +168,23 @@ def test_a_vehicle_killed_mid_mission_is_dropped_and_the_other_two_finish(tmp_pa
     assert report["sim_duration_s"] == pytest.approx(30.0)
     assert m["vehicles_lost"] == ["uav2"] and not m["criteria"]["no_vehicle_lost"]["held"]
     assert m["criteria"]["no_collisions"]["held"] and m["min_separation_m"] > 3.0
+    # Per vehicle, how it ended: the killed one lost where and in which mode it was last heard,
+    # its failsafe recorded (not accepted: nobody answers), the landing's error after it.
+    ended = {o["id"]: o for o in report["vehicle_outcomes"]}
+    killed = ended["uav2"]
+    assert killed["ended"] == "lost (last heard armed in OFFBOARD)", killed
+    assert killed["last_mode"] == "OFFBOARD" and killed["last_position_ned_m"][2] < -2.0, killed
+    assert killed["failsafe"] == "land" and killed["failsafe_result"] != "accepted", killed
+    assert report["not_landed"] == ["uav2"]
+    for vid in ("uav1", "uav3"):
+        assert ended[vid]["ended"] == "landed and disarmed" and not ended[vid]["history"], ended[vid]
+    errors = [e["error"] for e in report["errors"]]
+    assert errors[0].startswith("uav2: no lockstep report"), errors
+    assert errors[-1].startswith("uav2: could not be landed: uav2: its process exited (code -9)"), errors
     assert vehicle_processes_streaming_to(base, 3) == []
 
 
+@pytest.mark.faults
 def test_on_vehicle_lost_abort_ends_the_run_and_lands_the_rest(tmp_path):
     data = grid_mission(2, duration_s=30.0, seed=5, name="abort_on_loss")
     data["on_vehicle_lost"] = "abort"
