@@ -29,6 +29,7 @@ from gcs.fleet import MESSAGE_IDS_LATEST_ONLY, MESSAGE_IDS_USED
 from gcs.frames import command_in_home_frame
 from gcs.link.attitude_orders import attitude_order_messages
 from gcs.link.retry import LOSSY_LINK, Backoff
+from gcs.link.signing_setup import SigningSetup
 from gcs.link.stranger_watch import StrangerWatch
 from gcs.planners.base import SetpointCommand
 from mavproto import fastcodec
@@ -92,6 +93,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         if signing_key is not None:  # sign all we send, act only on what is signed (mavproto/signing.py)
             enable_signing(self.mav, signing_key)
             self.parser.verifier = Verifier(signing_key)
+        self.signing_setup = None if signing_key is None else SigningSetup(signing_key, sysid)
         self.transport: asyncio.DatagramTransport | None = None
         self.peer: tuple[str, int] | None = None
         self.foreign_messages = 0
@@ -117,6 +119,8 @@ class VehicleLink(asyncio.DatagramProtocol):
     def datagram_received(self, data: bytes, addr) -> None:
         if self.tlog is not None:
             self.tlog.write_datagram(data)
+        if self.signing_setup is not None and not self.peer_seen.is_set():
+            self._set_up_signing(data, addr)  # a vehicle without our key yet (gcs/link/signing_setup.py)
         msgs = self.parser.parse(data)
         if addr == self.lockstep_source:
             self._pending.append((addr, msgs))
@@ -126,6 +130,17 @@ class VehicleLink(asyncio.DatagramProtocol):
                 waiter[1].set_result(None)
             return
         self._dispatch(addr, msgs)
+
+    def _set_up_signing(self, data: bytes, addr) -> None:
+        assert self.signing_setup is not None
+        frame = self.signing_setup.reply_to(data)
+        if frame is None or self.transport is None:
+            return
+        if self.tlog is not None:
+            self.tlog.write(frame)
+        if addr == self.lockstep_source:
+            self.sent_since_grant += 1  # counted in the next grant like all we send
+        self.transport.sendto(frame, addr)
 
     def _dispatch(self, addr, msgs) -> None:
         watch = self.watch
