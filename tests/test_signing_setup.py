@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import subprocess
 import sys
 import time
 
 import pytest
 import yaml
-from conftest import free_udp_ports
+from conftest import free_udp_ports, vehicle_processes_streaming_to
 from pymavlink import mavutil
 from test_fault_flights import vehicle_address
 
@@ -137,3 +138,65 @@ def test_only_an_unsigned_mavlink2_heartbeat_of_the_vehicles_sysid_gets_the_key(
     reply = setup.reply_to(frames(3))
     assert reply is not None and reply[0] == 0xFD and not reply[2] & 1  # SETUP_SIGNING, unsigned
     assert setup.reply_to(frames(3)) is None  # at most every RESEND_WALL_S
+
+
+def test_launch_fleet_with_a_signing_key_file_gives_a_fleet_only_the_keyed_gcs_flies(tmp_path):
+    """scripts/launch_fleet.sh MISSION --signing-key-file F: the vehicles sign and refuse
+    unsigned frames; `gcs run --attach --signing-key-file F` flies them; afterwards an unsigned
+    stranger is refused (the vehicles run on, on wall time, until --stop)."""
+    key_file = tmp_path / "fleet.key"
+    key_file.write_text("a fleet passphrase\n")
+    path = tmp_path / "m.yaml"
+    data = grid_mission(2, duration_s=5.0, seed=3, name="fleet_signed")
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    base = free_udp_ports(2)
+    env = dict(os.environ, FLEET_DIR=str(tmp_path / "fleet"))
+    started = subprocess.run(
+        ["scripts/launch_fleet.sh", str(path), "--base-port", str(base), "--signing-key-file", str(key_file)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert started.returncode == 0, started.stderr
+    try:
+        run = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "gcs",
+                "run",
+                str(path),
+                "--attach",
+                "--headless",
+                "--base-port",
+                str(base),
+                "--signing-key-file",
+                str(key_file),
+                "--report",
+                str(tmp_path / "report.json"),
+                "--log-dir",
+                str(tmp_path / "logs"),
+            ],  # fmt: skip
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        output = run.stdout + run.stderr
+        report = json.loads((tmp_path / "report.json").read_text())
+        assert report["error"] is None and run.returncode == 0, output
+        assert report["sim_duration_s"] == pytest.approx(5.0)
+        assert all(not v["armed"] for v in report["vehicles"]), "every vehicle landed and disarmed"
+        texts = report["vehicles"][0]["status_texts"]
+        assert not any(t.startswith("Signing enabled") for t in texts), "keyed from the start, no setup"
+        host, port = vehicle_address(tmp_path / "fleet" / "uav1.log")
+        stranger = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=254)
+        try:
+            assert ask_version(stranger, 1, timeout_s=2.0) is None, "an unsigned stranger was answered"
+            refused = stranger.recv_match(type="STATUSTEXT", blocking=True, timeout=3)
+            assert refused is not None and "unsigned frame refused" in refused.text, refused
+        finally:
+            stranger.close()
+    finally:
+        subprocess.run(["scripts/launch_fleet.sh", "--stop"], capture_output=True, text=True, env=env)
+    assert vehicle_processes_streaming_to(base, 2) == []
