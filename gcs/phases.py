@@ -295,9 +295,10 @@ async def keep_streaming(r: MissionRunner, commands: dict[str, SetpointCommand])
 # data-link-loss failsafe (PX4 COM_DL_LOSS_T 10 s by default, our failsafe.link_loss_timeout_s)
 # plus its own landing from a few metres (PX4 MPC_LAND_SPEED 0.7 m/s), so a vehicle whose link
 # comes back in that time is landed by us, and one that took its own failsafe is seen disarmed.
-# Each try is short (LAND_TRY, ~8 wall s) so that a link back after a long cut is noticed soon.
+# Each try is short (LAND_TRY, ~4 wall s: tries go on until the deadline, so a lossy link loses
+# nothing by it) so that a link back after a long cut is noticed soon.
 LAND_REACH_DEADLINE_S = 60.0
-LAND_TRY = Backoff(first_s=0.5, factor=1.5, max_s=2.0, tries=6)
+LAND_TRY = Backoff(first_s=0.5, factor=1.5, max_s=2.0, tries=4)
 
 
 def _process_exit(r: MissionRunner, vid: str) -> int | None:

@@ -176,9 +176,9 @@ def test_a_vehicle_a_stranger_takes_out_of_offboard_does_what_vehicle_failsafe_s
 
 
 def test_the_landing_waits_for_a_vehicle_back_within_its_deadline_and_reports_one_that_never_is(tmp_path):
-    # Wall clock at 4x through the proxy (a cut link needs real sockets between GCS and vehicles).
-    # When the landing begins, uav2's link is cut for 10 wall s (40 simulated s, past one land
-    # try of ~8 wall s, inside phases.LAND_REACH_DEADLINE_S = 60 simulated s) and uav3's for
+    # Wall clock at 6x through the proxy (a cut link needs real sockets between GCS and vehicles).
+    # When the landing begins, uav2's link is cut for 6 wall s (36 simulated s, past one land
+    # try of ~4 wall s, inside phases.LAND_REACH_DEADLINE_S = 60 simulated s) and uav3's for
     # good. failsafe.link_loss: none, so no vehicle lands by itself: uav2 holds until our land
     # command reaches it; uav3 holds until the test ends it.
     data = short_grid("land_cut")
@@ -186,10 +186,10 @@ def test_the_landing_waits_for_a_vehicle_back_within_its_deadline_and_reports_on
 
     def on_line(line, proxy, vehicles) -> None:
         if "phase: landing" in line:
-            proxy.cut(1, 10.0)
+            proxy.cut(1, 6.0)
             proxy.cut(2, 1e6)
 
-    report = fly_through_proxy(data, tmp_path, speedup=4.0, on_line=on_line, timeout_s=200)
+    report = fly_through_proxy(data, tmp_path, speedup=6.0, on_line=on_line, timeout_s=200)
     output = report["_output"]
     assert "Traceback" not in output, output
     assert report["error"] is None, output  # the formation was flown; the faults came after
@@ -210,6 +210,7 @@ def test_the_landing_waits_for_a_vehicle_back_within_its_deadline_and_reports_on
     texts = [e["error"] for e in errors]
     assert texts[0].startswith("uav3: link lost"), texts
     assert texts[-1].startswith("uav3: could not be landed: uav3: MAV_CMD_NAV_LAND failed: no COMMAND_ACK")
+    assert texts[-1].startswith("uav3: could not be landed") and len(texts) == 2, texts
     assert errors[-1]["sim_time_s"] > 60.0, "it was asked until the deadline"
     assert "landed and disarmed: uav1, uav2; not landed: uav3" in output
     assert report["not_landed"] == ["uav3"] and not report["ok"], "a vehicle left in the air: not ok"
