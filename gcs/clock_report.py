@@ -25,11 +25,14 @@ def clock_report(runner) -> dict:
         if runner._latency == "measured"
         else {"model": "fixed", "latency_s": float(runner._latency)}
     )
-    lost_by_timeout = bool(runner.lost)
+    # Any vehicle that left the formation, even one that came back (its time off the clock
+    # depended on the wall clock).
+    lost_by_timeout = bool(runner.lost) or any(r.history for r in runner.degradation.records.values())
     anomalies = {
         "late_datagrams": m.late_datagrams if m else 0,
         "stray_clock_datagrams": m.stray_datagrams if m else 0,
         "grant_resends": m.grant_resends if m else 0,
+        "readmitted": m.readmitted if m else 0,  # vehicles taken back on the clock after a drop
         "runaway_settles": runner.clock.runaway_settles,
     }
     return {

@@ -215,3 +215,31 @@ def test_the_landing_waits_for_a_vehicle_back_within_its_deadline_and_reports_on
     assert "landed and disarmed: uav1, uav2; not landed: uav3" in output
     assert report["not_landed"] == ["uav3"] and not report["ok"], "a vehicle left in the air: not ok"
     assert report["_exit"] == 1, output  # flown, not ok; no crash
+
+
+def test_a_vehicle_paused_off_the_lockstep_clock_is_taken_back_and_rejoins_the_formation(tmp_path):
+    # uav3 is stopped (SIGSTOP) for 4 wall s when the formation begins: the barrier drops it
+    # after 3 s (the fleet goes on), then it reports again and is taken back on the clock
+    # (gcs/link/lockstep_master.py _readmit), its link is heard, and it rejoins the formation.
+    data = short_grid("paused", duration_s=30.0)
+
+    def pause(base: int, _log_dir: Path) -> None:
+        (victim,) = vehicle_processes_streaming_to(base + 2, 1)
+        os.kill(victim, signal.SIGSTOP)
+        time.sleep(4.0)
+        os.kill(victim, signal.SIGCONT)
+
+    report = run_with(data, tmp_path, "phase: formation", pause)
+    output = report["_output"]
+    assert "uav3 dropped from the clock" in output, output
+    assert "uav3 reports again; back on the clock" in output, output
+    assert report["clock"]["readmitted"] == 1 and not report["clock"]["deterministic"], report["clock"]
+    got = outcomes(report)["uav3"]
+    events = [h["event"] for h in got["history"]]
+    assert got["rejoins"] == 1 and not got["out_of_formation"], (events, output)
+    assert got["ended"] == "landed and disarmed", got
+    for vid in ("uav1", "uav2"):
+        assert not outcomes(report)[vid]["history"], f"{vid} never left the formation"
+    assert report["error"] is None and report["sim_duration_s"] == pytest.approx(30.0), output
+    assert all(not v["armed"] for v in report["vehicles"]), "every vehicle landed and disarmed"
+    assert report["metrics"]["min_separation_m"] > 3.0

@@ -38,6 +38,7 @@ KEEPALIVE_WALL_S = 0.5  # while the master itself is busy, vehicles hear from it
 LATE_DATAGRAM_WAIT_WALL_S = 0.5  # how long a frame waits for a datagram its vehicle counted
 PACE_WINDOW_WALL_S = 2.0  # the achieved speed-up is measured over this window
 RE_ANCHOR_BEHIND_WALL_S = 1.0  # capped and this far behind the wall clock: do not race to catch up
+NO_REPORT = "no lockstep report"  # why a silent vehicle was dropped (it may be taken back)
 FREE_RUNNING_WALL_S = 3.0  # MAVLink heard this long without a lockstep report: not a lockstep vehicle
 
 
@@ -97,6 +98,7 @@ class LockstepMaster:
         self.stray_datagrams = 0
         self.late_datagrams = 0  # counted by a vehicle, never arrived in time: the run may differ
         self.grant_resends = 0
+        self.readmitted = 0  # vehicles taken back into the barrier after a drop
         self._reported = asyncio.Event()
         self._task: asyncio.Task | None = None
         self._keepalive_task: asyncio.Task | None = None
@@ -219,6 +221,9 @@ class LockstepMaster:
         if msg.run_id not in (0, self.run_id):
             self._drop(v, f"it follows another clock master (run {msg.run_id:08x})")
             return
+        if v.lost.startswith(NO_REPORT) and msg.run_id == self.run_id and self._task is not None:
+            self._readmit(v, msg.at_us)
+            return
         if msg.run_id == self.run_id and msg.at_us > v.at_us:
             v.at_us = msg.at_us
             v.expected += msg.mav_datagrams
@@ -238,6 +243,22 @@ class LockstepMaster:
         self.links[v.vehicle_id].stop_counting()
         self.log(f"lockstep: {v.vehicle_id} dropped from the clock ({why}); the fleet goes on without it")
         self.on_lost(v.vehicle_id, why)
+        self._reported.set()
+
+    def _readmit(self, v: _VehicleClock, at_us: int) -> None:
+        """A vehicle dropped for silence reports again while still following this run (it was
+        paused, or its reports were lost, for less than its own MASTER_LOST_WALL_S after our
+        last grant reached it): back in the barrier, its datagrams counted afresh; the next
+        grant takes it from where it is to the fleet's time (or, ahead, it waits for the fleet)."""
+        v.lost = ""
+        v.at_us = max(v.at_us, at_us)
+        v.expected = 0
+        assert v.mav_addr is not None, "dropped after it had reported"
+        self.links[v.vehicle_id].start_counting(v.mav_addr)
+        order = list(self.vehicles)
+        self._live = sorted([*self._live, v], key=lambda u: order.index(u.vehicle_id))
+        self.readmitted += 1
+        self.log(f"lockstep: {v.vehicle_id} reports again; back on the clock at t = {at_us * 1e-6:.2f} s")
         self._reported.set()
 
     # ------------------------------------------------------------------ frames
@@ -330,7 +351,7 @@ class LockstepMaster:
             missing = [self.vehicles[vid] for vid in self._missing]
             if time.monotonic() - start > self.lost_after_wall_s:
                 for v in missing:
-                    self._drop(v, f"no lockstep report for {self.lost_after_wall_s:g} s")
+                    self._drop(v, f"{NO_REPORT} for {self.lost_after_wall_s:g} s")
                 break
             for v in missing:  # a grant or its report was lost, or the vehicle is slow: ask again
                 self.grant_resends += 1
