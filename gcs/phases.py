@@ -326,7 +326,12 @@ async def land_vehicle(r: MissionRunner, vid: str, deadline_s: float) -> None:
             await link.command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0, backoff=LAND_TRY)
             break
         except CommandFailed as err:
-            if not err.reason.startswith("no COMMAND_ACK") or r.clock.now_s() > deadline_s:
+            if not err.reason.startswith("no COMMAND_ACK"):
+                raise
+            if r.clock.now_s() > deadline_s:
+                # Out of reach: lost (its outcome says where it was last heard), not a failure
+                # of the run, whether or not its silence was noticed already.
+                r._on_vehicle_lost(vid, f"out of reach during the landing ({err.reason})")
                 raise
             if not told:
                 told = True

@@ -208,7 +208,9 @@ def test_the_landing_waits_for_a_vehicle_back_within_its_deadline_and_reports_on
     errors = report["errors"]
     assert [e["sim_time_s"] for e in errors] == sorted(e["sim_time_s"] for e in errors), "in order"
     texts = [e["error"] for e in errors]
-    assert texts[0].startswith("uav3: link lost"), texts
+    # Lost as soon as its silence is noticed, or at the deadline (which comes first depends on
+    # where the landing was waiting).
+    assert texts[0].startswith(("uav3: link lost", "uav3: out of reach during the landing")), texts
     assert texts[-1].startswith("uav3: could not be landed: uav3: MAV_CMD_NAV_LAND failed: no COMMAND_ACK")
     assert texts[-1].startswith("uav3: could not be landed") and len(texts) == 2, texts
     assert errors[-1]["sim_time_s"] > 60.0, "it was asked until the deadline"
