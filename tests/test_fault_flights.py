@@ -24,10 +24,10 @@ from pathlib import Path
 import pytest
 import yaml
 from conftest import free_udp_ports, vehicle_processes_streaming_to
-from fault_flight import fly_through_proxy
 from pymavlink import mavutil
 
 from gcs.mission.generated import grid_mission
+from gcs.sim.fault_flight import fly_through_proxy
 
 pytestmark = [pytest.mark.integration, pytest.mark.faults]
 
