@@ -25,18 +25,32 @@ from gcs.mission.loader import parse_mission
 pytestmark = [pytest.mark.integration, pytest.mark.faults]
 
 
-def ask_version(conn, sysid: int, timeout_s: float = 3.0):
-    """REQUEST_MESSAGE(AUTOPILOT_VERSION) to `sysid`; its COMMAND_ACK, or None."""
+def ask_version(conn, sysid: int, timeout_s: float = 3.0, texts: list[str] | None = None):
+    """REQUEST_MESSAGE(AUTOPILOT_VERSION) to `sysid`; its COMMAND_ACK, or None. The STATUSTEXTs
+    heard meanwhile go into `texts` (a refusal's text may come before the wait ends)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         conn.mav.command_long_send(
             sysid, 1, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
             mavutil.mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0,
         )  # fmt: skip
-        ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
-        if ack is not None and ack.command == mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE:
-            return ack
+        msg = conn.recv_match(type=["COMMAND_ACK", "STATUSTEXT"], blocking=True, timeout=0.5)
+        if msg is not None and msg.get_type() == "STATUSTEXT":
+            if texts is not None:
+                texts.append(msg.text)
+        elif msg is not None and msg.command == mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE:
+            return msg
     return None
+
+
+def heard_text(conn, texts: list[str], needle: str, timeout_s: float = 3.0) -> bool:
+    """`needle` in a STATUSTEXT heard already (`texts`) or within `timeout_s`."""
+    deadline = time.monotonic() + timeout_s
+    while not any(needle in t for t in texts) and time.monotonic() < deadline:
+        msg = conn.recv_match(type="STATUSTEXT", blocking=True, timeout=0.5)
+        if msg is not None:
+            texts.append(msg.text)
+    return any(needle in t for t in texts)
 
 
 def test_a_signing_gcs_sets_up_keyless_vehicles_which_then_refuse_unsigned_strangers(tmp_path):
@@ -192,9 +206,9 @@ def test_launch_fleet_with_a_signing_key_file_gives_a_fleet_only_the_keyed_gcs_f
         host, port = vehicle_address(tmp_path / "fleet" / "uav1.log")
         stranger = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=254)
         try:
-            assert ask_version(stranger, 1, timeout_s=2.0) is None, "an unsigned stranger was answered"
-            refused = stranger.recv_match(type="STATUSTEXT", blocking=True, timeout=3)
-            assert refused is not None and "unsigned frame refused" in refused.text, refused
+            texts_heard: list[str] = []
+            assert ask_version(stranger, 1, 2.0, texts_heard) is None, "an unsigned stranger was answered"
+            assert heard_text(stranger, texts_heard, "unsigned frame refused"), texts_heard
         finally:
             stranger.close()
     finally:
