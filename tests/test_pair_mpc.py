@@ -168,11 +168,31 @@ def test_claim1_rate_limits_hold_at_every_step(thesis_run):
 
 
 def test_claim2_separations_never_below_one_metre(thesis_run):
-    # at every sample and at every RK4 substep between samples
-    assert thesis_run["x"].min() >= 1.0 and thesis_run["y"].min() >= 1.0
+    """Claim 2 where the 1 m bound binds: the wingman flies 1.1 m behind (x_bar) and 2 m left
+    (y_bar) of its leader, and the leader turns 15 deg TOWARDS it (scenario ours: in the thesis's
+    60 deg step away from the wingman the separations never come near 1 m, measured 1.98 m with
+    or without the bound, so that run cannot show the bound). Turning in behind the leader, the
+    tracking-optimal plan lets x dip to 0.86 m (measured); with x_min = y_min = 1 m the same MPC
+    keeps x >= 1 m at every RK4 substep (measured 1.0002 m), every QP feasible."""
+    start = PairState(1.1, 2.0, 2.0, 2.0, 0.0, 0.0)
+    turn_in = (2.0, math.radians(-15.0))
+    bounded = fly_pair(pair_config(), start, turn_in, 100, x_bar=1.1, y_bar=2.0)
+    assert bounded["ok"].all()
+    assert bounded["sub_x"].min() >= 1.0 and bounded["sub_y"].min() >= 1.0
+    assert bounded["sub_x"].min() < 1.01  # the bound binds: x is held right at 1 m
+    assert abs(bounded["x"][-1] - 1.1) < 0.01 and abs(bounded["y"][-1] - 2.0) < 0.01  # and recovers
+    # The guard: the same MPC without the bound goes below 1 m in this manoeuvre.
+    free = fly_pair(
+        pair_config(min_separation_x_m=-1e9, min_separation_y_m=-1e9),
+        start,
+        turn_in,
+        100,
+        x_bar=1.1,
+        y_bar=2.0,
+    )
+    assert free["sub_x"].min() < 0.95
+    # The thesis's own step stays above 1 m too (at samples and between them).
     assert thesis_run["sub_x"].min() >= 1.0 and thesis_run["sub_y"].min() >= 1.0
-    # the manoeuvre is not trivial: the separations do move (measured: x up to 2.9, y up to 2.7 m)
-    assert thesis_run["x"].max() > 2.5 and thesis_run["y"].max() > 2.5
 
 
 def test_output_bounds_are_what_holds_the_separations():
