@@ -353,27 +353,50 @@ def test_case4_default_planner_passes_the_popup_and_reaches_the_target():
 CASE5_SLOTS = {"uav1": (0.0, 0.0, 0.0), "uav2": (0.0, -3.0, 0.0), "uav3": (0.0, -6.0, 0.0)}
 
 
-@pytest.mark.parametrize("target2", [(6.0, 8.0), (12.0, 6.0)])
-def test_case5_multiplexed_leader_responds_faster(target2):
+def _case5_leader(target2, **kw):
+    """(first leader update after the re-command, integrated distance to target 2 over 1.3-3 s,
+    the leader's distance to target 2 at 2.0, 2.5 and 3.0 s) of one 3 s Case 5 run."""
     ids = list(CASE5_SLOTS)
     t1, t2 = (12.0, 0.0, ALT_DOWN_M), (*target2, ALT_DOWN_M)
 
     def ref_at(t):
         return reference([("uav1", ids, t1 if t < 1.3 - 1e-9 else t2)], CASE5_SLOTS)
 
-    result = {}
-    for name, kw in (("mmpc", dict(schedule=LEADER_TWICE)), ("sync", dict(synchronous=True))):
-        run = simulate_fleet(mmpc(ids, **kw), ref_at, start_on_slots(CASE5_SLOTS), 3.0)
-        cmd, t = run.commands_ned_m["uav1"], run.plan_t_s
-        first = next(t[k] for k in range(1, len(t)) if t[k] > 1.3 and not np.allclose(cmd[k], cmd[k - 1]))
-        late = run.t_s >= 1.3
-        err = np.linalg.norm(run.positions_ned_m["uav1"][late, :2] - target2, axis=1)
-        result[name] = (first, float(np.sum(err) * 0.02), float(err[-1]))
-    assert result["mmpc"][0] == pytest.approx(1.4)
-    assert result["sync"][0] == pytest.approx(1.5)
-    assert result["mmpc"][1] < result["sync"][1]  # integrated distance to target 2 over 1.3-3 s
+    run = simulate_fleet(mmpc(ids, **kw), ref_at, start_on_slots(CASE5_SLOTS), 3.0)
+    cmd, t = run.commands_ned_m["uav1"], run.plan_t_s
+    first = next(t[k] for k in range(1, len(t)) if t[k] > 1.3 and not np.allclose(cmd[k], cmd[k - 1]))
+    err = np.linalg.norm(run.positions_ned_m["uav1"][:, :2] - target2, axis=1)
+    at = {s: float(err[np.argmin(np.abs(run.t_s - s))]) for s in (2.0, 2.5, 3.0)}
+    return first, float(np.sum(err[run.t_s >= 1.3]) * 0.02), at
+
+
+@pytest.mark.parametrize("target2", [(6.0, 8.0), (12.0, 6.0)])
+def test_case5_multiplexed_leader_responds_faster(target2):
+    """Both of the spec's proposals for target 2. The multiplexed leader answers first (1.4 s vs
+    1.5 s), is closer to target 2 after the turn (2 s) and its integrated distance over 1.3-3 s is
+    smaller, for both. The spec's 'closer at t = 3 s' holds for (6, 8) only, and the reason is
+    measured here: the leader re-planned every 0.2 s closes the last metres more slowly (distance
+    at 3.0 s / at 2.5 s: 0.62 vs 0.58 synchronous, both targets) because its first prediction step
+    is 0.2 s, not 0.3 s (with the leader every 0.3 s, round robin (1, 2, 3), it flies the
+    synchronous leader's path exactly). Target (6, 8) is square to the leader's course at 1.3 s, so
+    the earlier answer buys a 0.6 m lead at 2 s, which lasts past 3 s (2.26 vs 2.30 m); (12, 6) is
+    45 deg off its course, the earlier answer buys 0.14 m, used up by 2.5 s (3 s: 2.05 vs 1.85 m)."""
+    mm = _case5_leader(target2, schedule=LEADER_TWICE)
+    sync = _case5_leader(target2, synchronous=True)
+    assert mm[0] == pytest.approx(1.4)
+    assert sync[0] == pytest.approx(1.5)
+    assert mm[1] < sync[1]  # integrated distance to target 2 over 1.3-3 s
+    assert mm[2][2.0] < sync[2][2.0]  # the multiplexed leader is ahead after the turn
+    tail = {name: r[2][3.0] / r[2][2.5] for name, r in (("mm", mm), ("sync", sync))}
+    assert tail["sync"] < tail["mm"] - 0.02  # the synchronous leader's approach is the faster one
     if target2 == (6.0, 8.0):
-        assert result["mmpc"][2] < result["sync"][2]  # and closer at t = 3 s
+        assert sync[2][2.0] - mm[2][2.0] > 0.4  # a big lead after the turn...
+        assert mm[2][3.0] < sync[2][3.0]  # ...lasts: closer at t = 3 s (spec claim 16)
+    else:
+        assert sync[2][2.0] - mm[2][2.0] < 0.3  # a small lead after the turn...
+        assert mm[2][3.0] > sync[2][3.0]  # ...is gone at 3 s: the synchronous leader is closer
+        round_robin = _case5_leader(target2, schedule=("uav1", "uav2", "uav3"))
+        assert round_robin[2][3.0] == pytest.approx(sync[2][3.0], abs=1e-3)  # the update interval decides
 
 
 # ---------------------------------------------------------------------------------------------
