@@ -249,7 +249,10 @@ def test_case2_split_groups_reach_their_targets_and_rejoin():
 
 CASE3_SLOTS = {"uav1": (0.0, 0.0, 0.0), "uav2": (0.0, -3.0, 0.0)}  # wingman 3 m off in y (Zhao)
 CASE3_TARGETS = (np.array([20.0, 0.0, ALT_DOWN_M]), np.array([20.0, 12.0, ALT_DOWN_M]))
-CASE3_OBSTACLE = Prism(np.array([[8.0, 2.5], [12.0, 2.5], [10.0, -1.0]]), 0.0, 30.0)
+# The first obstacle (ours; the thesis gives none): a slanted nose, then a 9 m face along the leg to
+# target 1, 0.5 m into it, so the plan rides the face's margin (a face square to the leg is a dead
+# end for the 0.9 s horizon; round a vertex the segment faces leave slack of their own).
+CASE3_OBSTACLE = Prism(np.array([[5.0, 3.0], [8.0, -0.5], [17.0, -0.5], [18.0, 3.0]]), 0.0, 30.0)
 
 
 class VisitTargets:
@@ -277,14 +280,14 @@ class VisitTargets:
 def test_case3_robust_stays_feasible_where_nominal_does_not(seed):
     """Zhao: 'disturbances |w| <= 1 m randomly injected to the x and y position'. We read them as
     bounded disturbances of the commanded x, y position (his 'bounded input disturbances' of §4; the
-    input IS the commanded position), fresh every sample (0.3 s), on both UAVs."""
+    input IS the commanded position), fresh every sample (0.3 s), on both UAVs. The planner's own
+    settings otherwise (no special speed tolerance at t = 0). Riding the first obstacle's margin,
+    the nominal leader is pushed into it: its problem is infeasible (4.16 at t = 0) and, as in the
+    thesis, it stops there (measured: once, at 2.0-3.0 s over seeds 0-3). The robust one plans the
+    reach set's support off the face and never fails."""
     runs = {}
     for robust in (True, False):
-        # initial_speed_tolerance_mps=0: the thesis's X exactly (the planner's default forgives the
-        # real quad's speed overshoot over the linear model, see MmpcConfig)
-        settings = config(
-            robust=robust, disturbance_m=1.0, disturbance_channel="command", initial_speed_tolerance_mps=0.0
-        )
+        settings = config(robust=robust, disturbance_m=1.0, disturbance_channel="command")
         mission = VisitTargets(MmpcPlanner(PlannerContext.for_vehicles(list(CASE3_SLOTS)), settings))
         run = simulate_fleet(
             mission,
@@ -303,10 +306,21 @@ def test_case3_robust_stays_feasible_where_nominal_does_not(seed):
     assert crossings(run, CASE3_OBSTACLE.inflated(0.2)) == 0
     assert min_separation_inf(run, list(CASE3_SLOTS)) >= 0.5
     mission, run = runs[False]
-    # Without tightening the disturbed state leaves X (speed over the limit): infeasible problems.
-    assert mission.planner.stats.failed >= 3
-    assert fallback_count(run) == mission.planner.stats.failed
-    assert max_speed_axis(run) > 5.05
+    failed = [
+        (t, info.extra["status"]["uav1"])
+        for t, info in zip(run.plan_t_s, run.infos)
+        if info.fallbacks.get("uav1") and "uav1" in info.extra.get("status", {})
+    ]
+    t_fail, status = failed[0]
+    assert status.startswith("initial state outside X")  # pushed into the obstacle's margin
+    p_leader = run.positions_ned_m["uav1"]
+    k_fail = int(np.argmin(np.abs(run.t_s - t_fail)))
+    assert CASE3_OBSTACLE.horizontal_distance_m(p_leader[k_fail]) < 0.3  # at the first obstacle
+    # and stopped there: braked within 2 m (it then hovers in the 1 m command disturbances)
+    assert np.max(p_leader[k_fail:, 0]) < p_leader[k_fail, 0] + 2.0
+    assert np.linalg.norm(p_leader[-1, :2] - p_leader[k_fail, :2]) < 3.0
+    assert mission.visited_s == []  # no target reached
+    assert crossings(run, CASE3_OBSTACLE) == 0
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """What an mmpc vehicle flies when its solve fails (never raises): previous plan, terminal law, hold.
 
 In order: the previous plan's next input ("previous_plan", while the plan lasts), then the
-terminal law u = u_e + K (x - x_e) ("terminal_law"), each only if its N-step model rollout stays
+terminal law u = u_e + K (x - x_e) ("terminal_law", only from inside its terminal set (4.9), where
+it keeps the speed box for good), each only if its N-step model rollout stays
 within the speed limit, crosses no known obstacle and keeps, at every predicted point, the
 inf-norm separation d_safe (or the current one if already less) from the prediction of every
 other vehicle within d_com, the group's leader and wingmen included; then "hold": brake (the
@@ -64,13 +65,19 @@ def choose_fallback(
     known_faces: list[Faces],
     near: list[Neighbour],
 ) -> Fallback:
-    """The first of previous plan -> terminal law whose rollout is clear, else the hold."""
+    """The first of previous plan -> terminal law whose rollout is clear, else the hold. The
+    non-robust variant (config.robust False) is the thesis's nominal controller of Case 3 b):
+    no stabilising feedback and no recovery, so a solve that fails stops the vehicle where it
+    is (the brake, no step out of a margin; Zhao: it "stops at the first obstacle")."""
     n = config.horizon_steps
+    if not config.robust:
+        return Fallback("hold", brake_command(config, model, solve))
     age = int(np.searchsorted(plan.grid, solve.t_s + 1e-9) - 1) if plan is not None else n
     if plan is not None and 1 <= age < n and rollout_is_clear(model, solve, list(plan.u[age:]), known, near):
         return Fallback("previous_plan", plan.u[age])
     u_tl = solve.u_e[0] + solve.role.k @ (solve.x0 - solve.x_ref[0])
-    if rollout_is_clear(model, solve, [], known, near):
+    in_terminal_set = solve.role.terminal_set.contains(solve.x0 - solve.x_ref[0])
+    if in_terminal_set and rollout_is_clear(model, solve, [], known, near):
         return Fallback("terminal_law", u_tl)
     return Fallback("hold", hold_command(config, model, solve, known, known_faces, near))
 
@@ -124,13 +131,20 @@ def hold_command(
     vehicle at 5 m/s coast ~2 m on (into what made the solve fail); the offset capped at
     v_max Ts per axis (a hard stop from above the limit must not command a reversal faster than
     the limit). Then out of obstacle margins and away from the others (below)."""
+    a0, b0 = model.over_slots(solve.gap_slots)
+    hold = brake_command(config, model, solve)
+    hold = _escape_obstacle_margins(config, solve, hold, known_faces)
+    return _step_away_from_vehicles(config, solve, hold, a0, b0, known, near)
+
+
+def brake_command(config: MmpcConfig, model: PredictionModel, solve: VehicleSolve) -> np.ndarray:
+    """u = p + c v per axis: zeroes the model's velocity after the first step (offset capped at
+    v_max Ts per axis)."""
     d, x0 = config.dims, solve.x0
     a0, b0 = model.over_slots(solve.gap_slots)
     c = -np.diag(a0[d:, d:]) / np.diag(b0[d:, :])
     cap = solve.max_speed_mps * config.sample_time_s
-    hold = x0[:d] + np.clip(c * x0[d:], -cap, cap)
-    hold = _escape_obstacle_margins(config, solve, hold, known_faces)
-    return _step_away_from_vehicles(config, solve, hold, a0, b0, known, near)
+    return x0[:d] + np.clip(c * x0[d:], -cap, cap)
 
 
 def _escape_obstacle_margins(

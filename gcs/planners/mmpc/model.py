@@ -18,6 +18,7 @@ import numpy as np
 from gcs.planners.mmpc.config import MmpcConfig
 from gcs.planners.periodic_lq import fleet_model, fleet_periodic_lq, robust_spectral_radius, vehicle_lq
 from gcs.planners.quad_model import position_command_model
+from gcs.planners.terminal_set import TerminalSet, maximal_invariant_set
 from gcs.planners.tightening import tightening_margins
 
 # Role keys: the number of cost neighbours of a wingman; a leader (it flies to its target) has none.
@@ -68,6 +69,7 @@ class Role:
     lpos: np.ndarray  # (N, d, q): position rows of L_j D, j = 0..N-1, for the tightening margins
     margin_v: np.ndarray  # (N+1,) velocity-box margin per predicted point
     margin_axis: np.ndarray  # (N+1, d) position margin per axis per predicted point
+    terminal_set: TerminalSet  # (4.9) in the error x - x_e: where the law K keeps the speed box
 
     def face_margin(self, w_bound: np.ndarray, normal: np.ndarray, point: int) -> float:
         """How much a face row h' p >= b at predicted point `point` is tightened: the support of
@@ -117,7 +119,11 @@ def build_roles(model: PredictionModel, w_bound: np.ndarray) -> tuple[dict[int, 
         pos_rows = np.hstack([np.eye(d), np.zeros((d, d))])
         mv = tightening_margins(vel_rows, acl, d_mat, w_bound, n).max(axis=1)
         ma = tightening_margins(pos_rows, acl, d_mat, w_bound, n)
-        roles[key] = Role(weight, p, k, np.array(lpos), mv, ma)
+        # (4.9): inside the speed box tightened at x_N, robust to what is left of the disturbance
+        # after the horizon (L_N D w), the closed loop of the terminal law (Richards and How)
+        box = np.full(2 * d, c.max_speed_mps - mv[n])
+        o_set = maximal_invariant_set(acl, np.vstack([vel_rows, -vel_rows]), box, lj @ d_mat, w_bound)
+        roles[key] = Role(weight, p, k, np.array(lpos), mv, ma, o_set)
     return roles, robust_rho
 
 

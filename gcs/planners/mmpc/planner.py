@@ -238,6 +238,9 @@ class MmpcPlanner(Planner):
             info.extra["status"][i] = "no group"
             assert st.held_ned_m is not None, "an observed vehicle always has a held command"
             return st.held_ned_m
+        if st.stopped_ned_m is not None:  # the nominal controller stopped at an infeasible solve
+            info.fallbacks[i], info.extra["status"][i] = "hold", "stopped (non-robust: infeasible earlier)"
+            return st.stopped_ned_m
         solve = self._frame(i, t_s, slot, o, snapshot, group)
         if solve is None:  # a NaN target or slot: documented safe behaviour, hold where it is
             info.fallbacks[i] = "hold"
@@ -259,7 +262,9 @@ class MmpcPlanner(Planner):
         info.fallbacks[i] = fallback.kind
         if fallback.kind == "hold":
             st.drop_plan()
-        return self._command(fallback.command, solve.down_m)
+        command = self._command(fallback.command, solve.down_m)
+        st.stopped_ned_m = None if self.config.robust else command  # Case 3 b): the nominal stops
+        return command
 
     def _frame(
         self, i: str, t_s: float, slot: int, o: VehicleObservation, snapshot: Snapshot, group: Group

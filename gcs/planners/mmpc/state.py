@@ -40,6 +40,8 @@ class VehicleState:
     plan_in_force: bool = False  # False once a hold or a bad reference has dropped it
     sensed: set[str] = field(default_factory=set)  # obstacle ids it has sensed (still in the mission)
     fell_back: bool = False  # its last update was a fallback (it is not avoiding anyone)
+    # the non-robust variant's vehicle once a solve failed: it holds this command for good
+    stopped_ned_m: np.ndarray | None = None
 
     @property
     def plan(self) -> Plan | None:
