@@ -6,7 +6,11 @@
 # The thesis's |w| <= 1 m random position disturbances are a simulation device: tests/test_mmpc.py
 # injects them into the linear fleet (robust vs non-robust). In this flight the disturbances are
 # real ones, gusts on the real quad physics, and `disturbance_m` bounds the position error they
-# cause per 0.3 s sample; set robust: false to fly the non-robust variant.
+# cause per 0.3 s sample; set robust: false to fly the non-robust variant. Measured (batch
+# simulator): these gusts, re-planned at 5 Hz by the PX4 loop, never push the nominal variant's
+# ESTIMATE into a margin (its truth rides the first face at 0.02 m), so it stays feasible here;
+# the thesis's loss of feasibility needs its 1 m jumps, flown with this file's planner settings
+# in tests/test_mmpc.py::test_case3_robust_stays_feasible_where_nominal_does_not.
 # Planner: gcs/planners/mmpc/. Frame: shared NED; 5 m altitude (d = -5).
 name: zhao2012_ch4_case3_robust
 description: >
@@ -54,14 +58,19 @@ planner:
   step_constraint: true
   dims: 2
 obstacles:                   # thesis: obstacles present ("the first obstacle"), not given.
-  # Project choice. The first blocks the leg to target 1, with slanted faces towards the vehicles:
-  # a face square to the path is a dead end for a 0.9 s horizon (the plan stops on it). The second
+  # Project choice. The first has a slanted nose towards the vehicles (a face square to the path is
+  # a dead end for a 0.9 s horizon: the plan stops on it), then a 9 m face ALONG the leg to target
+  # 1, 0.5 m into the straight leg, so the plan rides that face's margin: where a disturbance
+  # pushes the nominal controller into it, its problem is infeasible and it stops there (thesis
+  # Case 3 b; tests/test_mmpc.py under the thesis's 1 m disturbances); the robust one plans the
+  # disturbance reach off the face. Round a vertex instead, the segment faces leave slack of their
+  # own (measured: the nominal plan then never comes within 0.3 m of the margin). The second
   # flanks the leg to target 2, 1.5 m off the path (inflated): the wingman trails the leader along
   # that leg and its slot ends 3 m short of target 2, so an obstacle ON the leg would leave the slot
   # right behind a corner, where the 0.9 s plan of the slow position loop stalls (turning the
   # corner costs more input than 3 steps repay: a local minimum, see
   # docs/methods/zhao2012_mpc_ch1-4.md section 10).
-  - {id: first, type: prism, vertices_ne_m: [[8.0, 2.5], [12.0, 2.5], [10.0, -1.0]],
+  - {id: first, type: prism, vertices_ne_m: [[5.0, 3.0], [8.0, -0.5], [17.0, -0.5], [18.0, 3.0]],
      alt_range_m: [0.0, 30.0], margin_m: 0.5}
   - {id: second, type: prism, vertices_ne_m: [[22.0, 5.0], [25.0, 5.0], [23.5, 8.0]],
      alt_range_m: [0.0, 30.0], margin_m: 0.5}
@@ -74,7 +83,6 @@ criteria:
   min_separation_m: 0.6
   steady_state_settle_s: 15
   waypoint_tolerance_m: 0.5  # both targets visited
-  # Thesis: the robust controller stays feasible throughout. Ours has no terminal SET (4.9) (see
-  # docs/methods/zhao2012_mpc_ch1-4.md section 10), so a fast approach to the first obstacle can
-  # still be infeasible once (the linear fleet: 1 brake-and-hold at 1.8 s); a few are allowed.
-  planner_fallbacks_max: 3
+  # Thesis: the robust controller stays feasible throughout (measured here: 0 fallbacks; with the
+  # terminal set (4.9) the terminal-law fallback is only used from inside it).
+  planner_fallbacks_max: 0
