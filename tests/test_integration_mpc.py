@@ -95,6 +95,26 @@ def test_mmpc_fleet_splits_into_two_groups_reaches_both_targets_and_rejoins(tmp_
     assert report["ok"] and report["_exit"] == 0, report["_output"]
 
 
+def test_mmpc_case4_popup_pole_over_mavlink_keeps_d_safe_under_motion_capture_noise(tmp_path):
+    """Zhao's case 4 over MAVLink: the line of three to (25, 0), the pole popping up on the leader's
+    path and seen within 5 m. One seed with 3 mm position noise (the thesis flew under Vicon); the
+    20-seed sweep is benchmarks/bench_case4_mavlink.py. Cut to 12 s: the pole is passed by ~5 s."""
+    data = yaml.safe_load((MISSIONS / "zhao_ch4_case4.yaml").read_text())
+    data["duration_s"] = 12
+    del data["criteria"]["slot_error_rms_max_m"]  # measured after the 20 s settling: not in 12 s
+    data["seed"] = 7
+    data["environment"]["gps_noise"] = {
+        "horizontal_sigma_m": 0.003, "vertical_sigma_m": 0.003, "velocity_sigma_mps": 0.01, "rate_hz": 50.0,
+    }  # fmt: skip
+    report = fly_data(data, tmp_path, "zhao_ch4_case4.yaml")
+    m = report["metrics"]
+    assert m["min_separation_m"] >= data["planner"]["d_safe_m"]  # d_safe (inf-norm <= Euclidean)
+    assert m["collisions"] == 0 and m["obstacle_violations"] == 0  # the pole never touched
+    assert m["waypoint_miss_max_m"] < 0.3  # the leader reached (25, 0)
+    assert m["planner_fallbacks"]["total"] <= 5
+    assert report["ok"] and report["_exit"] == 0, report["_output"]
+
+
 def test_three_planes_booted_in_flight_start_as_in_the_batch_simulator_and_hold_the_echelon(tmp_path):
     # zhao_ch3_heading_step.yaml with a second wingman 15 m further back and left (an echelon:
     # pair_mpc keeps every wingman on its slot behind-left of the leader), airborne (the default):
