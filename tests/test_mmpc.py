@@ -8,9 +8,12 @@ Claim numbers are the spec's §7.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from gcs.mission.loader import load_mission
 from gcs.obstacles import Cylinder, Prism
 from gcs.planners import make_planner
 from gcs.planners.base import (
@@ -247,9 +250,16 @@ def test_case2_split_groups_reach_their_targets_and_rejoin():
 # ---------------------------------------------------------------------------------------------
 # Claim 14 (Case 3): robust (tightened) vs non-robust under |w| <= 1 m.
 
+CASE3_MISSION = load_mission(Path(__file__).resolve().parents[1] / "mission_files" / "zhao_ch4_case3.yaml")
 CASE3_SLOTS = {"uav1": (0.0, 0.0, 0.0), "uav2": (0.0, -3.0, 0.0)}  # wingman 3 m off in y (Zhao)
-CASE3_TARGETS = (np.array([20.0, 0.0, ALT_DOWN_M]), np.array([20.0, 12.0, ALT_DOWN_M]))
-CASE3_OBSTACLE = Prism(np.array([[8.0, 2.5], [12.0, 2.5], [10.0, -1.0]]), 0.0, 30.0)
+CASE3_TARGETS = tuple(  # the mission's two targets
+    np.array(w.ned_m, dtype=float) for w in CASE3_MISSION.leader.waypoints
+)
+# The mission's first obstacle (ours; the thesis gives none): a slanted nose, then a 9 m face
+# along the leg to target 1, 0.5 m into it, so the plan rides the face's margin.
+_FIRST = CASE3_MISSION.obstacles[0]
+CASE3_OBSTACLE = Prism(np.array(_FIRST.vertices_ne_m, dtype=float), *_FIRST.alt_range_m)
+CASE3_MARGIN_M = _FIRST.margin_m
 
 
 class VisitTargets:
@@ -267,7 +277,7 @@ class VisitTargets:
         if k < 2 and np.max(np.abs(observations["uav1"].position_ned_m - CASE3_TARGETS[k])[:2]) < 1.0:
             self.visited_s.append(t)
         target = CASE3_TARGETS[min(len(self.visited_s), 1)]
-        obstacles = [ActiveObstacle("first", CASE3_OBSTACLE, False, 0.3)]
+        obstacles = [ActiveObstacle("first", CASE3_OBSTACLE, False, CASE3_MARGIN_M)]
         return self.planner.step(
             t, observations, reference([("uav1", list(CASE3_SLOTS), target)], CASE3_SLOTS, obstacles)
         )
@@ -277,14 +287,18 @@ class VisitTargets:
 def test_case3_robust_stays_feasible_where_nominal_does_not(seed):
     """Zhao: 'disturbances |w| <= 1 m randomly injected to the x and y position'. We read them as
     bounded disturbances of the commanded x, y position (his 'bounded input disturbances' of §4; the
-    input IS the commanded position), fresh every sample (0.3 s), on both UAVs."""
+    input IS the commanded position), fresh every sample (0.3 s), on both UAVs. The planner's own
+    settings otherwise (no special speed tolerance at t = 0). Riding the first obstacle's margin,
+    the nominal leader is pushed into it: its problem is infeasible (4.16 at t = 0) and, as in the
+    thesis, it stops there (measured over seeds 0-9: in 8, at 2.2-3.0 s; in 2 the draws never
+    push it in). The robust one plans the reach set's support off the face and never fails (10 of
+    10). Planner settings: the mission file's (zhao_ch4_case3.yaml), robust on and off, with the
+    tightening sized for the disturbance injected (its 0.1 m is sized for its gusts: here the true
+    speed would reach 5.3 m/s)."""
     runs = {}
     for robust in (True, False):
-        # initial_speed_tolerance_mps=0: the thesis's X exactly (the planner's default forgives the
-        # real quad's speed overshoot over the linear model, see MmpcConfig)
-        settings = config(
-            robust=robust, disturbance_m=1.0, disturbance_channel="command", initial_speed_tolerance_mps=0.0
-        )
+        thesis_w = {"robust": robust, "disturbance_m": 1.0, "disturbance_channel": "command"}
+        settings = CASE3_MISSION.planner.model_copy(update=thesis_w)
         mission = VisitTargets(MmpcPlanner(PlannerContext.for_vehicles(list(CASE3_SLOTS)), settings))
         run = simulate_fleet(
             mission,
@@ -303,10 +317,20 @@ def test_case3_robust_stays_feasible_where_nominal_does_not(seed):
     assert crossings(run, CASE3_OBSTACLE.inflated(0.2)) == 0
     assert min_separation_inf(run, list(CASE3_SLOTS)) >= 0.5
     mission, run = runs[False]
-    # Without tightening the disturbed state leaves X (speed over the limit): infeasible problems.
-    assert mission.planner.stats.failed >= 3
-    assert fallback_count(run) == mission.planner.stats.failed
-    assert max_speed_axis(run) > 5.05
+    failed = [
+        (t, info.extra["status"]["uav1"])
+        for t, info in zip(run.plan_t_s, run.infos)
+        if info.fallbacks.get("uav1") and "uav1" in info.extra.get("status", {})
+    ]
+    t_fail, status = failed[0]
+    assert status.startswith("initial state outside X")  # pushed into the obstacle's margin
+    p_leader = run.positions_ned_m["uav1"]
+    k_fail = int(np.argmin(np.abs(run.t_s - t_fail)))
+    assert CASE3_OBSTACLE.horizontal_distance_m(p_leader[k_fail]) < CASE3_MARGIN_M  # in its margin
+    # and stopped there: braked within 2 m (it then hovers in the 1 m command disturbances)
+    assert np.max(p_leader[k_fail:, 0]) < p_leader[k_fail, 0] + 2.0
+    assert np.linalg.norm(p_leader[-1, :2] - p_leader[k_fail, :2]) < 3.0
+    assert mission.visited_s == []  # no target reached
 
 
 # ---------------------------------------------------------------------------------------------
@@ -353,27 +377,50 @@ def test_case4_default_planner_passes_the_popup_and_reaches_the_target():
 CASE5_SLOTS = {"uav1": (0.0, 0.0, 0.0), "uav2": (0.0, -3.0, 0.0), "uav3": (0.0, -6.0, 0.0)}
 
 
-@pytest.mark.parametrize("target2", [(6.0, 8.0), (12.0, 6.0)])
-def test_case5_multiplexed_leader_responds_faster(target2):
+def _case5_leader(target2, **kw):
+    """(first leader update after the re-command, integrated distance to target 2 over 1.3-3 s,
+    the leader's distance to target 2 at 2.0, 2.5 and 3.0 s) of one 3 s Case 5 run."""
     ids = list(CASE5_SLOTS)
     t1, t2 = (12.0, 0.0, ALT_DOWN_M), (*target2, ALT_DOWN_M)
 
     def ref_at(t):
         return reference([("uav1", ids, t1 if t < 1.3 - 1e-9 else t2)], CASE5_SLOTS)
 
-    result = {}
-    for name, kw in (("mmpc", dict(schedule=LEADER_TWICE)), ("sync", dict(synchronous=True))):
-        run = simulate_fleet(mmpc(ids, **kw), ref_at, start_on_slots(CASE5_SLOTS), 3.0)
-        cmd, t = run.commands_ned_m["uav1"], run.plan_t_s
-        first = next(t[k] for k in range(1, len(t)) if t[k] > 1.3 and not np.allclose(cmd[k], cmd[k - 1]))
-        late = run.t_s >= 1.3
-        err = np.linalg.norm(run.positions_ned_m["uav1"][late, :2] - target2, axis=1)
-        result[name] = (first, float(np.sum(err) * 0.02), float(err[-1]))
-    assert result["mmpc"][0] == pytest.approx(1.4)
-    assert result["sync"][0] == pytest.approx(1.5)
-    assert result["mmpc"][1] < result["sync"][1]  # integrated distance to target 2 over 1.3-3 s
+    run = simulate_fleet(mmpc(ids, **kw), ref_at, start_on_slots(CASE5_SLOTS), 3.0)
+    cmd, t = run.commands_ned_m["uav1"], run.plan_t_s
+    first = next(t[k] for k in range(1, len(t)) if t[k] > 1.3 and not np.allclose(cmd[k], cmd[k - 1]))
+    err = np.linalg.norm(run.positions_ned_m["uav1"][:, :2] - target2, axis=1)
+    at = {s: float(err[np.argmin(np.abs(run.t_s - s))]) for s in (2.0, 2.5, 3.0)}
+    return first, float(np.sum(err[run.t_s >= 1.3]) * 0.02), at
+
+
+@pytest.mark.parametrize("target2", [(6.0, 8.0), (12.0, 6.0)])
+def test_case5_multiplexed_leader_responds_faster(target2):
+    """Both of the spec's proposals for target 2. The multiplexed leader answers first (1.4 s vs
+    1.5 s), is closer to target 2 after the turn (2 s) and its integrated distance over 1.3-3 s is
+    smaller, for both. The spec's 'closer at t = 3 s' holds for (6, 8) only, and the reason is
+    measured here: the leader re-planned every 0.2 s closes the last metres more slowly (distance
+    at 3.0 s / at 2.5 s: 0.62 vs 0.58 synchronous, both targets) because its first prediction step
+    is 0.2 s, not 0.3 s (with the leader every 0.3 s, round robin (1, 2, 3), it flies the
+    synchronous leader's path exactly). Target (6, 8) is square to the leader's course at 1.3 s, so
+    the earlier answer buys a 0.6 m lead at 2 s, which lasts past 3 s (2.26 vs 2.30 m); (12, 6) is
+    45 deg off its course, the earlier answer buys 0.14 m, used up by 2.5 s (3 s: 2.05 vs 1.85 m)."""
+    mm = _case5_leader(target2, schedule=LEADER_TWICE)
+    sync = _case5_leader(target2, synchronous=True)
+    assert mm[0] == pytest.approx(1.4)
+    assert sync[0] == pytest.approx(1.5)
+    assert mm[1] < sync[1]  # integrated distance to target 2 over 1.3-3 s
+    assert mm[2][2.0] < sync[2][2.0]  # the multiplexed leader is ahead after the turn
+    tail = {name: r[2][3.0] / r[2][2.5] for name, r in (("mm", mm), ("sync", sync))}
+    assert tail["sync"] < tail["mm"] - 0.02  # the synchronous leader's approach is the faster one
     if target2 == (6.0, 8.0):
-        assert result["mmpc"][2] < result["sync"][2]  # and closer at t = 3 s
+        assert sync[2][2.0] - mm[2][2.0] > 0.4  # a big lead after the turn...
+        assert mm[2][3.0] < sync[2][3.0]  # ...lasts: closer at t = 3 s (spec claim 16)
+    else:
+        assert sync[2][2.0] - mm[2][2.0] < 0.3  # a small lead after the turn...
+        assert mm[2][3.0] > sync[2][3.0]  # ...is gone at 3 s: the synchronous leader is closer
+        round_robin = _case5_leader(target2, schedule=("uav1", "uav2", "uav3"))
+        assert round_robin[2][3.0] == pytest.approx(sync[2][3.0], abs=1e-3)  # the update interval decides
 
 
 # ---------------------------------------------------------------------------------------------
