@@ -33,6 +33,7 @@ class FlightMode(enum.Enum):
     RTL = "RTL"  # AUTO.RTL [RTL]
     BRAKE = "BRAKE"  # [ArduCopter BRAKE]: stop as fast as possible, then hold
     FBWA = "FBWA"  # [ArduPlane FBWA]: wings level, hold altitude and airspeed (no sticks)
+    ORBIT = "ORBIT"  # PX4 POSCTL.ORBIT (MAV_CMD_DO_ORBIT): circle a point (sitl/autopilot/orbit.py)
 
 
 PX4_MAIN_MANUAL, PX4_MAIN_ALTCTL, PX4_MAIN_POSCTL, PX4_MAIN_AUTO = 1, 2, 3, 4
@@ -45,6 +46,7 @@ PX4_MODE_NAMES = {
     (1, 0): "MANUAL",
     (2, 0): "ALTCTL",
     (3, 0): "POSCTL",
+    (3, 1): "ORBIT",  # PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT
     (4, 1): "AUTO.READY",
     (4, 2): "AUTO.TAKEOFF",
     (4, 3): "AUTO.LOITER",
@@ -151,7 +153,10 @@ def _codec(dialect: str, vehicle: str, encoding: dict[FlightMode, int], shown_on
     return ModeCodec(dialect, vehicle, autopilot, encoding, decoding)
 
 
-PX4_COPTER = _codec("px4", "copter", _PX4_ENCODING)
+PX4_SUB_POSCTL_ORBIT = 1
+# Orbit is entered with DO_ORBIT only; the heartbeat shows it as POSCTL's ORBIT sub mode.
+_PX4_COPTER_ENCODING = {**_PX4_ENCODING, FlightMode.ORBIT: _px4(PX4_MAIN_POSCTL, PX4_SUB_POSCTL_ORBIT)}
+PX4_COPTER = _codec("px4", "copter", _PX4_COPTER_ENCODING, shown_only=(FlightMode.ORBIT,))
 PX4_PLANE = _codec("px4", "plane", _PX4_ENCODING)
 
 _COPTER_ENCODING = {
@@ -217,6 +222,8 @@ def px4_mode_from_custom_mode(custom_mode: int) -> FlightMode | None:
 
 
 def px4_mode_name(main: int, sub: int) -> str:
+    if (main, sub) in PX4_MODE_NAMES:
+        return PX4_MODE_NAMES[(main, sub)]
     if main in _PX4_MAINS_WITHOUT_SUB:
         sub = 0
     return PX4_MODE_NAMES.get((main, sub), f"UNKNOWN({main}/{sub})")

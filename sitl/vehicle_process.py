@@ -31,7 +31,7 @@ from sitl.mavlink.handlers import MessageHandler
 from sitl.mavlink.link import UdpLink
 from sitl.mavlink.mission_protocol import MissionServer
 from sitl.mavlink.signing_state import VehicleSigning
-from sitl.mavlink.telemetry import StreamScheduler, TelemetryEncoder
+from sitl.mavlink.telemetry import StreamScheduler, TelemetryEncoder, default_rates_hz
 from vehicles.control.fixed_wing_guidance import min_loiter_radius_m
 from vehicles.environment import DiscreteGust, GpsSpec, build_wind
 from vehicles.frames import GeoPoint
@@ -165,7 +165,7 @@ class VehicleProcess:
             self.autopilot.say(SEV_WARNING, f"Parameter file: {problem}")
         self.mav = new_mavlink(cfg.sysid, 1)
         self.parser = DatagramParser(new_mavlink(cfg.sysid, 1))
-        self.streams = StreamScheduler()
+        self.streams = StreamScheduler(default_rates_hz(cfg.dialect))
         self.telemetry = TelemetryEncoder(self.mav, self.autopilot)
         self.mission_server = MissionServer(
             self.mav,

@@ -786,8 +786,8 @@ class Item:
             return "negative time or radius"
         if cmd == 178 and p2 < 0 and p2 not in (-1.0, -2.0):
             return "negative speed"
-        if cmd in (5003, 5004) and not p1 > 0:
-            return "circle radius"
+        if cmd in (5003, 5004) and not p1 > 0 and dialect == "ardupilot":
+            return "circle radius (ArduPilot; PX4 stores it and leaves it out of the fence)"
         return ""
 
 

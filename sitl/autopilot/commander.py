@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 from mavproto.modes import FlightMode, ModeCodec
 from sitl.autopilot.airframes import Phase
+from sitl.autopilot.descent import land_speed_mps, rtl_descend_height_m, rtl_return_height_m
 from sitl.autopilot.geofence import FenceError, Geofence, closest_return_point, rally_points_ned
 from sitl.autopilot.mission_items import (
     DO_CHANGE_SPEED,
@@ -44,6 +45,7 @@ from sitl.autopilot.mission_items import (
     MissionItem,
 )
 from sitl.autopilot.mission_store import MissionStore
+from sitl.autopilot.orbit import Orbit
 from sitl.autopilot.params import ParamTable
 from sitl.autopilot.settings import Action, AutopilotSettings, settings_from_params
 from vehicles.battery import Battery, BatteryParams
@@ -149,6 +151,7 @@ class Autopilot:
         self._fence_version = -1
         self.fence_breached = False  # SYS_STATUS clears the geofence health bit meanwhile
         self._next_check_s = 0.0
+        self.orbit: Orbit | None = None  # the circle of ORBIT (sitl/autopilot/orbit.py)
 
     # ------------------------------------------------------------------ state
     @property
@@ -383,6 +386,16 @@ class Autopilot:
         self._carrot = None
         self._offboard_sp = None
         self._legs.append(Leg("goto", target_ned_m, radius_m=self.settings.acceptance_radius_m))
+        return ACCEPTED
+
+    def start_orbit(self, orbit: Orbit) -> int:
+        """DO_ORBIT (PX4): fly to the circle and round it, in ORBIT, until another mode."""
+        if not self.armed or self.landed:
+            self.say(SEV_ERROR, "Orbit denied: not flying")
+            return TEMPORARILY_REJECTED
+        self._set_mode(FlightMode.ORBIT, f"radius {orbit.radius_m:.1f} m at {abs(orbit.speed_mps):.1f} m/s")
+        self._carrot = None
+        self.orbit = orbit
         return ACCEPTED
 
     def change_speed(self, speed_mps: float) -> int:
@@ -631,14 +644,23 @@ class Autopilot:
         target = closest_return_point((n, e, d), rally)
         alt = s.rtl_alt_m if s.rtl_alt_m >= 0 else -d
         cruise_down = min(d, -alt)
+        hold_down, land = cruise_down, self.vehicle != "plane" and s.rtl_land_delay_s >= 0
+        if self.vehicle == "quad":  # the return cone near home, the descent before landing (descent.py)
+            distance = math.hypot(target[0] - n, target[1] - e)
+            height = rtl_return_height_m(s.descent, max(alt, 0.0), s.acceptance_radius_m, distance, -d)
+            cruise_down = -height
+            hold_down = -rtl_descend_height_m(s.descent, height)
+            land = land and not (s.descent.dialect == "ardupilot" and s.descent.rtl_descend_alt_m > 0)
         legs = [
             Leg("climb", (n, e, cruise_down)),
             Leg("goto", (target[0], target[1], cruise_down), radius_m=max(1.0, s.acceptance_radius_m / 2.0)),
         ]
-        if self.vehicle == "plane" or s.rtl_land_delay_s < 0:
-            legs.append(Leg("loiter", (target[0], target[1], cruise_down), seconds=math.inf))
+        if hold_down != cruise_down:
+            legs.append(Leg("goto", (target[0], target[1], hold_down), radius_m=0.5))
+        if not land:
+            legs.append(Leg("loiter", (target[0], target[1], hold_down), seconds=math.inf))
         else:
-            legs.append(Leg("loiter", (target[0], target[1], cruise_down), seconds=s.rtl_land_delay_s))
+            legs.append(Leg("loiter", (target[0], target[1], hold_down), seconds=s.rtl_land_delay_s))
             legs.append(Leg("land", (target[0], target[1], 0.0)))
         return legs
 
@@ -811,8 +833,11 @@ class Autopilot:
         items = self.missions.items(1) if f.use_zones else []
         try:
             self.fence = Geofence.from_items(
-                items, self.home, max_alt_m=f.max_alt_m, max_dist_m=f.max_radius_m
-            )
+                items, self.home, max_alt_m=f.max_alt_m, max_dist_m=f.max_radius_m,
+                skip_invalid_circles=self.dialect == "px4",
+            )  # fmt: skip
+            for text in self.fence.ignored:  # PX4 accepts such a zone and leaves it out, saying so
+                self.say(SEV_WARNING, f"Geofence: {text}")
         except FenceError as err:  # validated at upload, so only a parameter change can get here
             self.say(SEV_ERROR, f"Geofence not usable: {err}")
             self.fence = Geofence.from_items([], self.home)
@@ -851,6 +876,14 @@ class Autopilot:
             return None, Phase.IDLE
         if mode is FlightMode.FBWA:
             return self._wings_level_setpoint(), Phase.FLY
+        if mode is FlightMode.ORBIT and self.orbit is not None:
+            sp = self.orbit.setpoint(self._position(), self.dt_s)
+            if sp is None:  # still flying to the circle
+                return self._carrot_setpoint(
+                    self.orbit.entry_ned_m(self._position()), self.cruise_speed_mps
+                ), Phase.FLY
+            self._carrot = None
+            return sp, Phase.FLY
         if self._hold_target is None:
             self._hold_here()
         return self._hold_target, Phase.FLY
@@ -930,12 +963,19 @@ class Autopilot:
             return (
                 Setpoint(
                     position_ned_m=(n, e, math.nan),
-                    velocity_ned_mps=(0.0, 0.0, s.land_speed_mps),
+                    velocity_ned_mps=(0.0, 0.0, self._land_speed_mps(pos)),
                     yaw_rad=self._hold_target.yaw_rad if self._hold_target else self._yaw(),
                 ),
                 Phase.LAND,
             )
         raise AssertionError(f"unknown leg {leg.kind}")
+
+    def _land_speed_mps(self, pos) -> float:
+        """LAND's descent speed: faster high up, the land speed near the ground (descent.py)."""
+        s = self.settings
+        if self.vehicle != "quad":
+            return s.land_speed_mps
+        return land_speed_mps(s.descent, s.land_speed_mps, -pos[2])
 
     def _takeoff_setpoint(self, leg: Leg, pos) -> Setpoint:
         n, e, target_down = leg.target_ned_m

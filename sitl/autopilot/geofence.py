@@ -158,6 +158,7 @@ class Geofence:
         self.max_dist_m = float(max_dist_m) if max_dist_m and max_dist_m > 0 else 0.0
         self.inclusion = inclusion
         self.return_point_ned = return_point_ned
+        self.ignored: tuple[str, ...] = ()  # zones left out by from_items (skip_invalid_circles)
         self.inclusions = tuple(z for z in self.zones if z.inclusion)
         self.exclusions = tuple(z for z in self.zones if not z.inclusion)
         groups: dict[int, list[FenceZone]] = {}
@@ -174,9 +175,12 @@ class Geofence:
         max_alt_m: float = 0.0,
         max_dist_m: float = 0.0,
         inclusion: str = "all",
+        skip_invalid_circles: bool = False,
     ) -> Geofence:
-        """Build from type-1 items; raises FenceError naming the first bad item."""
+        """Build from type-1 items; raises FenceError naming the first bad item. With
+        `skip_invalid_circles` (PX4) a circle of radius <= 0 is left out and named in `ignored`."""
         zones: list[FenceZone] = []
+        ignored: list[str] = []
         counters: dict[tuple[bool, str], int] = {}
         return_point: Vec3 | None = None
         i, n = 0, len(items)
@@ -197,6 +201,10 @@ class Geofence:
             group = int(item.param2) if inclusion_zone and math.isfinite(item.param2) else 0
             if cmd in CIRCLE_COMMANDS:
                 radius = item.param1
+                if skip_invalid_circles and not (math.isfinite(radius) and radius > 0):
+                    ignored.append(f"{where}: {command_name(cmd)} of radius {radius} m ignored")
+                    i += 1
+                    continue
                 if not (math.isfinite(radius) and radius > 0):
                     raise FenceError(
                         f"{where}: {command_name(cmd)} radius param1 {radius} m must be positive"
@@ -247,7 +255,9 @@ class Geofence:
                 FenceZone(inclusion_zone, "polygon", counters[key], item.seq, group, vertices=tuple(verts))
             )
             i += count
-        return cls(zones, max_alt_m, max_dist_m, inclusion, return_point)
+        fence = cls(zones, max_alt_m, max_dist_m, inclusion, return_point)
+        fence.ignored = tuple(ignored)
+        return fence
 
     def with_limits(self, max_alt_m: float = 0.0, max_dist_m: float = 0.0) -> Geofence:
         """The same zones with new parameter limits (after a PARAM_SET)."""

@@ -402,10 +402,10 @@ def validate_item(item: MissionItem, mission_type: int, dialect: str = "px4") ->
             return INVALID_PARAM7, f"{where}: altitude z is {item.z}; {command_name(cmd)} needs a number"
         if uses_altitude and dialect == "ardupilot" and abs(item.z) >= LOCATION_ALT_MAX_M:
             return INVALID_PARAM7, f"{where}: altitude z {item.z:g} m is beyond +-{LOCATION_ALT_MAX_M:g} m"
-    return _check_ranges(item, where)
+    return _check_ranges(item, where, dialect)
 
 
-def _check_ranges(item: MissionItem, where: str) -> Problem | None:
+def _check_ranges(item: MissionItem, where: str, dialect: str = "px4") -> Problem | None:
     cmd, p1, p2 = item.command, item.param1, item.param2
     name = command_name(cmd)
     if cmd == NAV_WAYPOINT:
@@ -427,7 +427,9 @@ def _check_ranges(item: MissionItem, where: str) -> Problem | None:
     elif cmd in POLYGON_COMMANDS:
         if p1 != int(p1) or p1 < 3:
             return INVALID, f"{where}: {name} vertex count param1 {p1} (a polygon needs at least 3 vertices)"
-    elif cmd in CIRCLE_COMMANDS:
+    elif cmd in CIRCLE_COMMANDS and dialect == "ardupilot":
+        # PX4 takes a circle of radius <= 0 and ignores it when it builds the fence, saying so
+        # (Geofence.from_items skip_invalid_circles); ArduPilot's fence loader refuses it.
         if not p1 > 0:
             return INVALID_PARAM1, f"{where}: {name} radius param1 {p1} m must be positive"
     return None

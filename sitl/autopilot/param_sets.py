@@ -57,7 +57,27 @@ PX4_COPTER_PARAMS: tuple[ParamDef, ...] = _PX4_COMMON + (
     real("MC_PITCHRATE_MAX", 220.0, 0.0, 1800.0, "deg/s max pitch rate"),
     real("MC_ROLLRATE_MAX", 220.0, 0.0, 1800.0, "deg/s max roll rate"),
     real("MC_YAWRATE_MAX", 200.0, 0.0, 1800.0, "deg/s max yaw rate"),
-    real("MPC_LAND_SPEED", 0.7, 0.3, 3.0, "m/s descent speed in LAND"),
+    real("MPC_LAND_SPEED", 0.7, 0.3, 3.0, "m/s descent speed in LAND below MPC_LAND_ALT2"),
+    real("MC_ORBIT_RAD_MAX", 1000.0, 1.0, 10000.0, "m largest radius DO_ORBIT accepts"),
+    real("MPC_LAND_ALT1", 10.0, 0.0, 122.0, "m above home below which LAND slows from MPC_Z_VEL_MAX_DN"),
+    real("MPC_LAND_ALT2", 5.0, 0.0, 122.0, "m above home below which LAND descends at MPC_LAND_SPEED"),
+    real(
+        "RTL_MIN_DIST",
+        10.0,
+        0.5,
+        100.0,
+        "m from the return point inside which RTL climbs only to the RTL_CONE_ANG cone",
+    ),
+    integer(
+        "RTL_CONE_ANG", 45, 0, 90, "deg half-angle of the RTL return cone (0: no cone, always RTL_RETURN_ALT)"
+    ),
+    real(
+        "RTL_DESCEND_ALT",
+        30.0,
+        2.0,
+        500.0,
+        "m above the return point RTL descends to before RTL_LAND_DELAY and landing",
+    ),
     real("MPC_TILTMAX_AIR", 45.0, 1.0, 89.0, "deg max tilt in flight"),
     real("MPC_TKO_SPEED", 1.5, 0.2, 5.0, "m/s climb speed in TAKEOFF"),
     real("MPC_XY_CRUISE", 5.0, 0.5, 20.0, "m/s horizontal speed in MISSION, RTL and reposition"),
@@ -82,6 +102,17 @@ _PX4_PLANE_ONLY = (
     real("FW_T_CLMB_MAX", 5.0, 1.0, 15.0, "m/s maximum climb rate"),
     real("FW_T_SINK_MAX", 5.0, 2.0, 15.0, "m/s maximum sink rate"),
     real("NAV_LOITER_RAD", 50.0, 25.0, 1000.0, "m loiter radius in HOLD, RTL and loiter items"),
+)
+
+# A plane's takeoff height is its airframe's: PX4's rc_cessna SITL airframe (4003_gz_rc_cessna)
+# sets MIS_TAKEOFF_ALT 30 m; the 2.5 m of the parameter's own default is a multicopter's.
+PX4_PLANE_TAKEOFF_ALT_M = 30.0
+_PX4_PLANE_PARAMS = (
+    tuple(
+        dataclasses.replace(d, default=PX4_PLANE_TAKEOFF_ALT_M) if d.name == "MIS_TAKEOFF_ALT" else d
+        for d in _PX4_COMMON
+    )
+    + _PX4_PLANE_ONLY
 )
 
 # ------------------------------------------------------------------------------- ArduPilot
@@ -120,7 +151,11 @@ ARDUCOPTER_PARAMS: tuple[ParamDef, ...] = _ARDU_COMMON + (
     real("WPNAV_RADIUS", 200.0, 5.0, 1000.0, "cm waypoint acceptance radius"),
     integer("RTL_ALT", 1500, 200, 300000, "cm above home at which RTL returns"),
     integer("RTL_LOIT_TIME", 5000, 0, 60000, "ms RTL loiters over home before landing"),
-    integer("LAND_SPEED", 50, 30, 200, "cm/s final descent speed in LAND", I16),
+    integer("LAND_SPEED", 50, 30, 200, "cm/s final descent speed in LAND (below LAND_ALT_LOW)", I16),
+    integer("LAND_SPEED_HIGH", 0, 0, 2500, "cm/s descent speed in LAND above LAND_ALT_LOW (0: WPNAV_SPEED_DN)", I16),
+    integer("LAND_ALT_LOW", 1000, 100, 10000, "cm above home below which LAND descends at LAND_SPEED", I16),
+    real("RTL_CONE_SLOPE", 3.0, 0.0, 10.0, "RTL climb cone slope: height <= slope x distance from home (0: no cone)"),
+    integer("RTL_ALT_FINAL", 0, 0, 1000, "cm above home RTL descends to and holds (0: land)"),
     integer("ANGLE_MAX", 3000, 1000, 8000, "cdeg max lean angle", I16),
     real("ATC_RATE_R_MAX", 220.0, 1.0, 1080.0, "deg/s max roll rate (ArduPilot's 0 = unlimited is not offered)"),
     real("ATC_RATE_P_MAX", 220.0, 1.0, 1080.0, "deg/s max pitch rate"),
@@ -154,7 +189,7 @@ def param_definitions(
     """The dialect's table; `defaults` replaces the default of the parameters it names (what an
     airframe brings, e.g. its battery: see `battery_defaults`)."""
     if dialect == "px4":
-        table = PX4_COPTER_PARAMS if vehicle == "quad" else _PX4_COMMON + _PX4_PLANE_ONLY
+        table = PX4_COPTER_PARAMS if vehicle == "quad" else _PX4_PLANE_PARAMS
     elif dialect == "ardupilot":
         table = ARDUCOPTER_PARAMS if vehicle == "quad" else ARDUPLANE_PARAMS
     else:

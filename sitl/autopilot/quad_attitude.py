@@ -70,4 +70,4 @@ def quad_attitude_setpoint(ap, q, type_mask: int, thrust: float) -> tuple[Setpoi
 
 
 def _guid_options(ap) -> int:
-    return int(ap.params["GUID_OPTIONS"]) if "GUID_OPTIONS" in ap.params else 0
+    return ap.settings.guided_options

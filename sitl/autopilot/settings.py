@@ -11,6 +11,7 @@ import enum
 import math
 from dataclasses import dataclass
 
+from sitl.autopilot.descent import DescentSettings
 from sitl.autopilot.params import ParamTable
 from vehicles.control.setpoint import FlightLimits
 
@@ -91,6 +92,9 @@ class AutopilotSettings:
     fence: FenceSettings
     sysid: int | None  # ArduPilot SYSID_THISMAV
     arming_checks: bool = True  # ArduPilot ARMING_CHECK 0 skips the pre-arm checks
+    descent: DescentSettings = DescentSettings()  # a multicopter's RTL heights and land speeds
+    guided_options: int = 0  # ArduCopter GUID_OPTIONS bitmask (sitl/autopilot/quad_attitude.py)
+    orbit_radius_max_m: float = 0.0  # PX4 MC_ORBIT_RAD_MAX (0: no DO_ORBIT)
 
 
 _PX4_OBL = {0: Action.POSCTL, 1: Action.POSCTL, 2: Action.POSCTL, 3: Action.RTL, 4: Action.LAND,
@@ -166,6 +170,15 @@ def _px4(p: ParamTable, vehicle: str) -> AutopilotSettings:
         )
         plane = None
         takeoff_speed, land_speed, cruise = p["MPC_TKO_SPEED"], p["MPC_LAND_SPEED"], p["MPC_XY_CRUISE"]
+        descent = DescentSettings(
+            dialect="px4",
+            rtl_min_dist_m=p["RTL_MIN_DIST"],
+            rtl_cone_deg=p["RTL_CONE_ANG"],
+            rtl_descend_alt_m=p["RTL_DESCEND_ALT"],
+            land_slow_alt_m=min(p["MPC_LAND_ALT1"], p["MPC_LAND_ALT2"]),
+            land_fast_alt_m=max(p["MPC_LAND_ALT1"], p["MPC_LAND_ALT2"]),  # PX4 keeps ALT1 >= ALT2
+            land_fast_speed_mps=p["MPC_Z_VEL_MAX_DN"],
+        )
     else:
         limits = None
         plane = PlaneSettings(
@@ -178,6 +191,7 @@ def _px4(p: ParamTable, vehicle: str) -> AutopilotSettings:
             loiter_radius_m=p["NAV_LOITER_RAD"],
         )
         takeoff_speed, land_speed, cruise = p["FW_T_CLMB_MAX"], p["FW_T_SINK_MAX"], p["FW_AIRSPD_TRIM"]
+        descent = DescentSettings()
     return AutopilotSettings(
         limits=limits,
         plane=plane,
@@ -200,6 +214,8 @@ def _px4(p: ParamTable, vehicle: str) -> AutopilotSettings:
         battery=battery,
         fence=fence,
         sysid=None,
+        descent=descent,
+        orbit_radius_max_m=p["MC_ORBIT_RAD_MAX"] if quad else 0.0,
     )
 
 
@@ -267,6 +283,15 @@ def _ardupilot(p: ParamTable, vehicle: str) -> AutopilotSettings:
             fence=fence,
             sysid=int(p["SYSID_THISMAV"]),
             arming_checks=p["ARMING_CHECK"] != 0,
+            descent=DescentSettings(
+                dialect="ardupilot",
+                rtl_cone_slope=p["RTL_CONE_SLOPE"],
+                rtl_descend_alt_m=p["RTL_ALT_FINAL"] / 100.0,
+                land_slow_alt_m=p["LAND_ALT_LOW"] / 100.0,
+                land_fast_alt_m=p["LAND_ALT_LOW"] / 100.0,
+                land_fast_speed_mps=(p["LAND_SPEED_HIGH"] or p["WPNAV_SPEED_DN"]) / 100.0,
+            ),
+            guided_options=int(p["GUID_OPTIONS"]),
         )
     plane = PlaneSettings(
         airspeed_min_mps=p["AIRSPEED_MIN"],

@@ -36,6 +36,7 @@ from mavproto.setpoints import (
     MAV_CMD_GUIDED_CHANGE_SPEED,
 )
 from sitl.autopilot import commander as cmdr
+from sitl.autopilot import orbit
 from sitl.autopilot.attitude_orders import AttitudeOrders
 from sitl.autopilot.commander import Autopilot
 from sitl.autopilot.mission_items import LOCATION_ALT_MAX_M
@@ -57,6 +58,7 @@ ADDRESSED_ONLY_COMMANDS = frozenset(
         MAV.MAV_CMD_NAV_LAND,
         MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH,
         MAV.MAV_CMD_DO_REPOSITION,
+        MAV.MAV_CMD_DO_ORBIT,
         MAV.MAV_CMD_DO_CHANGE_SPEED,
         MAV.MAV_CMD_MISSION_START,
         MAV.MAV_CMD_DO_SET_MISSION_CURRENT,
@@ -217,6 +219,8 @@ class MessageHandler:
             return ap.return_to_launch(), followups
         if command == MAV.MAV_CMD_DO_REPOSITION:
             return self._reposition(p, frame), followups
+        if command == MAV.MAV_CMD_DO_ORBIT and ap.settings.orbit_radius_max_m > 0:
+            return self._do_orbit(p, frame), followups
         if command == MAV.MAV_CMD_DO_CHANGE_SPEED:
             result = ap.change_speed(p[1])
             if result == cmdr.ACCEPTED:
@@ -318,6 +322,43 @@ class MessageHandler:
         target = tuple(float(v) for v in geodetic_to_ned(GeoPoint(lat, lon, alt), ap.home))
         change_mode = math.isfinite(flags) and int(flags) & 1 == 1
         return ap.reposition(target, speed if math.isfinite(speed) else -1.0, change_mode)
+
+    def _do_orbit(self, p, frame) -> int:
+        """MAV_CMD_DO_ORBIT (PX4 multicopters): see sitl/autopilot/orbit.py for the parameters."""
+        ap = self.ap
+        last = ap.orbit
+        radius = p[0] if math.isfinite(p[0]) else (last.radius_m if last else orbit.DEFAULT_RADIUS_M)
+        clockwise = p[0] > 0 if math.isfinite(p[0]) else (last is None or last.speed_mps > 0)
+        speed = p[1] if math.isfinite(p[1]) else (abs(last.speed_mps) if last else orbit.DEFAULT_SPEED_MPS)
+        problem = orbit.orbit_problem(radius, speed, ap.settings.orbit_radius_max_m)
+        if problem:
+            ap.say(cmdr.SEV_ERROR, f"Orbit denied: {problem}")
+            return cmdr.DENIED
+        lat, lon, alt = p[4], p[5], p[6]
+        if frame is not None:
+            lat, lon = lat * 1e-7, lon * 1e-7
+        here = ap.sim.estimate().position_ned_m
+        center_n, center_e, down = here
+        if math.isfinite(lat) and math.isfinite(lon) and not (lat == 0 and lon == 0):
+            if abs(lat) > 90 or abs(lon) > 180:
+                ap.say(cmdr.SEV_ERROR, "Orbit denied: centre out of range")
+                return cmdr.DENIED
+            ned = geodetic_to_ned(GeoPoint(lat, lon, ap.home.alt_m), ap.home)
+            center_n, center_e = float(ned[0]), float(ned[1])
+        if math.isfinite(alt):
+            # AMSL whatever the frame, as PX4 reads it (MAVSDK's do_orbit sends an absolute altitude
+            # in a COMMAND_INT left at its default GLOBAL_RELATIVE_ALT frame).
+            down = -(alt - ap.home.alt_m)
+        limits = ap.settings.limits
+        speed = orbit.sanitized_speed_mps(
+            abs(radius), speed, cmdr.CARROT_ACCEL_MPS2, limits.max_speed_xy_mps if limits else math.inf
+        )
+        yaw_mode = int(p[2]) if math.isfinite(p[2]) and 0 <= p[2] <= 4 else orbit.YAW_TO_CENTER
+        yaw = euler_from_quat(ap.sim.state.attitude_q)[2]
+        circle = orbit.Orbit(
+            (center_n, center_e), down, abs(radius), speed if clockwise else -speed, yaw_mode, yaw
+        )
+        return ap.start_orbit(circle)
 
     # ------------------------------------------------------------------ setpoints
     def _set_position_target_local(self, msg, reply: Reply) -> None:

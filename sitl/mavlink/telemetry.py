@@ -15,6 +15,7 @@ from mavproto.codec import MAV
 from mavproto.modes import FlightMode
 from mavproto.setpoints import type_mask_for
 from sitl.autopilot.commander import Autopilot
+from sitl.mavlink.imu_message import highres_imu_fields
 from vehicles.frames import euler_from_quat, ned_to_geodetic
 
 UINT16_MAX = 65535
@@ -67,6 +68,18 @@ DEFAULT_RATES_HZ = {
     MAV.MAVLINK_MSG_ID_DEBUG_VECT: 10.0,  # PCH_HEDGE: its pseudo-control hedge
     MAV.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 10.0,  # NN_WNORM: nn_adaptive's largest NN weight norm
 }
+# PX4 streams HOME_POSITION at 0.5 Hz on its normal (GCS/API) link (mavlink_main.cpp's stream
+# list), so a MAVSDK `telemetry.home()` subscription started late still yields. ArduPilot sends
+# it when home is set and on request only (GCS_MAVLINK::send_home_position callers).
+PX4_EXTRA_RATES_HZ = {MAV.MAVLINK_MSG_ID_HOME_POSITION: 0.5}
+
+
+def default_rates_hz(dialect: str) -> dict[int, float]:
+    """The streams a vehicle of `dialect` sends without being asked."""
+    rates = dict(DEFAULT_RATES_HZ)
+    if dialect == "px4":
+        rates.update(PX4_EXTRA_RATES_HZ)
+    return rates
 
 
 def _base_mode(ap: Autopilot) -> int:
@@ -110,6 +123,7 @@ class TelemetryEncoder:
             MAV.MAVLINK_MSG_ID_NAMED_VALUE_INT: self.control_saturation,
             MAV.MAVLINK_MSG_ID_DEBUG_VECT: self.control_hedge,
             MAV.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: self.nn_weight_norm,
+            MAV.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
         }
         self._fast = {
             MAV.MAVLINK_MSG_ID_LOCAL_POSITION_NED: (
@@ -405,7 +419,15 @@ class TelemetryEncoder:
             z(sp.yaw_rate_radps),
         )
 
+    def highres_imu(self):
+        """On request or SET_MESSAGE_INTERVAL only (sitl/mavlink/imu_message.py)."""
+        ap = self.ap
+        alt = self._geodetic(ap.sim.state.position_ned_m).alt_m
+        return self.mav.highres_imu_encode(*highres_imu_fields(ap.sim, int(ap.t_s * 1e6), alt))
+
     def home_position(self):
+        if not self.ap.position_valid:
+            return None  # home is set with the first position fix (the stream starts then)
         h = self.ap.home
         return self.mav.home_position_encode(
             int(round(h.lat_deg * 1e7)),

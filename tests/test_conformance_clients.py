@@ -1,0 +1,133 @@
+"""What common client scripts do beyond take off / goto / land (issue 17), driven by MAVSDK.
+
+Each test is one flight of a real MAVSDK script against a SITL process, and checks that the
+calls succeed and that the vehicle does what they ask: a late `telemetry.home()` subscription
+yields (PX4 streams HOME_POSITION), HIGHRES_IMU streams at the rate asked with the vehicle's
+acceleration in it, a fence with an invalid circle uploads and the circle is ignored with a
+message, `action.do_orbit` circles at the radius, LAND slows near the ground, RTL near home
+does not climb, and a joystick script flies POSCTL (and losing it triggers the RC-loss action).
+"""
+
+import asyncio
+import math
+import time
+
+from mavsdk.asyncio.plugins.action.action import ActionAsync
+from mavsdk.asyncio.plugins.mission_raw.mission_raw import MissionRawAsync
+from mavsdk.asyncio.plugins.telemetry.telemetry import TelemetryAsync
+from mavsdk.plugins import mission_raw as raw_types
+from mavsdk.plugins.telemetry import FlightMode
+from test_conformance_mavsdk import SPEEDUP, connect, poll, run, vehicles
+
+M_PER_DEG = 111_320.0
+G = 9.81
+
+
+async def take(agen, n: int, timeout_s: float) -> list:
+    """The first n items of a MAVSDK subscription (fails after timeout_s of wall time)."""
+
+    async def collect():
+        out = []
+        async for item in agen:
+            out.append(item)
+            if len(out) == n:
+                return out
+        return out
+
+    return await asyncio.wait_for(collect(), timeout_s)
+
+
+def _ne_m(pos, home) -> tuple[float, float]:
+    north = (pos.latitude_deg - home.latitude_deg) * M_PER_DEG
+    east = (pos.longitude_deg - home.longitude_deg) * M_PER_DEG * math.cos(math.radians(home.latitude_deg))
+    return north, east
+
+
+async def _watch_text(tel, texts: list) -> None:
+    async for st in tel.subscribe_status_text():
+        texts.append(st.text)
+
+
+def test_px4_home_stream_imu_fence_circle_orbit_and_land_slowing():
+    async def fly(url):
+        mavsdk, system = await connect(url)
+        tel, act = TelemetryAsync(system), ActionAsync(system)
+        texts: list[str] = []
+        watcher = asyncio.ensure_future(_watch_text(tel, texts))
+        await poll(tel.health_all_ok, bool, 20.0)
+
+        # HOME_POSITION streams (0.5 Hz of simulated time): a subscription started now yields twice.
+        homes = await take(tel.subscribe_home(), 2, 3.0 * 2.0 / SPEEDUP + 5.0)
+        home = homes[-1]
+        assert abs(home.latitude_deg - 47.397742) < 1e-6
+
+        # A fence with a circle of radius 0 (MAVSDK's Geofence plugin refuses to send one; a plan
+        # file's raw items do): PX4 takes the upload and ignores the circle, saying so.
+        lat, lon = int(home.latitude_deg * 1e7), int(home.longitude_deg * 1e7)
+        bad = raw_types.MissionItem(
+            0, 5, 5003, 0, 1, 0.0, 0, 0, 0, lat, lon, 0.0, 1
+        )  # FENCE_CIRCLE_INCLUSION
+        await MissionRawAsync(system).upload_geofence([bad])
+        await poll(
+            lambda: asyncio.sleep(0, texts), lambda t: any("radius 0.0 m ignored" in x for x in t), 5.0
+        )
+
+        # HIGHRES_IMU at the rate asked (of simulated time), gravity in it on the ground.
+        await tel.set_rate_imu(20.0)
+        t0 = time.monotonic()
+        samples = await take(tel.subscribe_imu(), 60, 20.0)
+        rate = len(samples) / (time.monotonic() - t0) / SPEEDUP
+        assert 14.0 < rate < 26.0, rate
+        down = sum(s.acceleration_frd.down_m_s2 for s in samples) / len(samples)
+        assert abs(down + G) < 0.15, down
+
+        await act.set_takeoff_altitude(12.0)
+        await act.arm()  # the ignored circle does not keep it from arming
+        await act.takeoff()
+        await poll(tel.position, lambda p: p.relative_altitude_m > 11.8, 25.0)
+
+        # Orbit home at 4 m, 3 m/s, clockwise, nose to the centre.
+        pos = await tel.position()
+        await act.do_orbit(4.0, 3.0, 0, home.latitude_deg, home.longitude_deg, pos.absolute_altitude_m)
+        await poll(tel.position, lambda p: abs(math.hypot(*_ne_m(p, home)) - 4.0) < 0.5, 10.0)
+        await asyncio.sleep(2.5)  # settled on the circle
+        angles, radii, speeds = [], [], []
+        for _ in range(12):
+            p, v = await tel.position(), await tel.velocity_ned()
+            n, e = _ne_m(p, home)
+            radii.append(math.hypot(n, e))
+            angles.append(math.atan2(e, n))
+            speeds.append(math.hypot(v.north_m_s, v.east_m_s))
+            await asyncio.sleep(0.1)
+        speed = sum(speeds) / len(speeds)
+        assert 2.6 < speed < 3.3, speeds  # the 3 m/s asked (below PX4's cap sqrt(a_max r) = 3.46)
+        assert max(abs(r - 4.0) for r in radii) < 0.6, radii
+        turned = sum(math.remainder(b - a, math.tau) for a, b in zip(angles, angles[1:]))
+        assert turned > 1.0, turned  # clockwise (east of north), about 0.8 rad/s of simulated time
+        # The accelerometer feels the centripetal acceleration: |f| = sqrt(g^2 + (v^2/r)^2).
+        imu = await take(tel.subscribe_imu(), 40, 10.0)
+        f = sum(
+            math.sqrt(s.acceleration_frd.forward_m_s2**2 + s.acceleration_frd.right_m_s2**2
+                      + s.acceleration_frd.down_m_s2**2)
+            for s in imu
+        ) / len(imu)  # fmt: skip
+        centripetal = speed**2 / (sum(radii) / len(radii))
+        assert abs(f - math.hypot(G, centripetal)) < 0.08 and f > G + 0.1, (f, centripetal)
+
+        # LAND from 12 m: the maximum descent speed high up, MPC_LAND_SPEED near the ground.
+        await act.land()
+        await poll(tel.flight_mode, lambda m: m == FlightMode.LAND, 3.0)
+        high, low = [], []
+        while await tel.in_air():
+            p, v = await tel.position(), await tel.velocity_ned()
+            if p.relative_altitude_m > 10.5:
+                high.append(v.down_m_s)
+            elif 0.5 < p.relative_altitude_m < 4.0:
+                low.append(v.down_m_s)
+            await asyncio.sleep(0.05)
+        assert high and max(high) > 1.3, high  # MPC_Z_VEL_MAX_DN 1.5 m/s above MPC_LAND_ALT1
+        assert low and max(low) < 0.85, low  # MPC_LAND_SPEED 0.7 m/s below MPC_LAND_ALT2
+        watcher.cancel()
+
+    with vehicles("px4") as (url,):
+        run(fly(url))
