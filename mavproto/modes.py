@@ -33,6 +33,8 @@ class FlightMode(enum.Enum):
     RTL = "RTL"  # AUTO.RTL [RTL]
     BRAKE = "BRAKE"  # [ArduCopter BRAKE]: stop as fast as possible, then hold
     FBWA = "FBWA"  # [ArduPlane FBWA]: wings level, hold altitude and airspeed (no sticks)
+    ALTCTL = "ALTCTL"  # [ArduCopter ALT_HOLD]: sticks tilt, throttle climbs (sitl/autopilot/sticks.py)
+    MANUAL = "MANUAL"  # [ArduCopter STABILIZE]: sticks tilt, throttle is the thrust
     ORBIT = "ORBIT"  # PX4 POSCTL.ORBIT (MAV_CMD_DO_ORBIT): circle a point (sitl/autopilot/orbit.py)
 
 
@@ -155,7 +157,12 @@ def _codec(dialect: str, vehicle: str, encoding: dict[FlightMode, int], shown_on
 
 PX4_SUB_POSCTL_ORBIT = 1
 # Orbit is entered with DO_ORBIT only; the heartbeat shows it as POSCTL's ORBIT sub mode.
-_PX4_COPTER_ENCODING = {**_PX4_ENCODING, FlightMode.ORBIT: _px4(PX4_MAIN_POSCTL, PX4_SUB_POSCTL_ORBIT)}
+_PX4_COPTER_ENCODING = {
+    **_PX4_ENCODING,
+    FlightMode.ALTCTL: _px4(PX4_MAIN_ALTCTL),
+    FlightMode.MANUAL: _px4(PX4_MAIN_MANUAL),
+    FlightMode.ORBIT: _px4(PX4_MAIN_POSCTL, PX4_SUB_POSCTL_ORBIT),
+}
 PX4_COPTER = _codec("px4", "copter", _PX4_COPTER_ENCODING, shown_only=(FlightMode.ORBIT,))
 PX4_PLANE = _codec("px4", "plane", _PX4_ENCODING)
 
@@ -168,6 +175,8 @@ _COPTER_ENCODING = {
     FlightMode.MISSION: 3,  # AUTO
     FlightMode.RTL: 6,
     FlightMode.BRAKE: 17,
+    FlightMode.ALTCTL: 2,  # ALT_HOLD
+    FlightMode.MANUAL: 0,  # STABILIZE
 }
 ARDUCOPTER = _codec("ardupilot", "copter", _COPTER_ENCODING, shown_only=(FlightMode.TAKEOFF,))
 

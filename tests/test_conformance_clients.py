@@ -12,12 +12,16 @@ import asyncio
 import math
 import time
 
+from conftest import running_vehicle
 from mavsdk.asyncio.plugins.action.action import ActionAsync
+from mavsdk.asyncio.plugins.manual_control.manual_control import ManualControlAsync
 from mavsdk.asyncio.plugins.mission_raw.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.telemetry.telemetry import TelemetryAsync
 from mavsdk.plugins import mission_raw as raw_types
 from mavsdk.plugins.telemetry import FlightMode
 from test_conformance_mavsdk import SPEEDUP, connect, poll, run, vehicles
+
+from mavproto.codec import MAV
 
 M_PER_DEG = 111_320.0
 G = 9.81
@@ -48,7 +52,7 @@ async def _watch_text(tel, texts: list) -> None:
         texts.append(st.text)
 
 
-def test_px4_home_stream_imu_fence_circle_orbit_and_land_slowing():
+def test_px4_home_stream_imu_fence_circle_orbit_joystick_and_land_slowing():
     async def fly(url):
         mavsdk, system = await connect(url)
         tel, act = TelemetryAsync(system), ActionAsync(system)
@@ -114,20 +118,106 @@ def test_px4_home_stream_imu_fence_circle_orbit_and_land_slowing():
         centripetal = speed**2 / (sum(radii) / len(radii))
         assert abs(f - math.hypot(G, centripetal)) < 0.08 and f > G + 0.1, (f, centripetal)
 
+        # A joystick script: MANUAL_CONTROL at 20 Hz, POSCTL, stick half forward: the vehicle flies
+        # along its heading at (0.5 - MPC_HOLD_DZ) / (1 - MPC_HOLD_DZ) x MPC_VEL_MANUAL = 4.4 m/s.
+        manual = ManualControlAsync(system)
+        stick = [0.5]
+
+        async def joystick():
+            while True:
+                await manual.set_manual_control_input(stick[0], 0.0, 0.5, 0.0)
+                await asyncio.sleep(0.05)
+
+        sender = asyncio.ensure_future(joystick())
+        await asyncio.sleep(0.2)
+        await manual.start_position_control()
+        await poll(tel.flight_mode, lambda m: m == FlightMode.POSCTL, 3.0)
+
+        async def along_heading():
+            v, h = await tel.velocity_ned(), (await tel.heading()).heading_deg
+            return v.north_m_s * math.cos(math.radians(h)) + v.east_m_s * math.sin(math.radians(h))
+
+        await poll(along_heading, lambda u: 3.9 < u < 4.9, 8.0)
+        height = (await tel.position()).relative_altitude_m
+        assert abs(height - 12.0) < 0.5, height  # throttle centred: the height holds
+        stick[0] = 0.0  # centred: it stops and holds
+        await poll(tel.velocity_ned, lambda v: math.hypot(v.north_m_s, v.east_m_s) < 0.2, 8.0)
+        # The script dies: after COM_RC_LOSS_T the manual-control-loss action, NAV_RCL_ACT (Return).
+        sender.cancel()
+        await poll(tel.flight_mode, lambda m: m == FlightMode.RETURN_TO_LAUNCH, 5.0)
+        assert any("manual control lost" in t for t in texts), texts
+
         # LAND from 12 m: the maximum descent speed high up, MPC_LAND_SPEED near the ground.
         await act.land()
         await poll(tel.flight_mode, lambda m: m == FlightMode.LAND, 3.0)
+        start_m = (await tel.position()).relative_altitude_m
         high, low = [], []
         while await tel.in_air():
             p, v = await tel.position(), await tel.velocity_ned()
-            if p.relative_altitude_m > 10.5:
+            if p.relative_altitude_m > 8.5:  # 1.26 m/s or more on PX4's ramp (ALT2 5 m, ALT1 10 m)
                 high.append(v.down_m_s)
             elif 0.5 < p.relative_altitude_m < 4.0:
                 low.append(v.down_m_s)
             await asyncio.sleep(0.05)
-        assert high and max(high) > 1.3, high  # MPC_Z_VEL_MAX_DN 1.5 m/s above MPC_LAND_ALT1
+        assert high and max(high) > 1.15, (start_m, high)  # towards MPC_Z_VEL_MAX_DN 1.5 m/s higher up
         assert low and max(low) < 0.85, low  # MPC_LAND_SPEED 0.7 m/s below MPC_LAND_ALT2
         watcher.cancel()
 
     with vehicles("px4") as (url,):
         run(fly(url))
+
+
+def test_ardupilot_rc_override_flies_loiter_then_rtl_near_home_does_not_climb_and_land_slows():
+    """pymavlink, ArduCopter: RC_CHANNELS_OVERRIDE pitch forward in LOITER moves it, centred it
+    holds; RTL 3 m from home returns at its height (RTL_CONE_SLOPE caps RTL_ALT 15 m at 3 x 3 m,
+    never below the current 12 m), then lands at WPNAV_SPEED_DN above LAND_ALT_LOW (10 m) and at
+    LAND_SPEED (0.5 m/s) below."""
+    with running_vehicle(speedup=SPEEDUP, extra=["--dialect", "ardupilot"]) as v:
+        m = v.conn.mav
+        v.wait_fix()
+        assert v.command(MAV.MAV_CMD_DO_SET_MODE, 1, 4).result == 0  # GUIDED
+        assert v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
+        assert v.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 12.0).result == 0
+        assert v.recv("GLOBAL_POSITION_INT", v.wall(30), lambda g: g.relative_alt > 11_800) is not None
+        assert v.command(MAV.MAV_CMD_DO_SET_MODE, 1, 5).result == 0  # LOITER
+
+        def fly_sticks(pitch_us: int, sim_s: float):
+            end = time.monotonic() + v.wall(sim_s)
+            last = None
+            while time.monotonic() < end:
+                m.rc_channels_override_send(v.sysid, 1, 1500, pitch_us, 1500, 1500, 0, 0, 0, 0)
+                last = v.recv("LOCAL_POSITION_NED", 0.05) or last
+            return last
+
+        # 1300 us: 0.4 forward, less THR_DZ's 0.2, rescaled: 0.25 x LOIT_SPEED 12.5 m/s = 3.1 m/s.
+        fwd = fly_sticks(1300, 1.6)
+        att = v.recv("ATTITUDE", 1.0)
+        heading = (math.cos(att.yaw), math.sin(att.yaw))
+        assert 2.5 < fwd.vx * heading[0] + fwd.vy * heading[1] < 3.6, fwd
+        held = fly_sticks(1500, 3.0)
+        assert math.hypot(held.vx, held.vy) < 0.3, held
+        distance = math.hypot(held.x, held.y)
+        assert 1.0 < distance < 3.9, distance  # the cone at 3.9 m: 11.7 m, below the 12 m flown
+
+        assert v.command(MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH).result == 0
+        top, high, low = 0.0, [], []
+        deadline = time.monotonic() + v.wall(80.0)
+        landed = lambda m: m.get_type() == "EXTENDED_SYS_STATE" and m.landed_state == 1  # noqa: E731
+        while time.monotonic() < deadline:
+            g = v.recv(["GLOBAL_POSITION_INT", "EXTENDED_SYS_STATE"], 5.0)
+            assert g is not None, "telemetry stopped"
+            if landed(g) and top > 5.0:
+                break
+            if g.get_type() != "GLOBAL_POSITION_INT":
+                continue
+            h = g.relative_alt / 1000.0
+            top = max(top, h)
+            if h > 10.5:
+                high.append(g.vz / 100.0)
+            elif 0.5 < h < 8.0:
+                low.append(g.vz / 100.0)
+        else:
+            raise AssertionError(f"not landed after RTL (top {top:.1f} m)")
+        assert top < 12.4, top  # no climb to RTL_ALT 15 m
+        assert high and max(high) > 1.2, high  # WPNAV_SPEED_DN 1.5 m/s above LAND_ALT_LOW
+        assert low and max(low) < 0.65, low  # LAND_SPEED 0.5 m/s below

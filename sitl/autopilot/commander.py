@@ -48,6 +48,7 @@ from sitl.autopilot.mission_store import MissionStore
 from sitl.autopilot.orbit import Orbit
 from sitl.autopilot.params import ParamTable
 from sitl.autopilot.settings import Action, AutopilotSettings, settings_from_params
+from sitl.autopilot.sticks import StickFlight, Sticks, check_sticks, stick_kind, stick_setpoint
 from vehicles.battery import Battery, BatteryParams
 from vehicles.control.setpoint import Setpoint, hold_position
 from vehicles.frames import GeoPoint, euler_from_quat, geodetic_to_ned
@@ -152,6 +153,9 @@ class Autopilot:
         self.fence_breached = False  # SYS_STATUS clears the geofence health bit meanwhile
         self._next_check_s = 0.0
         self.orbit: Orbit | None = None  # the circle of ORBIT (sitl/autopilot/orbit.py)
+        self.sticks = Sticks()  # MANUAL_CONTROL / RC_CHANNELS_OVERRIDE (sitl/autopilot/sticks.py)
+        self.stick_flight = StickFlight()
+        self.sticks_lost = False
 
     # ------------------------------------------------------------------ state
     @property
@@ -216,6 +220,8 @@ class Autopilot:
     def _yaw(self) -> float:
         return euler_from_quat(self.sim.state.attitude_q)[2]
 
+    yaw_rad = _yaw  # for the helper modules (sticks.py)
+
     def _position(self) -> tuple[float, float, float]:
         return self.sim.estimate().position_ned_m
 
@@ -227,6 +233,7 @@ class Autopilot:
             self._cruise_override_mps = math.nan  # a mission's DO_CHANGE_SPEED ends with it
         self.mode = mode
         self.mode_changes += 1
+        self.stick_flight.reset()
         self._legs.clear()
         self._carrot = None
         if mode in (FlightMode.HOLD, FlightMode.POSCTL, FlightMode.BRAKE, FlightMode.FBWA):
@@ -425,6 +432,9 @@ class Autopilot:
             if not self.position_valid:
                 self.say(SEV_CRITICAL, f"Switching to {self.mode_name(mode)} denied: no position fix")
                 return TEMPORARILY_REJECTED if self.dialect == "px4" else FAILED
+        if mode in (FlightMode.ALTCTL, FlightMode.MANUAL) and not self.sticks_alive():
+            self.say(SEV_CRITICAL, f"Switching to {self.mode_name(mode)} denied: no manual control input")
+            return TEMPORARILY_REJECTED if self.dialect == "px4" else FAILED
         if mode is FlightMode.TAKEOFF:
             return self.takeoff(math.nan)
         if mode is FlightMode.LAND:
@@ -458,6 +468,16 @@ class Autopilot:
             self._offboard_sp is not None
             and self.t_s - self._offboard_sp_time_s <= self.settings.offboard_loss_s
         )
+
+    # ------------------------------------------------------------------ sticks
+    def sticks_alive(self) -> bool:
+        return self.t_s - self.sticks.t_s <= self.settings.sticks.loss_s
+
+    def note_sticks(self) -> None:
+        """A MANUAL_CONTROL / RC override arrived (the handler filled `self.sticks`)."""
+        if self.sticks_lost:
+            self.sticks_lost = False
+            self.say(SEV_INFO, "Manual control regained")
 
     # ------------------------------------------------------------------ link
     def note_heartbeat(self, sysid: int, mav_type: int) -> None:
@@ -739,6 +759,9 @@ class Autopilot:
             self._hold_here()
             self.say(SEV_WARNING, f"Guided: no velocity target for {s.guided_timeout_s:.1f} s, stopping")
 
+    def run_failsafe(self, action: Action, why: str) -> None:
+        self._failsafe(action, why)
+
     def _failsafe(self, action: Action, why: str) -> None:
         """Carry out a failsafe action (each failsafe has already said what happened)."""
         if action in (Action.NONE, Action.WARN):
@@ -768,6 +791,7 @@ class Autopilot:
 
     def _periodic_checks(self) -> None:
         self._check_battery()
+        check_sticks(self)
         if self.armed and not self.landed:
             self._check_gcs_link()
             self._check_fence()
@@ -884,6 +908,9 @@ class Autopilot:
                 ), Phase.FLY
             self._carrot = None
             return sp, Phase.FLY
+        kind = stick_kind(self)
+        if kind and math.isfinite(self.sticks.t_s):  # once a joystick has spoken, it flies these modes
+            return stick_setpoint(self, kind), Phase.FLY
         if self._hold_target is None:
             self._hold_here()
         return self._hold_target, Phase.FLY

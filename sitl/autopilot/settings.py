@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from sitl.autopilot.descent import DescentSettings
 from sitl.autopilot.params import ParamTable
+from sitl.autopilot.sticks import StickSettings
 from vehicles.control.setpoint import FlightLimits
 
 
@@ -95,11 +96,15 @@ class AutopilotSettings:
     descent: DescentSettings = DescentSettings()  # a multicopter's RTL heights and land speeds
     guided_options: int = 0  # ArduCopter GUID_OPTIONS bitmask (sitl/autopilot/quad_attitude.py)
     orbit_radius_max_m: float = 0.0  # PX4 MC_ORBIT_RAD_MAX (0: no DO_ORBIT)
+    sticks: StickSettings = StickSettings()  # MANUAL_CONTROL / RC overrides (sitl/autopilot/sticks.py)
+    manual_loss_action: Action = Action.NONE  # PX4 NAV_RCL_ACT
 
 
 _PX4_OBL = {0: Action.POSCTL, 1: Action.POSCTL, 2: Action.POSCTL, 3: Action.RTL, 4: Action.LAND,
             5: Action.HOLD, 6: Action.TERMINATE, 7: Action.DISARM}  # fmt: skip
 _PX4_DLL = {0: Action.NONE, 1: Action.HOLD, 2: Action.RTL, 3: Action.LAND, 4: Action.RTL,
+            5: Action.TERMINATE, 6: Action.DISARM}  # fmt: skip
+_PX4_RCL = {0: Action.NONE, 1: Action.HOLD, 2: Action.RTL, 3: Action.LAND, 4: Action.RTL,
             5: Action.TERMINATE, 6: Action.DISARM}  # fmt: skip
 _PX4_GF = {0: Action.NONE, 1: Action.WARN, 2: Action.HOLD, 3: Action.RTL, 4: Action.TERMINATE, 5: Action.LAND}
 # SmartRTL is not implemented: it falls back to RTL, as ArduCopter does when it has no path.
@@ -216,6 +221,18 @@ def _px4(p: ParamTable, vehicle: str) -> AutopilotSettings:
         sysid=None,
         descent=descent,
         orbit_radius_max_m=p["MC_ORBIT_RAD_MAX"] if quad else 0.0,
+        sticks=StickSettings(
+            manual_speed_mps=p["MPC_VEL_MANUAL"],
+            climb_mps=p["MPC_Z_VEL_MAX_UP"],
+            descent_mps=p["MPC_Z_VEL_MAX_DN"],
+            yaw_rate_radps=math.radians(p["MPC_MAN_Y_MAX"]),
+            tilt_max_rad=math.radians(p["MPC_MAN_TILT_MAX"]),
+            deadzone=p["MPC_HOLD_DZ"],
+            loss_s=p["COM_RC_LOSS_T"],
+        )
+        if quad
+        else StickSettings(),
+        manual_loss_action=_PX4_RCL[int(p["NAV_RCL_ACT"])] if quad else Action.NONE,
     )
 
 
@@ -292,6 +309,16 @@ def _ardupilot(p: ParamTable, vehicle: str) -> AutopilotSettings:
                 land_fast_speed_mps=(p["LAND_SPEED_HIGH"] or p["WPNAV_SPEED_DN"]) / 100.0,
             ),
             guided_options=int(p["GUID_OPTIONS"]),
+            sticks=StickSettings(
+                manual_speed_mps=p["LOIT_SPEED"] / 100.0,
+                climb_mps=p["PILOT_SPEED_UP"] / 100.0,
+                descent_mps=(p["PILOT_SPEED_DN"] or p["PILOT_SPEED_UP"]) / 100.0,
+                yaw_rate_radps=math.radians(p["PILOT_Y_RATE"]),
+                tilt_max_rad=math.radians(p["ANGLE_MAX"] / 100.0),
+                deadzone=p["THR_DZ"] / 500.0,
+                loss_s=p["RC_OVERRIDE_TIME"] if p["RC_OVERRIDE_TIME"] >= 0 else math.inf,
+                loss_failsafe=False,
+            ),
         )
     plane = PlaneSettings(
         airspeed_min_mps=p["AIRSPEED_MIN"],

@@ -68,7 +68,13 @@ ADDRESSED_ONLY_COMMANDS = frozenset(
     )
 )
 ADDRESSED_ONLY_MESSAGES = frozenset(
-    ("SET_MODE", "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "SET_ATTITUDE_TARGET")
+    (
+        "SET_MODE",
+        "SET_POSITION_TARGET_LOCAL_NED",
+        "SET_POSITION_TARGET_GLOBAL_INT",
+        "SET_ATTITUDE_TARGET",
+        "RC_CHANNELS_OVERRIDE",
+    )
 )
 
 
@@ -108,6 +114,8 @@ class MessageHandler:
             "PING": self._ping,
             "TIMESYNC": self._timesync,
             "SETUP_SIGNING": self._setup_signing,
+            "MANUAL_CONTROL": self._manual_control,
+            "RC_CHANNELS_OVERRIDE": self._rc_channels_override,
         }
         for name in MISSION_MESSAGES:
             self._dispatch[name] = self._mission
@@ -421,6 +429,22 @@ class MessageHandler:
             self._warn_once(f"att:{refused}", f"Attitude target ignored: {refused}")
         for note in notes:
             self._warn_once(f"att:{note}", f"Attitude target: {note}")
+
+    def _manual_control(self, msg, reply: Reply) -> None:
+        """A joystick (sitl/autopilot/sticks.py): x pitch, y roll, z throttle, r yaw."""
+        if msg.target != self.sysid:
+            return  # MANUAL_CONTROL names its vehicle in `target`
+        self.ap.sticks.from_manual_control(msg.x, msg.y, msg.z, msg.r, self.ap.t_s)
+        self.ap.note_sticks()
+
+    def _rc_channels_override(self, msg, reply: Reply) -> None:
+        """ArduPilot's RC overrides (channels 1-4: roll, pitch, throttle, yaw); PX4 ignores them."""
+        if self.ap.dialect != "ardupilot":
+            self._warn_once("rcov", "RC_CHANNELS_OVERRIDE ignored: PX4 takes MANUAL_CONTROL")
+            return
+        channels = (msg.chan1_raw, msg.chan2_raw, msg.chan3_raw, msg.chan4_raw)
+        self.ap.sticks.from_rc_override(channels, self.ap.t_s)
+        self.ap.note_sticks()
 
     def _decode_setpoint(self, msg, pos) -> Setpoint | None:
         """Setpoint from the masked fields; `pos` already has NaN where the mask ignores it."""
