@@ -167,9 +167,9 @@ def test_px4_home_stream_imu_fence_circle_orbit_joystick_and_land_slowing():
         run(fly(url))
 
 
-def test_ardupilot_rc_override_flies_loiter_then_rtl_near_home_does_not_climb_and_land_slows():
+def test_ardupilot_rc_override_flies_loiter_and_alt_hold_then_rtl_near_home_does_not_climb_and_land_slows():
     """pymavlink, ArduCopter: RC_CHANNELS_OVERRIDE pitch forward in LOITER moves it, centred it
-    holds; RTL 3 m from home returns at its height (RTL_CONE_SLOPE caps RTL_ALT 15 m at 3 x 3 m,
+    holds; in ALT_HOLD the throttle climbs; RTL 3 m from home returns at its height (RTL_CONE_SLOPE caps RTL_ALT 15 m at 3 x 3 m,
     never below the current 12 m), then lands at WPNAV_SPEED_DN above LAND_ALT_LOW (10 m) and at
     LAND_SPEED (0.5 m/s) below."""
     with running_vehicle(speedup=SPEEDUP, extra=["--dialect", "ardupilot"]) as v:
@@ -181,11 +181,11 @@ def test_ardupilot_rc_override_flies_loiter_then_rtl_near_home_does_not_climb_an
         assert v.recv("GLOBAL_POSITION_INT", v.wall(30), lambda g: g.relative_alt > 11_800) is not None
         assert v.command(MAV.MAV_CMD_DO_SET_MODE, 1, 5).result == 0  # LOITER
 
-        def fly_sticks(pitch_us: int, sim_s: float):
+        def fly_sticks(pitch_us: int, sim_s: float, throttle_us: int = 1500):
             end = time.monotonic() + v.wall(sim_s)
             last = None
             while time.monotonic() < end:
-                m.rc_channels_override_send(v.sysid, 1, 1500, pitch_us, 1500, 1500, 0, 0, 0, 0)
+                m.rc_channels_override_send(v.sysid, 1, 1500, pitch_us, throttle_us, 1500, 0, 0, 0, 0)
                 last = v.recv("LOCAL_POSITION_NED", 0.05) or last
             return last
 
@@ -198,6 +198,14 @@ def test_ardupilot_rc_override_flies_loiter_then_rtl_near_home_does_not_climb_an
         assert math.hypot(held.vx, held.vy) < 0.3, held
         distance = math.hypot(held.x, held.y)
         assert 1.0 < distance < 3.9, distance  # the cone at 3.9 m: 11.7 m, below the 12 m flown
+
+        # ALT_HOLD: throttle 1700 us climbs at (0.4 - 0.2) / 0.8 x PILOT_SPEED_UP 2.5 = 0.6 m/s.
+        assert v.command(MAV.MAV_CMD_DO_SET_MODE, 1, 2).result == 0
+        climb = fly_sticks(1500, 2.0, throttle_us=1700)
+        assert 0.4 < -climb.vz < 0.8, climb
+        level = fly_sticks(1500, 1.5)
+        assert abs(level.vz) < 0.15, level
+        start_m = -level.z
 
         assert v.command(MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH).result == 0
         top, high, low = 0.0, [], []
@@ -218,6 +226,25 @@ def test_ardupilot_rc_override_flies_loiter_then_rtl_near_home_does_not_climb_an
                 low.append(g.vz / 100.0)
         else:
             raise AssertionError(f"not landed after RTL (top {top:.1f} m)")
-        assert top < 12.4, top  # no climb to RTL_ALT 15 m
+        assert top < start_m + 0.4, (top, start_m)  # no climb to RTL_ALT 15 m
         assert high and max(high) > 1.2, high  # WPNAV_SPEED_DN 1.5 m/s above LAND_ALT_LOW
         assert low and max(low) < 0.65, low  # LAND_SPEED 0.5 m/s below
+
+
+def test_px4_plane_takes_off_to_its_airframes_takeoff_altitude():
+    """MAVSDK `action.takeoff()` with no altitude set: a PX4 plane climbs to MIS_TAKEOFF_ALT of a
+    fixed-wing airframe (30 m, PX4's rc_cessna SITL airframe), not the multicopter's 2.5 m."""
+
+    async def fly(url):
+        mavsdk, system = await connect(url)
+        tel, act = TelemetryAsync(system), ActionAsync(system)
+        await poll(tel.health_all_ok, bool, 20.0)
+        assert await act.get_takeoff_altitude() == 30.0
+        await act.arm()
+        await act.takeoff()
+        await poll(tel.position, lambda p: p.relative_altitude_m > 27.0, 30.0)
+        await poll(tel.flight_mode, lambda m: m == FlightMode.HOLD, 10.0)  # takeoff done: it loiters
+        assert (await tel.position()).relative_altitude_m < 34.0
+
+    with vehicles("px4", extra=["--vehicle", "plane"]) as (url,):
+        run(fly(url))
