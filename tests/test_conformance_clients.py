@@ -169,9 +169,9 @@ def test_px4_home_stream_imu_fence_circle_orbit_joystick_and_land_slowing():
 
 def test_ardupilot_rc_override_loiter_alt_hold_then_rtl_near_home_no_climb_land_slows():
     """pymavlink, ArduCopter: RC_CHANNELS_OVERRIDE pitch forward in LOITER moves it, centred it
-    holds; in ALT_HOLD the throttle climbs; RTL 3 m from home returns at its height (RTL_CONE_SLOPE caps RTL_ALT 15 m at 3 x 3 m,
-    never below the current 12 m), then lands at WPNAV_SPEED_DN above LAND_ALT_LOW (10 m) and at
-    LAND_SPEED (0.5 m/s) below."""
+    holds; in ALT_HOLD the throttle climbs; RTL 3 m from home returns at its height
+    (RTL_CONE_SLOPE caps RTL_ALT 15 m at 3 x 3 m, never below the current height), then lands at
+    WPNAV_SPEED_DN above LAND_ALT_LOW (10 m) and at LAND_SPEED (0.5 m/s) below."""
     with running_vehicle(speedup=SPEEDUP, extra=["--dialect", "ardupilot"]) as v:
         m = v.conn.mav
         v.wait_fix()
