@@ -182,12 +182,17 @@ def test_ardupilot_rc_override_loiter_alt_hold_then_rtl_near_home_no_climb_land_
         assert v.command(MAV.MAV_CMD_DO_SET_MODE, 1, 5).result == 0  # LOITER
 
         def fly_sticks(pitch_us: int, sim_s: float, throttle_us: int = 1500):
-            end = time.monotonic() + v.wall(sim_s)
-            last = None
-            while time.monotonic() < end:
+            """Send the sticks for sim_s of simulated time (a loaded machine runs slower than
+            the speed-up); the last LOCAL_POSITION_NED."""
+            first = last = None
+            give_up = time.monotonic() + 10.0 * v.wall(sim_s) + 5.0
+            while time.monotonic() < give_up:
                 m.rc_channels_override_send(v.sysid, 1, 1500, pitch_us, throttle_us, 1500, 0, 0, 0, 0)
                 last = v.recv("LOCAL_POSITION_NED", 0.05) or last
-            return last
+                first = first or last
+                if last is not None and last.time_boot_ms - first.time_boot_ms >= sim_s * 1000.0:
+                    return last
+            raise AssertionError("the vehicle's clock stopped")
 
         # 1300 us: 0.4 forward, less THR_DZ's 0.2, rescaled: 0.25 x LOIT_SPEED 12.5 m/s = 3.1 m/s.
         fwd = fly_sticks(1300, 1.6)
@@ -196,8 +201,11 @@ def test_ardupilot_rc_override_loiter_alt_hold_then_rtl_near_home_no_climb_land_
         assert 2.5 < fwd.vx * heading[0] + fwd.vy * heading[1] < 3.6, fwd
         held = fly_sticks(1500, 3.0)
         assert math.hypot(held.vx, held.vy) < 0.3, held
+        back = fly_sticks(1700, 1.6)  # stick back: it flies back towards home
+        assert -3.6 < back.vx * heading[0] + back.vy * heading[1] < -2.5, back
+        held = fly_sticks(1500, 3.0)
         distance = math.hypot(held.x, held.y)
-        assert 1.0 < distance < 3.9, distance  # the cone at 3.9 m: 11.7 m, below the 12 m flown
+        assert distance < 3.9, distance  # the cone at 3.9 m: 11.7 m, below the 12 m flown
 
         # ALT_HOLD: throttle 1700 us climbs at (0.4 - 0.2) / 0.8 x PILOT_SPEED_UP 2.5 = 0.6 m/s.
         assert v.command(MAV.MAV_CMD_DO_SET_MODE, 1, 2).result == 0

@@ -160,4 +160,7 @@ def test_mode_names_come_from_pymavlinks_own_tables():
             assert table[custom] == codec.name(custom)
     for mode, custom in PX4_COPTER.encoding.items():
         name = mavutil.interpret_px4_mode(0, custom)
+        if custom not in PX4_COPTER.decoding:  # ORBIT (POSCTL sub mode 1): pymavlink names it POSCTL
+            assert name == "POSCTL"
+            continue
         assert name in mavutil.px4_map and mavutil.px4_map[name][1:] == PX4_COPTER.set_mode_params(mode)

@@ -10,7 +10,8 @@ throttle in [-1, 1] centred on 0 (hover / hold the height):
   throttle, chan4 yaw, 1000-2000 us (ArduCopter's default RCMAP); 0 releases a channel (it
   returns to centre here: the simulation has no transmitter), UINT16_MAX leaves it as it was.
 
-Modes (the vehicle holds where it is whenever a stick group is centred, inside the deadzone):
+Modes (a stick group centred, inside the deadzone: the vehicle brakes and holds where it is
+once slower than MPC_HOLD_MAX_XY / _Z, 0.8 / 0.6 m/s, PX4's defaults, ours for ArduPilot too):
 - POSCTL (PX4 POSCTL, ArduCopter POSHOLD) and ArduCopter LOITER: the sticks are a velocity in
   the heading frame, MPC_VEL_MANUAL (ArduCopter LOIT_SPEED) at full deflection; the throttle a
   climb rate up to MPC_Z_VEL_MAX_UP / _DN (ArduCopter PILOT_SPEED_UP / _DN); yaw a rate,
@@ -39,6 +40,7 @@ from mavproto.modes import FlightMode
 from vehicles.control.setpoint import Setpoint
 
 GRAVITY_MPS2 = 9.81
+HOLD_MAX_XY_MPS, HOLD_MAX_Z_MPS = 0.8, 0.6  # PX4 MPC_HOLD_MAX_XY / _Z defaults: lock below these
 SEV_CRITICAL, SEV_WARNING = 2, 4  # MAV_SEVERITY (the commander's constants; it imports this module)
 UINT16_MAX = 65535
 
@@ -105,7 +107,7 @@ class StickFlight:
         self._hold_down: float | None = None
         self._yaw: float | None = None
 
-    def setpoint(self, kind: str, sticks: Sticks, s: StickSettings, pos, yaw: float, dt_s: float,
+    def setpoint(self, kind: str, sticks: Sticks, s: StickSettings, pos, vel, yaw: float, dt_s: float,
                  hover_thrust_ratio: float) -> Setpoint:  # fmt: skip
         """kind: "position" | "altitude" | "manual"; hover_thrust_ratio: weight / max thrust."""
         pitch, roll = _dz(sticks.pitch, s.deadzone), _dz(sticks.roll, s.deadzone)
@@ -119,19 +121,21 @@ class StickFlight:
             thrust = (sticks.throttle + 1.0) / 2.0  # no deadzone: the thrust itself
             vz, pz, az = math.nan, math.nan, GRAVITY_MPS2 * (1.0 - thrust / max(hover_thrust_ratio, 1e-3))
             self._hold_down = None
-        elif throttle == 0.0:
-            if self._hold_down is None:
+        elif throttle == 0.0:  # brake, then lock the height once slow (PX4 MPC_HOLD_MAX_Z)
+            if self._hold_down is None and abs(vel[2]) < HOLD_MAX_Z_MPS:
                 self._hold_down = pos[2]
-            vz, pz, az = 0.0, self._hold_down, math.nan
+            vz, az = 0.0, math.nan
+            pz = self._hold_down if self._hold_down is not None else math.nan
         else:
             self._hold_down = None
             vz, pz, az = -throttle * (s.climb_mps if throttle > 0 else s.descent_mps), math.nan, math.nan
         # horizontal
         if kind == "position":
-            if pitch == 0.0 and roll == 0.0:
-                if self._hold_ne is None:
+            if pitch == 0.0 and roll == 0.0:  # brake, then lock the position (PX4 MPC_HOLD_MAX_XY)
+                if self._hold_ne is None and math.hypot(vel[0], vel[1]) < HOLD_MAX_XY_MPS:
                     self._hold_ne = (pos[0], pos[1])
-                pn, pe, vn, ve = self._hold_ne[0], self._hold_ne[1], 0.0, 0.0
+                pn, pe = self._hold_ne if self._hold_ne is not None else (math.nan, math.nan)
+                vn, ve = 0.0, 0.0
             else:
                 self._hold_ne = None
                 fwd, right = pitch * s.manual_speed_mps, roll * s.manual_speed_mps
@@ -159,8 +163,9 @@ def stick_kind(ap) -> str:
 def stick_setpoint(ap, kind: str) -> Setpoint:
     p = ap.sim.params
     hover = p.mass_kg * GRAVITY_MPS2 / (4.0 * p.rotor_max_thrust_n)
-    return ap.stick_flight.setpoint(kind, ap.sticks, ap.settings.sticks, ap.sim.estimate().position_ned_m,
-                                    ap.yaw_rad(), ap.dt_s, hover)  # fmt: skip
+    est = ap.sim.estimate()
+    return ap.stick_flight.setpoint(kind, ap.sticks, ap.settings.sticks, est.position_ned_m,
+                                    est.velocity_ned_mps, ap.yaw_rad(), ap.dt_s, hover)  # fmt: skip
 
 
 def check_sticks(ap) -> None:
