@@ -94,7 +94,8 @@ def test_px4_home_stream_imu_fence_circle_orbit_joystick_and_land_slowing():
         pos = await tel.position()
         await act.do_orbit(4.0, 3.0, 0, home.latitude_deg, home.longitude_deg, pos.absolute_altitude_m)
         await poll(tel.position, lambda p: abs(math.hypot(*_ne_m(p, home)) - 4.0) < 0.5, 10.0)
-        await asyncio.sleep(2.5)  # settled on the circle
+        await asyncio.sleep(1.0)
+        await poll(tel.position, lambda p: abs(math.hypot(*_ne_m(p, home)) - 4.0) < 0.25, 10.0)  # settled
         angles, radii, speeds = [], [], []
         for _ in range(12):
             p, v = await tel.position(), await tel.velocity_ned()
