@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 from mavproto.modes import FlightMode, ModeCodec
 from sitl.autopilot.airframes import Phase
+from sitl.autopilot.descent import land_speed_mps, rtl_descend_height_m, rtl_return_height_m
 from sitl.autopilot.geofence import FenceError, Geofence, closest_return_point, rally_points_ned
 from sitl.autopilot.mission_items import (
     DO_CHANGE_SPEED,
@@ -44,8 +45,10 @@ from sitl.autopilot.mission_items import (
     MissionItem,
 )
 from sitl.autopilot.mission_store import MissionStore
+from sitl.autopilot.orbit import Orbit
 from sitl.autopilot.params import ParamTable
 from sitl.autopilot.settings import Action, AutopilotSettings, settings_from_params
+from sitl.autopilot.sticks import StickFlight, Sticks, check_sticks, stick_kind, stick_setpoint
 from vehicles.battery import Battery, BatteryParams
 from vehicles.control.setpoint import Setpoint, hold_position
 from vehicles.frames import GeoPoint, euler_from_quat, geodetic_to_ned
@@ -149,6 +152,10 @@ class Autopilot:
         self._fence_version = -1
         self.fence_breached = False  # SYS_STATUS clears the geofence health bit meanwhile
         self._next_check_s = 0.0
+        self.orbit: Orbit | None = None  # the circle of ORBIT (sitl/autopilot/orbit.py)
+        self.sticks = Sticks()  # MANUAL_CONTROL / RC_CHANNELS_OVERRIDE (sitl/autopilot/sticks.py)
+        self.stick_flight = StickFlight()
+        self.sticks_lost = False
 
     # ------------------------------------------------------------------ state
     @property
@@ -213,6 +220,8 @@ class Autopilot:
     def _yaw(self) -> float:
         return euler_from_quat(self.sim.state.attitude_q)[2]
 
+    yaw_rad = _yaw  # for the helper modules (sticks.py)
+
     def _position(self) -> tuple[float, float, float]:
         return self.sim.estimate().position_ned_m
 
@@ -224,6 +233,7 @@ class Autopilot:
             self._cruise_override_mps = math.nan  # a mission's DO_CHANGE_SPEED ends with it
         self.mode = mode
         self.mode_changes += 1
+        self.stick_flight.reset()
         self._legs.clear()
         self._carrot = None
         if mode in (FlightMode.HOLD, FlightMode.POSCTL, FlightMode.BRAKE, FlightMode.FBWA):
@@ -385,6 +395,16 @@ class Autopilot:
         self._legs.append(Leg("goto", target_ned_m, radius_m=self.settings.acceptance_radius_m))
         return ACCEPTED
 
+    def start_orbit(self, orbit: Orbit) -> int:
+        """DO_ORBIT (PX4): fly to the circle and round it, in ORBIT, until another mode."""
+        if not self.armed or self.landed:
+            self.say(SEV_ERROR, "Orbit denied: not flying")
+            return TEMPORARILY_REJECTED
+        self._set_mode(FlightMode.ORBIT, f"radius {orbit.radius_m:.1f} m at {abs(orbit.speed_mps):.1f} m/s")
+        self._carrot = None
+        self.orbit = orbit
+        return ACCEPTED
+
     def change_speed(self, speed_mps: float) -> int:
         """DO_CHANGE_SPEED param2: a speed in m/s; -1 keeps the current one, -2 restores the default
         (MAVLink's conventions)."""
@@ -412,6 +432,9 @@ class Autopilot:
             if not self.position_valid:
                 self.say(SEV_CRITICAL, f"Switching to {self.mode_name(mode)} denied: no position fix")
                 return TEMPORARILY_REJECTED if self.dialect == "px4" else FAILED
+        if mode in (FlightMode.ALTCTL, FlightMode.MANUAL) and not self.sticks_alive():
+            self.say(SEV_CRITICAL, f"Switching to {self.mode_name(mode)} denied: no manual control input")
+            return TEMPORARILY_REJECTED if self.dialect == "px4" else FAILED
         if mode is FlightMode.TAKEOFF:
             return self.takeoff(math.nan)
         if mode is FlightMode.LAND:
@@ -445,6 +468,16 @@ class Autopilot:
             self._offboard_sp is not None
             and self.t_s - self._offboard_sp_time_s <= self.settings.offboard_loss_s
         )
+
+    # ------------------------------------------------------------------ sticks
+    def sticks_alive(self) -> bool:
+        return self.t_s - self.sticks.t_s <= self.settings.sticks.loss_s
+
+    def note_sticks(self) -> None:
+        """A MANUAL_CONTROL / RC override arrived (the handler filled `self.sticks`)."""
+        if self.sticks_lost:
+            self.sticks_lost = False
+            self.say(SEV_INFO, "Manual control regained")
 
     # ------------------------------------------------------------------ link
     def note_heartbeat(self, sysid: int, mav_type: int) -> None:
@@ -631,14 +664,23 @@ class Autopilot:
         target = closest_return_point((n, e, d), rally)
         alt = s.rtl_alt_m if s.rtl_alt_m >= 0 else -d
         cruise_down = min(d, -alt)
+        hold_down, land = cruise_down, self.vehicle != "plane" and s.rtl_land_delay_s >= 0
+        if self.vehicle == "quad":  # the return cone near home, the descent before landing (descent.py)
+            distance = math.hypot(target[0] - n, target[1] - e)
+            height = rtl_return_height_m(s.descent, max(alt, 0.0), s.acceptance_radius_m, distance, -d)
+            cruise_down = -height
+            hold_down = -rtl_descend_height_m(s.descent, height)
+            land = land and not (s.descent.dialect == "ardupilot" and s.descent.rtl_descend_alt_m > 0)
         legs = [
             Leg("climb", (n, e, cruise_down)),
             Leg("goto", (target[0], target[1], cruise_down), radius_m=max(1.0, s.acceptance_radius_m / 2.0)),
         ]
-        if self.vehicle == "plane" or s.rtl_land_delay_s < 0:
-            legs.append(Leg("loiter", (target[0], target[1], cruise_down), seconds=math.inf))
+        if hold_down != cruise_down:
+            legs.append(Leg("goto", (target[0], target[1], hold_down), radius_m=0.5))
+        if not land:
+            legs.append(Leg("loiter", (target[0], target[1], hold_down), seconds=math.inf))
         else:
-            legs.append(Leg("loiter", (target[0], target[1], cruise_down), seconds=s.rtl_land_delay_s))
+            legs.append(Leg("loiter", (target[0], target[1], hold_down), seconds=s.rtl_land_delay_s))
             legs.append(Leg("land", (target[0], target[1], 0.0)))
         return legs
 
@@ -717,6 +759,9 @@ class Autopilot:
             self._hold_here()
             self.say(SEV_WARNING, f"Guided: no velocity target for {s.guided_timeout_s:.1f} s, stopping")
 
+    def run_failsafe(self, action: Action, why: str) -> None:
+        self._failsafe(action, why)
+
     def _failsafe(self, action: Action, why: str) -> None:
         """Carry out a failsafe action (each failsafe has already said what happened)."""
         if action in (Action.NONE, Action.WARN):
@@ -746,6 +791,7 @@ class Autopilot:
 
     def _periodic_checks(self) -> None:
         self._check_battery()
+        check_sticks(self)
         if self.armed and not self.landed:
             self._check_gcs_link()
             self._check_fence()
@@ -811,8 +857,11 @@ class Autopilot:
         items = self.missions.items(1) if f.use_zones else []
         try:
             self.fence = Geofence.from_items(
-                items, self.home, max_alt_m=f.max_alt_m, max_dist_m=f.max_radius_m
-            )
+                items, self.home, max_alt_m=f.max_alt_m, max_dist_m=f.max_radius_m,
+                skip_invalid_circles=self.dialect == "px4",
+            )  # fmt: skip
+            for text in self.fence.ignored:  # PX4 accepts such a zone and leaves it out, saying so
+                self.say(SEV_WARNING, f"Geofence: {text}")
         except FenceError as err:  # validated at upload, so only a parameter change can get here
             self.say(SEV_ERROR, f"Geofence not usable: {err}")
             self.fence = Geofence.from_items([], self.home)
@@ -851,6 +900,17 @@ class Autopilot:
             return None, Phase.IDLE
         if mode is FlightMode.FBWA:
             return self._wings_level_setpoint(), Phase.FLY
+        if mode is FlightMode.ORBIT and self.orbit is not None:
+            sp = self.orbit.setpoint(self._position(), self.dt_s)
+            if sp is None:  # still flying to the circle
+                return self._carrot_setpoint(
+                    self.orbit.entry_ned_m(self._position()), self.cruise_speed_mps
+                ), Phase.FLY
+            self._carrot = None
+            return sp, Phase.FLY
+        kind = stick_kind(self)
+        if kind and math.isfinite(self.sticks.t_s):  # once a joystick has spoken, it flies these modes
+            return stick_setpoint(self, kind), Phase.FLY
         if self._hold_target is None:
             self._hold_here()
         return self._hold_target, Phase.FLY
@@ -930,12 +990,19 @@ class Autopilot:
             return (
                 Setpoint(
                     position_ned_m=(n, e, math.nan),
-                    velocity_ned_mps=(0.0, 0.0, s.land_speed_mps),
+                    velocity_ned_mps=(0.0, 0.0, self._land_speed_mps(pos)),
                     yaw_rad=self._hold_target.yaw_rad if self._hold_target else self._yaw(),
                 ),
                 Phase.LAND,
             )
         raise AssertionError(f"unknown leg {leg.kind}")
+
+    def _land_speed_mps(self, pos) -> float:
+        """LAND's descent speed: faster high up, the land speed near the ground (descent.py)."""
+        s = self.settings
+        if self.vehicle != "quad":
+            return s.land_speed_mps
+        return land_speed_mps(s.descent, s.land_speed_mps, -pos[2])
 
     def _takeoff_setpoint(self, leg: Leg, pos) -> Setpoint:
         n, e, target_down = leg.target_ned_m
