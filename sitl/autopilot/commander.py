@@ -220,7 +220,10 @@ class Autopilot:
     def _yaw(self) -> float:
         return euler_from_quat(self.sim.state.attitude_q)[2]
 
-    yaw_rad = _yaw  # for the helper modules (sticks.py)
+    def yaw_rad(self) -> float:
+        """The vehicle's heading (for the helper modules, sticks.py). A method, not an alias of
+        _yaw: a class-level alias breaks the mypyc-compiled class."""
+        return self._yaw()
 
     def _position(self) -> tuple[float, float, float]:
         return self.sim.estimate().position_ned_m
