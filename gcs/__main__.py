@@ -1,4 +1,4 @@
-"""python -m gcs: run a mission, validate a mission file, print the schema or the fleet's commands.
+"""python -m gcs: run a mission, validate a mission file, print the schema or the fleet's commands, sweep.
 
 Exit codes of `run`: 0 the mission flew and every success criterion held; 1 it flew but a
 criterion failed; 2 the run failed (bad file, refused command, lost vehicle, ...).
@@ -111,6 +111,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("schema", help="print the mission file JSON Schema (for editors)")
 
+    from gcs.sweep.cli import add_parser as add_sweep_parser
+
+    add_sweep_parser(sub)
+
     rep = sub.add_parser("report", help="draw a finished run's report.html again from its run directory")
     rep.add_argument("run_dir", metavar="RUN_DIR")
     rep.add_argument("--out", metavar="FILE", help="write it here instead of RUN_DIR/report.html")
@@ -168,6 +172,10 @@ def main(argv: list[str] | None = None) -> int:
         return validate_main(args.mission)
     if args.command == "schema":
         return schema_main()
+    if args.command == "sweep":
+        from gcs.sweep.cli import sweep_main
+
+        return sweep_main(args)
     if args.command == "report":
         from gcs.report_html import report_main
 

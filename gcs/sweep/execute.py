@@ -1,0 +1,99 @@
+"""One run of a sweep, wherever it executes (a local pool thread or a Ray task).
+
+The run is a child process in its own session: `python -m gcs.sweep.worker` for a batch run,
+`python -m gcs run --headless --clock lockstep --speedup max` for an SITL run (its vehicle
+processes are its children), with the run's own UDP ports drawn where it runs
+(gcs/sim/ports.py), so runs on one node never collide. A run that exits without a report, or
+with an error in it, or outlives `timeout_s` (its whole process group is killed) is retried
+`retries` times, then recorded as failed with its error. The outcome is a plain dict
+(gcs/sweep/results.py makes it a row).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from gcs.sim.ports import free_udp_ports
+from gcs.sweep.expand import RunTask
+
+KILL_GRACE_S = 5.0
+STDERR_TAIL = 600  # characters of a failed run's output kept as its error
+
+
+def code_root() -> str:
+    """The directory the gcs package is imported from: the run's processes import the same code."""
+    return str(Path(__file__).resolve().parents[2])
+
+
+def execute(task: RunTask, out_dir: str) -> dict:
+    """Fly the run (retrying a failure); its outcome: status, ok, error, report, attempts, wall_s."""
+    run_dir = Path(out_dir) / "runs" / f"{task.index:05d}-{task.key}"
+    start = time.monotonic()
+    outcome: dict = {}
+    for attempt in range(1, task.retries + 2):
+        outcome = _attempt(task, run_dir / f"attempt{attempt}")
+        outcome["attempts"] = attempt
+        if outcome["status"] != "failed":
+            break
+    outcome["wall_s"] = time.monotonic() - start
+    outcome["log_dir"] = str(run_dir.relative_to(out_dir))
+    return outcome
+
+
+def _attempt(task: RunTask, run_dir: Path) -> dict:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    mission_path = run_dir / "mission.yaml"
+    mission_path.write_text(task.mission_yaml)
+    report_path = run_dir / "report.json"
+    report_path.unlink(missing_ok=True)
+    if task.simulator == "batch":
+        cmd = [sys.executable, "-m", "gcs.sweep.worker", str(mission_path), str(report_path)]
+    else:
+        base = free_udp_ports(task.n_vehicles)
+        cmd = [
+            sys.executable, "-m", "gcs", "run", str(mission_path), "--headless", "--clock", "lockstep",
+            "--speedup", "max", "--base-port", str(base), "--report", str(report_path),
+            "--log-dir", str(run_dir / "logs"),
+        ]  # fmt: skip
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (code_root(), env.get("PYTHONPATH")) if p)
+    with open(run_dir / "output.txt", "wb") as output:
+        proc = subprocess.Popen(
+            cmd, stdout=output, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
+            start_new_session=True,
+        )  # fmt: skip
+        try:
+            proc.wait(timeout=task.timeout_s)
+        except subprocess.TimeoutExpired:
+            _kill_group(proc)
+            return {"status": "failed", "ok": False, "error": f"timed out after {task.timeout_s:g} s"}
+        finally:
+            if proc.poll() is None:  # interrupted (Ctrl-C, a cancelled task): leave nothing behind
+                _kill_group(proc)
+    if not report_path.exists():
+        tail = (run_dir / "output.txt").read_text(errors="replace")[-STDERR_TAIL:].strip()
+        return {"status": "failed", "ok": False, "error": f"exit {proc.returncode}: {tail}"}
+    report = json.loads(report_path.read_text())
+    if report.get("error"):
+        return {"status": "failed", "ok": False, "error": str(report["error"]), "report": report}
+    return {"status": "ok" if report["ok"] else "not_ok", "ok": bool(report["ok"]), "error": None, "report": report}
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    """End the run and every process it started (SITL vehicles): TERM, then KILL what is left."""
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=KILL_GRACE_S)
+    except (ProcessLookupError, subprocess.TimeoutExpired):
+        pass
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait()

@@ -1,0 +1,38 @@
+"""One batch run in its own process: `python -m gcs.sweep.worker MISSION.yaml REPORT.json`.
+
+Flies the mission in the in-process batch simulator (gcs/sim/batch.py) and writes a report of
+the shape `gcs run --report` writes (ok, error, metrics, sim_duration_s), so the sweep reads
+batch and SITL runs alike. Its own process so a hung run can be killed (gcs/sweep/execute.py).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from gcs.mission.loader import load_mission
+from gcs.report import criteria_held, write_report
+from gcs.sim.batch import simulate
+
+
+def main(argv: list[str]) -> int:
+    mission_path, report_path = argv
+    start = time.monotonic()
+    mission = load_mission(mission_path)
+    trace, metrics = simulate(mission)
+    ok = criteria_held(metrics) and not metrics["vehicles_lost"]
+    report = {
+        "ok": ok,
+        "mission": mission.name,
+        "error": None,
+        "simulator": "batch",
+        "sim_duration_s": trace.t_s[-1],
+        "wall_duration_s": time.monotonic() - start,
+        "metrics": metrics,
+    }
+    write_report(report_path, report)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
