@@ -77,8 +77,9 @@ def _attempt(task: RunTask, run_dir: Path) -> dict:
             if proc.poll() is None:  # interrupted (Ctrl-C, a cancelled task): leave nothing behind
                 _kill_group(proc)
     if not report_path.exists():
-        tail = (run_dir / "output.txt").read_text(errors="replace")[-STDERR_TAIL:].strip()
-        return {"status": "failed", "ok": False, "error": f"exit {proc.returncode}: {tail}"}
+        lines = (run_dir / "output.txt").read_text(errors="replace").strip().splitlines()
+        last = lines[-1][-STDERR_TAIL:] if lines else "no output"
+        return {"status": "failed", "ok": False, "error": f"exit {proc.returncode} without a report: {last}"}
     report = json.loads(report_path.read_text())
     if report.get("error"):
         return {"status": "failed", "ok": False, "error": str(report["error"]), "report": report}

@@ -65,12 +65,12 @@ def plan_runs(spec: SweepSpec, base_dir: Path) -> list[RunTask]:
     base = _validate(base_data, source, "the base mission (with `set:`)", problems)
     if base is None:
         raise SweepError(problems)
-    axes = {p: v for p, v in spec.axes.items()}
-    for path in axes:
-        if path != N_VEHICLES:
-            problems += [f"axes.{path}: {p}" for p in _path_problems(base, path)]
-    if problems:
-        raise SweepError(problems)
+    axes = {}
+    for path, values in spec.axes.items():
+        bad = [] if path == N_VEHICLES else [f"axes.{path}: {p}" for p in _path_problems(base, path)]
+        problems += bad
+        if not bad:  # the values of an axis whose path is wrong cannot be checked: it is named
+            axes[path] = values
     seeds = spec.seed_list()
     if seeds is not None:
         axes = {SEED: list(seeds), **axes}

@@ -4,7 +4,7 @@ node), outcomes streamed back as they finish (ray.wait). An address that does no
 refused within CONNECT_TIMEOUT_S, naming it, before Ray is asked (its own wait is a minute).
 
 --ray auto: the cluster RAY_ADDRESS or `ray start` on this machine names, else a new one here;
---ray local: a private cluster on this machine's loopback for this sweep only;
+--ray local: a private cluster for this sweep only, listening on 127.0.0.1 only;
 --ray HOST:PORT (or ray://HOST:PORT for Ray Client): that cluster's head node.
 The nodes need the project installed (`pip install .[cluster]` on each) and the sweep's
 output directory on a path every node can write (a shared file system) to keep the run logs.
@@ -12,6 +12,7 @@ output directory on a path every node can write (a shared file system) to keep t
 
 from __future__ import annotations
 
+import os
 import socket
 from collections.abc import Iterator
 from typing import Any
@@ -27,7 +28,12 @@ class RayUnavailable(Exception):
     """Ray is not installed or the cluster cannot be reached; the message says which and how."""
 
 
-def _ray() -> Any:
+def _ray(address: str | None = None) -> Any:
+    if address == "local":
+        # Ray swaps a 127.0.0.1 node address for the machine's outside one (read when ray is
+        # imported) unless told this is a one-machine cluster; then every Ray server listens on
+        # the loopback only.
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     try:
         import ray
     except ImportError:
@@ -51,7 +57,7 @@ def check_address(address: str) -> None:
 
 
 def connect(address: str, workers: int | None = None) -> None:
-    ray = _ray()
+    ray = _ray(address)
     if ray.is_initialized():
         return
     if address == "local":

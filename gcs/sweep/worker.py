@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 import time
+import traceback
 
 from gcs.mission.loader import load_mission
 from gcs.report import criteria_held, write_report
@@ -18,8 +19,13 @@ from gcs.sim.batch import simulate
 def main(argv: list[str]) -> int:
     mission_path, report_path = argv
     start = time.monotonic()
-    mission = load_mission(mission_path)
-    trace, metrics = simulate(mission)
+    try:
+        mission = load_mission(mission_path)
+        trace, metrics = simulate(mission)
+    except Exception as exc:  # the run failed: its error goes in the report, the traceback to the log
+        traceback.print_exc()
+        write_report(report_path, {"ok": False, "error": f"{type(exc).__name__}: {exc}", "simulator": "batch"})
+        return 2
     ok = criteria_held(metrics) and not metrics["vehicles_lost"]
     report = {
         "ok": ok,
