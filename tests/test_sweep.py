@@ -190,11 +190,12 @@ def test_bad_sweep_files_are_refused_with_every_problem_named_before_anything_ru
     assert "out of range" in err
     assert 'axes.vehicles.0.controller[1] = "bogus": vehicles.0.controller: unknown onboard controller' in err
     # Values right alone, wrong together: the combination is named.
-    data["axes"] = {"duration_s": [20.0, 5.0], "events.0.t_s": [0.0, 10.0]}
+    data["set"]["events"].append({"type": "formation", "t_s": 2, "formation": "tandem"})
+    data["axes"] = {"duration_s": [20.0, 5.0], "events.1.t_s": [2.0, 10.0]}
     with pytest.raises(SweepError) as refused:
         plan_runs(parse_sweep(yaml.safe_dump(data)), tmp_path)
     assert refused.value.problems == [
-        "combination {duration_s = 5.0, events.0.t_s = 10.0}: events.0.t_s: after the end of the mission "
+        "combination {duration_s = 5.0, events.1.t_s = 10.0}: events.1.t_s: after the end of the mission "
         "(duration_s = 5)"
     ]
     # The sweep file's own structure: every problem with its place.

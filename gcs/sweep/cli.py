@@ -24,15 +24,21 @@ from gcs.sweep.summary import format_summary, summarize, write_summary
 
 
 def add_parser(sub) -> None:
-    sw = sub.add_parser("sweep", help="fly a mission over seeds and parameter axes; a table, a summary, a report")
+    sw = sub.add_parser(
+        "sweep", help="fly a mission over seeds and parameter axes; a table, a summary, a report"
+    )
     sw.add_argument("sweep", metavar="SWEEP.yaml")
-    sw.add_argument("--workers", type=_positive, default=None, help="runs at a time on this machine (default: its cores)")
+    sw.add_argument(
+        "--workers", type=_positive, default=None, help="runs at a time on this machine (default: its cores)"
+    )
     sw.add_argument(
         "--ray", metavar="auto|local|ADDRESS",
         help="run each run as a Ray task: auto (RAY_ADDRESS or the cluster on this machine, else a new one), "
         "local (a private one on this machine), or the head node's HOST:PORT (pip install '.[cluster]')",
     )  # fmt: skip
-    sw.add_argument("--out", type=Path, help="the sweep's directory (default sweeps/out/<name>); resumes there")
+    sw.add_argument(
+        "--out", type=Path, help="the sweep's directory (default sweeps/out/<name>); resumes there"
+    )
 
 
 @dataclass

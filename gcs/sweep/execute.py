@@ -83,7 +83,12 @@ def _attempt(task: RunTask, run_dir: Path) -> dict:
     report = json.loads(report_path.read_text())
     if report.get("error"):
         return {"status": "failed", "ok": False, "error": str(report["error"]), "report": report}
-    return {"status": "ok" if report["ok"] else "not_ok", "ok": bool(report["ok"]), "error": None, "report": report}
+    return {
+        "status": "ok" if report["ok"] else "not_ok",
+        "ok": bool(report["ok"]),
+        "error": None,
+        "report": report,
+    }
 
 
 def _kill_group(proc: subprocess.Popen) -> None:

@@ -66,20 +66,20 @@ def plan_runs(spec: SweepSpec, base_dir: Path) -> list[RunTask]:
     if base is None:
         raise SweepError(problems)
     axes = {}
-    for path, values in spec.axes.items():
+    for path, listed in spec.axes.items():
         bad = [] if path == N_VEHICLES else [f"axes.{path}: {p}" for p in _path_problems(base, path)]
         problems += bad
         if not bad:  # the values of an axis whose path is wrong cannot be checked: it is named
-            axes[path] = values
+            axes[path] = listed
     seeds = spec.seed_list()
     if seeds is not None:
         axes = {SEED: list(seeds), **axes}
 
     # Each value alone first: a bad value is named by its axis, not by every combination holding it.
-    for path, values in axes.items():
-        if path == SEED and len(values) > 1:
-            values = [min(values), max(values)]  # the schema's seed range: its ends tell
-        for k, value in enumerate(values):
+    for path, axis_values in axes.items():
+        if path == SEED and len(axis_values) > 1:
+            axis_values = [min(axis_values), max(axis_values)]  # the schema's seed range: its ends tell
+        for k, value in enumerate(axis_values):
             mission_data = _data_for(spec, base_dir, {path: value}, base_data, problems)
             if mission_data is not None:
                 where = f"axes.{path}[{k}] = {json.dumps(value)}"

@@ -78,13 +78,16 @@ def distribution_figure(rows: list[dict], metrics: list[str]) -> Figure:
     return fig
 
 
-def render_sweep_html(name: str, rows: list[dict], summary: list[dict], axes: list[str], metrics: list[str]) -> str:
+def render_sweep_html(
+    name: str, rows: list[dict], summary: list[dict], axes: list[str], metrics: list[str]
+) -> str:
     esc = html.escape
     body = [f"<h1>Sweep {esc(name)}</h1>"]
     total = next(e for e in summary if e["axis"] == "(all)")
     body.append(
         f"<p>{total['runs']} runs: {total['ok']} ok, {total['failed']} failed; success rate "
-        f"{total['success_rate']:.3f} (Wilson 95 % [{total['success_lo95']:.3f}, {total['success_hi95']:.3f}])</p>"
+        f"{total['success_rate']:.3f} (Wilson 95 % "
+        f"[{total['success_lo95']:.3f}, {total['success_hi95']:.3f}])</p>"
     )
     cols = list(summary[0])
     body.append("<h2>Summary per axis value</h2><table><tr>" + "".join(f"<th>{esc(c)}</th>" for c in cols))
@@ -94,12 +97,15 @@ def render_sweep_html(name: str, rows: list[dict], summary: list[dict], axes: li
     body.append("</table>")
     failed = [r for r in rows if r.get("status") == "failed"]
     if failed:
-        body.append("<h2>Failed runs</h2><table><tr><th>run</th><th>values</th><th>error</th><th>log</th></tr>")
+        body.append(
+            "<h2>Failed runs</h2><table><tr><th>run</th><th>values</th><th>error</th><th>log</th></tr>"
+        )
         for r in failed:
             values = {k[5:]: v for k, v in r.items() if k.startswith("axis:")}
             body.append(
                 f"<tr><td>{r['run']}</td><td>{esc(json.dumps(values))}</td>"
-                f"<td class='failed'>{esc(str(r.get('error')))}</td><td>{esc(str(r.get('log_dir')))}</td></tr>"
+                f"<td class='failed'>{esc(str(r.get('error')))}</td>"
+                f"<td>{esc(str(r.get('log_dir')))}</td></tr>"
             )
         body.append("</table>")
     body.append("<h2>Figures</h2>")
@@ -115,7 +121,9 @@ def render_sweep_html(name: str, rows: list[dict], summary: list[dict], axes: li
     )
 
 
-def write_sweep_html(out_dir: Path, name: str, rows: list[dict], summary: list[dict], axes: list[str], metrics: list[str]) -> Path:
+def write_sweep_html(
+    out_dir: Path, name: str, rows: list[dict], summary: list[dict], axes: list[str], metrics: list[str]
+) -> Path:
     path = out_dir / REPORT_FILE
     path.write_text(render_sweep_html(name, rows, summary, axes, metrics))
     return path

@@ -98,8 +98,8 @@ def write_tables(out_dir: Path, rows: list[dict]) -> list[Path]:
         for row in rows:
             writer.writerow({c: row.get(c) for c in cols})
     try:
-        import pyarrow as pa  # type: ignore[import-not-found]
-        import pyarrow.parquet as pq  # type: ignore[import-not-found]
+        import pyarrow as pa
+        import pyarrow.parquet as pq
     except ImportError:
         return written
     table = pa.Table.from_pylist([{c: row.get(c) for c in cols} for row in rows])

@@ -15,7 +15,9 @@ def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)))
 
 
-def run_local(tasks: list[RunTask], out_dir: str, workers: int | None = None) -> Iterator[tuple[RunTask, dict]]:
+def run_local(
+    tasks: list[RunTask], out_dir: str, workers: int | None = None
+) -> Iterator[tuple[RunTask, dict]]:
     """(task, outcome) for every task, in the order they finish."""
     # Threads only wait: each run is a child process, so a hung one is killed, not the pool.
     with ThreadPoolExecutor(max_workers=workers or default_workers()) as pool:

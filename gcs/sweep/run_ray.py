@@ -74,7 +74,9 @@ def connect(address: str, workers: int | None = None) -> None:
     ray.init(address=address, logging_level="WARNING", log_to_driver=False)
 
 
-def run_ray(tasks: list[RunTask], out_dir: str, address: str, workers: int | None = None) -> Iterator[tuple[RunTask, dict]]:
+def run_ray(
+    tasks: list[RunTask], out_dir: str, address: str, workers: int | None = None
+) -> Iterator[tuple[RunTask, dict]]:
     """(task, outcome) for every task, in the order they finish on the cluster."""
     ray = _ray()
     connect(address, workers)
@@ -88,7 +90,12 @@ def run_ray(tasks: list[RunTask], out_dir: str, address: str, workers: int | Non
                 try:
                     outcome = ray.get(ref)
                 except Exception as exc:  # the task's worker died twice (Ray retried it once)
-                    outcome = {"status": "failed", "ok": False, "error": f"Ray task failed: {exc}", "attempts": 2}
+                    outcome = {
+                        "status": "failed",
+                        "ok": False,
+                        "error": f"Ray task failed: {exc}",
+                        "attempts": 2,
+                    }
                 yield task, outcome
     finally:
         for ref in pending:

@@ -35,7 +35,9 @@ class SweepError(Exception):
     def __init__(self, problems: list[str], source: str = ""):
         self.problems = list(problems)
         self.source = source
-        super().__init__(f"{len(self.problems)} problem(s) in {source or 'the sweep'}:\n" + "\n".join(problems))
+        super().__init__(
+            f"{len(self.problems)} problem(s) in {source or 'the sweep'}:\n" + "\n".join(problems)
+        )
 
 
 class _Strict(BaseModel):

@@ -78,9 +78,7 @@ def write_summary(out_dir: Path, summary: list[dict]) -> Path:
 
 def format_summary(summary: list[dict], metrics: list[str]) -> str:
     """The summary as a text table (printed at the end of a sweep)."""
-    head = ["axis", "value", "runs", "ok", "failed", "success (95 % CI)"] + [
-        f"{m} med/p95" for m in metrics
-    ]
+    head = ["axis", "value", "runs", "ok", "failed", "success (95 % CI)"] + [f"{m} med/p95" for m in metrics]
     lines = [head]
     for e in summary:
         cells = [

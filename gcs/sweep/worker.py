@@ -24,7 +24,9 @@ def main(argv: list[str]) -> int:
         trace, metrics = simulate(mission)
     except Exception as exc:  # the run failed: its error goes in the report, the traceback to the log
         traceback.print_exc()
-        write_report(report_path, {"ok": False, "error": f"{type(exc).__name__}: {exc}", "simulator": "batch"})
+        write_report(
+            report_path, {"ok": False, "error": f"{type(exc).__name__}: {exc}", "simulator": "batch"}
+        )
         return 2
     ok = criteria_held(metrics) and not metrics["vehicles_lost"]
     report = {
