@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import shutil
 import socket
+import sys
 import time
 from pathlib import Path
 
@@ -215,6 +216,15 @@ def test_a_ray_address_nobody_answers_at_is_refused_within_seconds_naming_it():
     assert time.monotonic() - start < 5.0
     with pytest.raises(RayUnavailable, match="give auto, local, HOST:PORT"):
         check_address("nowhere")
+
+
+def test_without_ray_installed_ray_says_how_to_install_it(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` fails as when it is not installed
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(BATCH))
+    assert main(["sweep", str(path), "--ray", "auto", "--out", str(tmp_path / "out")]) == 2
+    assert "Ray is not installed: pip install '.[cluster]'" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 def test_the_ready_sweeps_in_sweeps_plan_every_run(tmp_path):

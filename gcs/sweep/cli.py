@@ -56,15 +56,18 @@ def run_sweep(
 ) -> SweepResult:  # fmt: skip
     """Plan, resume, fly, write: the whole sweep (SweepError or RayUnavailable before any run)."""
     tasks = plan_runs(spec, base_dir)
+    if ray is not None:
+        from gcs.sweep.run_ray import connect
+
+        connect(ray, workers)  # refused here, before anything runs, if it does not answer
     store = ResultStore(out_dir)
     todo = [t for t in tasks if not store.done(t.key)]
     skipped = len(tasks) - len(todo)
     log(f"sweep {spec.name}: {len(tasks)} runs ({spec.simulator}), {skipped} already done in {out_dir}")
     if todo:
         if ray is not None:
-            from gcs.sweep.run_ray import connect, run_ray
+            from gcs.sweep.run_ray import run_ray
 
-            connect(ray, workers)  # refused here, before anything runs, if it does not answer
             stream = run_ray(todo, str(out_dir), ray, workers)
         else:
             from gcs.sweep.run_local import run_local
