@@ -1,6 +1,7 @@
 """One run of a sweep, wherever it executes (a local pool thread or a Ray task).
 
-The run is a child process in its own session: `python -m gcs.sweep.worker` for a batch run,
+The run is a child process in its own session: for a batch run gcs/sweep/worker.py forked from
+a server process that has the simulator imported (multiprocessing's forkserver), for an SITL run
 `python -m gcs run --headless --clock lockstep --speedup max` for an SITL run (its vehicle
 processes are its children), with the run's own UDP ports drawn where it runs
 (gcs/sim/ports.py), so runs on one node never collide. A run that exits without a report, or
@@ -12,6 +13,7 @@ with an error in it, or outlives `timeout_s` (its whole process group is killed)
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import signal
 import subprocess
@@ -53,7 +55,10 @@ def _attempt(task: RunTask, run_dir: Path) -> dict:
     report_path = run_dir / "report.json"
     report_path.unlink(missing_ok=True)
     if task.simulator == "batch":
-        cmd = [sys.executable, "-m", "gcs.sweep.worker", str(mission_path), str(report_path)]
+        failed = _run_forked(task, mission_path, report_path, run_dir / "output.txt")
+        if failed is not None:
+            return failed
+        returncode: int | None = None
     else:
         base = free_udp_ports(task.n_vehicles)
         cmd = [
@@ -61,25 +66,26 @@ def _attempt(task: RunTask, run_dir: Path) -> dict:
             "--speedup", "max", "--base-port", str(base), "--report", str(report_path),
             "--log-dir", str(run_dir / "logs"),
         ]  # fmt: skip
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (code_root(), env.get("PYTHONPATH")) if p)
-    with open(run_dir / "output.txt", "wb") as output:
-        proc = subprocess.Popen(
-            cmd, stdout=output, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
-            start_new_session=True,
-        )  # fmt: skip
-        try:
-            proc.wait(timeout=task.timeout_s)
-        except subprocess.TimeoutExpired:
-            _kill_group(proc)
-            return {"status": "failed", "ok": False, "error": f"timed out after {task.timeout_s:g} s"}
-        finally:
-            if proc.poll() is None:  # interrupted (Ctrl-C, a cancelled task): leave nothing behind
-                _kill_group(proc)
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (code_root(), env.get("PYTHONPATH")) if p)
+        with open(run_dir / "output.txt", "wb") as output:
+            proc = subprocess.Popen(
+                cmd, stdout=output, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
+                start_new_session=True,
+            )  # fmt: skip
+            try:
+                proc.wait(timeout=task.timeout_s)
+            except subprocess.TimeoutExpired:
+                _kill_group(proc.pid, proc.wait)
+                return _timed_out(task)
+            finally:
+                if proc.poll() is None:  # interrupted (Ctrl-C, a cancelled task): leave nothing behind
+                    _kill_group(proc.pid, proc.wait)
+        returncode = proc.returncode
     if not report_path.exists():
         lines = (run_dir / "output.txt").read_text(errors="replace").strip().splitlines()
         last = lines[-1][-STDERR_TAIL:] if lines else "no output"
-        return {"status": "failed", "ok": False, "error": f"exit {proc.returncode} without a report: {last}"}
+        return {"status": "failed", "ok": False, "error": f"exit {returncode} without a report: {last}"}
     report = json.loads(report_path.read_text())
     if report.get("error"):
         return {"status": "failed", "ok": False, "error": str(report["error"]), "report": report}
@@ -91,15 +97,53 @@ def _attempt(task: RunTask, run_dir: Path) -> dict:
     }
 
 
-def _kill_group(proc: subprocess.Popen) -> None:
-    """End the run and every process it started (SITL vehicles): TERM, then KILL what is left."""
+def _timed_out(task: RunTask) -> dict:
+    return {"status": "failed", "ok": False, "error": f"timed out after {task.timeout_s:g} s"}
+
+
+def _forkserver():
+    """A process that has the batch simulator imported, from which each batch run is forked: a
+    run starts in milliseconds instead of a new Python's second of imports."""
+    global _CONTEXT
+    if _CONTEXT is None:
+        _CONTEXT = multiprocessing.get_context("forkserver")
+        _CONTEXT.set_forkserver_preload(["gcs.sweep.worker"])
+    return _CONTEXT
+
+
+_CONTEXT = None
+
+
+def _run_forked(task: RunTask, mission_path: Path, report_path: Path, output_path: Path) -> dict | None:
+    """The batch run in a forked child; a failed outcome if it timed out, else None."""
+    from gcs.sweep.worker import run_in_child
+
+    child = _forkserver().Process(
+        target=run_in_child, args=(str(mission_path), str(report_path), str(output_path)), daemon=False
+    )
+    child.start()
     try:
-        os.killpg(proc.pid, signal.SIGTERM)
-        proc.wait(timeout=KILL_GRACE_S)
+        child.join(task.timeout_s)
+        if child.exitcode is None:
+            _kill_group(child.pid, lambda timeout=None: child.join(timeout))
+            return _timed_out(task)
+    finally:
+        if child.exitcode is None:
+            _kill_group(child.pid, lambda timeout=None: child.join(timeout))
+    return None
+
+
+def _kill_group(pid: int | None, wait) -> None:
+    """End the run and every process it started (SITL vehicles): TERM, then KILL what is left."""
+    if pid is None:
+        return
+    try:
+        os.killpg(pid, signal.SIGTERM)
+        wait(timeout=KILL_GRACE_S)
     except (ProcessLookupError, subprocess.TimeoutExpired):
         pass
     try:
-        os.killpg(proc.pid, signal.SIGKILL)
+        os.killpg(pid, signal.SIGKILL)
     except ProcessLookupError:
         pass
-    proc.wait()
+    wait()

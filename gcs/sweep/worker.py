@@ -1,4 +1,5 @@
-"""One batch run in its own process: `python -m gcs.sweep.worker MISSION.yaml REPORT.json`.
+"""One batch run in its own process: `python -m gcs.sweep.worker MISSION.yaml REPORT.json`, or
+`run_in_child` forked from a server that has the simulator imported (gcs/sweep/execute.py).
 
 Flies the mission in the in-process batch simulator (gcs/sim/batch.py) and writes a report of
 the shape `gcs run --report` writes (ok, error, metrics, sim_duration_s), so the sweep reads
@@ -7,6 +8,7 @@ batch and SITL runs alike. Its own process so a hung run can be killed (gcs/swee
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 import traceback
@@ -40,6 +42,21 @@ def main(argv: list[str]) -> int:
     }
     write_report(report_path, report)
     return 0 if ok else 1
+
+
+def run_in_child(mission_path: str, report_path: str, output_path: str) -> None:
+    """The run as a forked child: its own session (killed with whatever it starts), its output
+    into output_path, its exit code that of main()."""
+    os.setsid()
+    fd = os.open(output_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    sys.stdout = open(1, "w", buffering=1, closefd=False)
+    sys.stderr = open(2, "w", buffering=1, closefd=False)
+    code = main([mission_path, report_path])
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 if __name__ == "__main__":
