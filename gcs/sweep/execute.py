@@ -12,8 +12,10 @@ with an error in it, or outlives `timeout_s` (its whole process group is killed)
 
 from __future__ import annotations
 
+import functools
 import json
 import multiprocessing
+import multiprocessing.context
 import os
 import signal
 import subprocess
@@ -101,17 +103,13 @@ def _timed_out(task: RunTask) -> dict:
     return {"status": "failed", "ok": False, "error": f"timed out after {task.timeout_s:g} s"}
 
 
-def _forkserver():
+@functools.cache
+def _forkserver() -> multiprocessing.context.ForkServerContext:
     """A process that has the batch simulator imported, from which each batch run is forked: a
     run starts in milliseconds instead of a new Python's second of imports."""
-    global _CONTEXT
-    if _CONTEXT is None:
-        _CONTEXT = multiprocessing.get_context("forkserver")
-        _CONTEXT.set_forkserver_preload(["gcs.sweep.worker"])
-    return _CONTEXT
-
-
-_CONTEXT = None
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["gcs.sweep.worker"])
+    return context
 
 
 def _run_forked(task: RunTask, mission_path: Path, report_path: Path, output_path: Path) -> dict | None:
