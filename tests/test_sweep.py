@@ -216,6 +216,15 @@ def test_a_ray_address_nobody_answers_at_is_refused_within_seconds_naming_it():
     assert time.monotonic() - start < 5.0
     with pytest.raises(RayUnavailable, match="give auto, local, HOST:PORT"):
         check_address("nowhere")
+    # Something listens, but it is not a Ray head (it accepts and says nothing).
+    with socket.socket() as mute:
+        mute.bind(("127.0.0.1", 0))
+        mute.listen()
+        address = f"127.0.0.1:{mute.getsockname()[1]}"
+        start = time.monotonic()
+        with pytest.raises(RayUnavailable, match=f"no Ray cluster answers at {address}"):
+            check_address(address)
+        assert time.monotonic() - start < 8.0
 
 
 def test_without_ray_installed_ray_says_how_to_install_it(monkeypatch, tmp_path, capsys):
