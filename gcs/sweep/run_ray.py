@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import socket
+import threading
 from collections.abc import Iterator
 from typing import Any
 
@@ -42,7 +43,8 @@ def _ray(address: str | None = None) -> Any:
 
 
 def check_address(address: str) -> None:
-    """Refuse an address nobody answers at, within CONNECT_TIMEOUT_S."""
+    """Refuse, within about CONNECT_TIMEOUT_S, an address where no Ray cluster answers: nothing
+    listens (TCP), or what answers is not a Ray head (its GCS gives no cluster id in time)."""
     hostport = address.removeprefix("ray://")
     host, sep, port = hostport.rpartition(":")
     if not sep or not port.isdigit() or not host:
@@ -54,6 +56,27 @@ def check_address(address: str) -> None:
         raise RayUnavailable(
             f"no Ray cluster answers at {address} ({exc.strerror or exc} within {CONNECT_TIMEOUT_S:g} s)"
         ) from None
+    if address.startswith("ray://"):
+        return  # Ray Client speaks its own protocol: ray.init tells
+    _ray()
+    from ray._raylet import GcsClient
+
+    outcome: list[BaseException | None] = []
+
+    def probe() -> None:
+        try:
+            GcsClient(address=hostport)
+            outcome.append(None)
+        except Exception as exc:  # a refusal of any kind: the address is not a Ray head
+            outcome.append(exc)
+
+    thread = threading.Thread(target=probe, daemon=True)  # abandoned if it never returns
+    thread.start()
+    thread.join(CONNECT_TIMEOUT_S)
+    if not outcome:
+        raise RayUnavailable(f"no Ray cluster answers at {address} (no reply within {CONNECT_TIMEOUT_S:g} s)")
+    if outcome[0] is not None:
+        raise RayUnavailable(f"no Ray cluster answers at {address} (what answers says: {outcome[0]})")
 
 
 def connect(address: str, workers: int | None = None) -> None:
