@@ -64,6 +64,10 @@ SLOW_TESTS: dict[str, dict[str, float]] = {
         "test_claim8_every_turn_shows_a_transient_that_decays": 33.5,
         "test_claim9_in_the_second_lap_the_formation_tracks_the_circle": 33.5,
     },
+    "test_sweep.py": {
+        # a run killed at its 5 s timeout twice (retried once); batch runs, no SITL process
+        "test_runs_that_raise_or_hang_are_retried_once_then_recorded_failed_and_the_sweep_goes_on": 12.3,
+    },
     "test_cli.py": {
         "test_clock_and_speedup_values_that_make_no_sense_are_refused_with_the_accepted_ones": 3.9,
     },

@@ -73,6 +73,7 @@ def local(tmp_path_factory):
     return sweep(BATCH, root / "batch"), sweep(SITL, root / "sitl")
 
 
+@pytest.mark.integration  # the sweep flies SITL runs over MAVLink
 def test_small_sweep_on_the_local_pool_flies_every_combination_and_writes_table_summary_report(local):
     batch, sitl = local
     assert len(batch.rows) == 8 and len(sitl.rows) == 2
@@ -105,6 +106,7 @@ def test_small_sweep_on_the_local_pool_flies_every_combination_and_writes_table_
     assert 0.6 < everything["success_lo95"] < 0.7 and everything["success_hi95"] == 1.0  # 8/8
 
 
+@pytest.mark.integration  # the sweep flies SITL runs over MAVLink
 def test_the_same_sweep_on_a_local_ray_cluster_gives_identical_rows(local, tmp_path):
     try:
         ray_batch = sweep(BATCH, tmp_path / "batch", ray="local")
@@ -120,7 +122,7 @@ def test_the_same_sweep_on_a_local_ray_cluster_gives_identical_rows(local, tmp_p
     assert comparable(ray_sitl.rows) == comparable(sitl.rows)
 
 
-def test_a_run_that_raises_and_one_that_hangs_are_retried_once_and_recorded_without_stopping_the_sweep(
+def test_runs_that_raise_or_hang_are_retried_once_then_recorded_failed_and_the_sweep_goes_on(
     tmp_path,
 ):
     data = {
@@ -144,6 +146,7 @@ def test_a_run_that_raises_and_one_that_hangs_are_retried_once_and_recorded_with
     assert "timed out after 5 s" in (result.out_dir / "sweep.html").read_text()
 
 
+@pytest.mark.integration  # the sweep flies SITL runs over MAVLink
 def test_resuming_flies_only_the_runs_not_recorded_and_a_changed_mission_flies_again(local, tmp_path):
     batch, _ = local
     out = tmp_path / "batch"
