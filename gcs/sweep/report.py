@@ -40,9 +40,12 @@ def axis_figure(rows: list[dict], summary: list[dict], axis: str, metrics: list[
     labels, pos = _axis_positions(rows, axis)
     fig = _figure(7.0, 2.2 * (len(metrics) + 1), 0.08, 0.95)
     by_value = {e["value"]: e for e in summary if e["axis"] == axis}
+    fig.subplots_adjust(left=0.15)  # room for the metric names
     xs = list(range(len(labels)))
     for k, metric in enumerate(metrics):
         ax = fig.add_subplot(len(metrics) + 1, 1, k + 1)
+        if not any(math.isfinite(_num(r, metric)) for r in rows):
+            ax.text(0.5, 0.5, f"no run reported {metric}", ha="center", va="center", transform=ax.transAxes)
         ax.plot(
             [pos[json.dumps(r.get(f"axis:{axis}"))] for r in rows], [_num(r, metric) for r in rows],
             "o", alpha=0.4, color="tab:blue",
@@ -69,9 +72,12 @@ def axis_figure(rows: list[dict], summary: list[dict], axis: str, metrics: list[
 def distribution_figure(rows: list[dict], metrics: list[str]) -> Figure:
     """Each metric's distribution over the runs (a sweep of seeds alone)."""
     fig = _figure(7.0, 2.2 * len(metrics), 0.1, 0.95)
+    fig.subplots_adjust(hspace=0.6)
     for k, metric in enumerate(metrics):
         ax = fig.add_subplot(len(metrics), 1, k + 1)
         x = [v for r in rows if math.isfinite(v := _num(r, metric))]
+        if not x:
+            ax.text(0.5, 0.5, f"no run reported {metric}", ha="center", va="center", transform=ax.transAxes)
         ax.hist(x, bins=max(5, min(30, len(x) // 2 or 1)))
         ax.set_xlabel(metric, fontsize=8)
         ax.set_ylabel("runs", fontsize=8)
