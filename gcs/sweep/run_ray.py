@@ -58,14 +58,13 @@ def check_address(address: str) -> None:
         ) from None
     if address.startswith("ray://"):
         return  # Ray Client speaks its own protocol: ray.init tells
-    _ray()
-    from ray._raylet import GcsClient
+    gcs_client = _ray()._raylet.GcsClient  # what ray.init connects with, called once here
 
     outcome: list[BaseException | None] = []
 
     def probe() -> None:
         try:
-            GcsClient(address=hostport)
+            gcs_client(address=hostport)
             outcome.append(None)
         except Exception as exc:  # a refusal of any kind: the address is not a Ray head
             outcome.append(exc)
