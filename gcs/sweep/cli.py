@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -118,6 +119,10 @@ def _duration(s: float) -> str:
 def sweep_main(args) -> int:
     from gcs.sweep.run_ray import RayUnavailable
 
+    def interrupted(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, interrupted)  # a scheduler's stop: as Ctrl-C, the runs ended
     try:
         spec, base_dir = load_sweep(args.sweep)
         out = args.out or Path("sweeps") / "out" / spec.name

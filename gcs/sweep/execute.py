@@ -20,9 +20,11 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
+from gcs.launcher import _die_with_parent
 from gcs.sim.ports import free_udp_ports
 from gcs.sweep.expand import RunTask
 
@@ -41,6 +43,9 @@ def execute(task: RunTask, out_dir: str) -> dict:
     start = time.monotonic()
     outcome: dict = {}
     for attempt in range(1, task.retries + 2):
+        if _STOPPING.is_set():  # the sweep was interrupted: no new attempt
+            outcome = {"status": "failed", "ok": False, "error": "the sweep was interrupted"}
+            break
         outcome = _attempt(task, run_dir / f"attempt{attempt}")
         outcome["attempts"] = attempt
         if outcome["status"] != "failed":
@@ -73,8 +78,9 @@ def _attempt(task: RunTask, run_dir: Path) -> dict:
         with open(run_dir / "output.txt", "wb") as output:
             proc = subprocess.Popen(
                 cmd, stdout=output, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
-                start_new_session=True,
+                start_new_session=True, preexec_fn=_die_with_parent,  # a killed Ray worker: the run ends
             )  # fmt: skip
+            _LIVE.add(proc.pid)
             try:
                 proc.wait(timeout=task.timeout_s)
             except subprocess.TimeoutExpired:
@@ -83,6 +89,7 @@ def _attempt(task: RunTask, run_dir: Path) -> dict:
             finally:
                 if proc.poll() is None:  # interrupted (Ctrl-C, a cancelled task): leave nothing behind
                     _kill_group(proc.pid, proc.wait)
+                _LIVE.discard(proc.pid)
         returncode = proc.returncode
     if not report_path.exists():
         lines = (run_dir / "output.txt").read_text(errors="replace").strip().splitlines()
@@ -120,6 +127,8 @@ def _run_forked(task: RunTask, mission_path: Path, report_path: Path, output_pat
         target=run_in_child, args=(str(mission_path), str(report_path), str(output_path)), daemon=False
     )
     child.start()
+    assert child.pid is not None
+    _LIVE.add(child.pid)
     try:
         child.join(task.timeout_s)
         if child.exitcode is None:
@@ -128,7 +137,23 @@ def _run_forked(task: RunTask, mission_path: Path, report_path: Path, output_pat
     finally:
         if child.exitcode is None:
             _kill_group(child.pid, lambda timeout=None: child.join(timeout))
+        _LIVE.discard(child.pid)
     return None
+
+
+_LIVE: set[int] = set()  # the process groups of the runs flying in this process right now
+_STOPPING = threading.Event()
+
+
+def kill_running() -> None:
+    """End every run this process is flying (the sweep was interrupted): their threads then
+    return at once instead of waiting for runs nobody will record."""
+    _STOPPING.set()
+    for pid in list(_LIVE):
+        try:
+            os.killpg(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
 
 
 def _kill_group(pid: int | None, wait) -> None:

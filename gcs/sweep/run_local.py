@@ -7,7 +7,7 @@ import os
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 
-from gcs.sweep.execute import execute
+from gcs.sweep.execute import execute, kill_running
 from gcs.sweep.expand import RunTask
 
 
@@ -28,5 +28,7 @@ def run_local(
                 for fut in done:
                     yield pending.pop(fut), fut.result()
         finally:
-            for fut in pending:
-                fut.cancel()
+            if pending:  # interrupted: nothing left running, nothing left to start
+                for fut in pending:
+                    fut.cancel()
+                kill_running()

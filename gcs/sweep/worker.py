@@ -13,6 +13,7 @@ import sys
 import time
 import traceback
 
+from gcs.launcher import _die_with_parent
 from gcs.mission.loader import load_mission
 from gcs.report import criteria_held, write_report
 from gcs.sim.batch import simulate
@@ -48,6 +49,7 @@ def run_in_child(mission_path: str, report_path: str, output_path: str) -> None:
     """The run as a forked child: its own session (killed with whatever it starts), its output
     into output_path, its exit code that of main()."""
     os.setsid()
+    _die_with_parent()  # the fork server's owner (a sweep, a Ray worker) killed: the run ends with it
     fd = os.open(output_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     os.dup2(fd, 1)
     os.dup2(fd, 2)
