@@ -8,6 +8,12 @@ Two signs, each warned about (log and the report's `warnings`), never a reason t
   MISMATCHES_TO_WARN of the last WINDOW reports that are none of them mean someone else's
   setpoints are being flown (a few mismatches around a mode change are the vehicle's own
   setpoint, hence the window). The stream's rate is set in gcs/runner.py (QUIET_STREAMS_HZ).
+  A report is judged only once the vehicle's next HEARTBEAT is heard, and only when that one and
+  the one before both showed OFFBOARD: the GCS knows the mode from the 1 Hz heartbeat, so a
+  report judged on arrival may belong to a mode the vehicle has already left (its own offboard-
+  loss failsafe, or a LAND failsafe seen when a cut link comes back before its heartbeat, whose
+  target is the vehicle's own; the rejoin's hold stream is sent meanwhile). Such reports are
+  dropped, not counted.
 - another station's HEARTBEAT (MAV_TYPE_GCS, another sysid) arriving on the vehicle's port.
 """
 
@@ -36,6 +42,10 @@ class StrangerWatch:
         self._sent: deque[tuple[int, tuple[float, ...]]] = deque(maxlen=RECENT_SENT)
         self._sent_since_report = 0
         self._window: deque[bool] = deque(maxlen=WINDOW)
+        # Reports heard since the last heartbeat (foreign? and its text), judged at the next one
+        # (bounded: heartbeats lost in a row on a lossy link leave only the latest few).
+        self._pending: deque[tuple[bool, str]] = deque(maxlen=4 * WINDOW)
+        self._offboard_at_last_heartbeat = False
         self._alarm = False
         self.foreign_setpoint_reports = 0
         self.foreign_stations: set[tuple[int, tuple[str, int]]] = set()
@@ -46,21 +56,37 @@ class StrangerWatch:
         self._sent_since_report += 1
 
     def observed_target(self, msg) -> None:
-        """The vehicle's POSITION_TARGET_LOCAL_NED."""
+        """The vehicle's POSITION_TARGET_LOCAL_NED: matched now, judged at the next heartbeat."""
         streaming, self._sent_since_report = self._sent_since_report > 0, 0
         if not streaming or not self._sent or not self.offboard():
             return
         got_mask = msg.type_mask & _POS_VEL_MASK
         got = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
         ours = any(m == got_mask and _close(got, v, m) for m, v in self._sent)
-        self._window.append(not ours)
-        if not ours:
+        self._pending.append((not ours, f"x {msg.x:.1f} y {msg.y:.1f} z {msg.z:.1f}"))
+
+    def own_heartbeat(self) -> None:
+        """The vehicle's own HEARTBEAT (after the fleet took its mode): the reports since the
+        previous one count if the vehicle was in OFFBOARD at both, else they are dropped."""
+        offboard = self.offboard()
+        pending = list(self._pending)
+        self._pending.clear()
+        if not (offboard and self._offboard_at_last_heartbeat):
+            self._offboard_at_last_heartbeat = offboard
+            return
+        self._offboard_at_last_heartbeat = offboard
+        for foreign, where in pending:
+            self._judge(foreign, where)
+
+    def _judge(self, foreign: bool, where: str) -> None:
+        self._window.append(foreign)
+        if foreign:
             self.foreign_setpoint_reports += 1
         if not self._alarm and sum(self._window) >= MISMATCHES_TO_WARN:
             self._alarm = True
             self.warn(
                 f"{self.vehicle_id}: the vehicle is tracking setpoints this GCS did not send "
-                f"(x {msg.x:.1f} y {msg.y:.1f} z {msg.z:.1f}): another station is commanding it"
+                f"({where}): another station is commanding it"
             )
         elif self._alarm and len(self._window) == WINDOW and not any(self._window):
             self._alarm = False

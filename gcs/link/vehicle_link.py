@@ -154,9 +154,12 @@ class VehicleLink(asyncio.DatagramProtocol):
             if not self._accept_peer(addr):
                 continue
             self._resolve_waiters(msg)
-            if watch is not None and msg.get_msgId() == MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
+            msg_id = msg.get_msgId()
+            if watch is not None and msg_id == MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
                 watch.observed_target(msg)
             self.on_message(self.vehicle_id, msg)
+            if watch is not None and msg_id == MAV.MAVLINK_MSG_ID_HEARTBEAT:
+                watch.own_heartbeat()  # after the fleet has read its mode
 
     # ------------------------------------------------------------------ lockstep
     def start_counting(self, source: tuple[str, int]) -> None:
