@@ -6,9 +6,11 @@ Every scenario flies 3 PX4 quads (gcs.mission.generated.grid_mission(3), 3 m tak
 on the wall clock as a fleet launched by hand, `gcs run --attach --clock wall` through the lossy
 UDP proxy (gcs/sim/fault_flight.py, gcs/sim/lossy_proxy.py), as tests/test_faults.py does.
 A scenario is a row of SCENARIOS: its loss and delay, the formation's length, and what it does
-when the GCS prints a line (cut a link, kill a vehicle, send a stranger's frames). To add one,
-add a row (a killed-and-resumed GCS is the next). Per vehicle the table gives the report's
-`vehicle_outcomes`: how it ended, its failsafe, its rejoins, its history.
+when the GCS prints a line (cut a link, kill a vehicle, send a stranger's frames), whether the
+fleet signs (MAVLink 2 signing, a key shared by the vehicles and the GCS), or its own flight
+driver (the killed and resumed GCS: gcs.sim.fault_flight.fly_killed_and_resumed). To add one,
+add a row. Per vehicle the table gives the report's `vehicle_outcomes`: how it ended, its
+failsafe, its rejoins, its history; what a scenario's stranger heard back goes under the table.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gcs.mission.generated import grid_mission
-from gcs.sim.fault_flight import OnLine, fly_through_proxy
+from gcs.sim.fault_flight import OnLine, fly_killed_and_resumed, fly_through_proxy
 from gcs.sim.lossy_proxy import LossyProxy
 from mavproto.codec import MAV, new_mavlink
 
@@ -39,39 +41,45 @@ class Scenario:
     loss: float = 0.0
     delay_s: float = 0.0
     seed: int = 1
-    # Called once per run: returns what to do on each line the GCS prints (None: nothing).
+    # Called once per run: returns what to do on each line the GCS prints (None: nothing); an
+    # OnLine with a `notes` list says there what it saw (printed under the table).
     on_line: Callable[[], OnLine] | None = None
+    signed: bool = False  # vehicles and GCS sign with one key (gcs run --signing-key-file)
+    # Its own flight: (mission data, workdir, scenario) -> report; None: fly_through_proxy.
+    flight: Callable[[dict, Path, Scenario], dict] | None = None
 
 
-def at_formation(action: Callable[[LossyProxy, list], None], after_s: float = 0.0) -> Callable[[], OnLine]:
-    """`action(proxy, vehicles)` once, `after_s` wall seconds after the formation starts."""
+class AtFormation:
+    """`action(proxy, vehicles, notes)` once, `after_s` wall seconds after the formation starts."""
 
-    def make() -> OnLine:
-        done = {"started": False}
+    def __init__(self, action: Callable[..., None], after_s: float) -> None:
+        self.action, self.after_s = action, after_s
+        self.started = False
+        self.notes: list[str] = []
 
-        def on_line(line: str, proxy: LossyProxy, vehicles: list) -> None:
-            if FORMATION_LINE in line and not done["started"]:
-                done["started"] = True
-                threading.Timer(after_s, action, (proxy, vehicles)).start()
+    def __call__(self, line: str, proxy: LossyProxy, vehicles: list) -> None:
+        if FORMATION_LINE in line and not self.started:
+            self.started = True
+            threading.Timer(self.after_s, self.action, (proxy, vehicles, self.notes)).start()
 
-        return on_line
 
-    return make
+def at_formation(action: Callable[..., None], after_s: float = 0.0) -> Callable[[], OnLine]:
+    return lambda: AtFormation(action, after_s)
 
 
 def cut_link(index: int, seconds: float) -> Callable[[LossyProxy, list], None]:
-    return lambda proxy, vehicles: proxy.cut(index, seconds)
+    return lambda proxy, vehicles, notes: proxy.cut(index, seconds)
 
 
 def kill_vehicle(index: int) -> Callable[[LossyProxy, list], None]:
-    return lambda proxy, vehicles: vehicles[index].kill()
+    return lambda proxy, vehicles, notes: vehicles[index].kill()
 
 
 def spoofed_heartbeats(index: int, seconds: float = 5.0) -> Callable[[LossyProxy, list], None]:
     """A stranger claims vehicle `index`'s sysid from a new address: PX4 quad heartbeats at
     1 Hz straight to the GCS's port for that vehicle."""
 
-    def act(proxy: LossyProxy, vehicles: list) -> None:
+    def act(proxy: LossyProxy, vehicles: list, notes: list[str]) -> None:
         mav = new_mavlink(index + 1, 1)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
             for _ in range(int(seconds)):
@@ -86,7 +94,7 @@ def stranger_setpoints(index: int, seconds: float = 2.0) -> Callable[[LossyProxy
     """A stranger (sysid 254) streams position setpoints to vehicle `index` at 50 Hz, straight to
     its address: 3 m east and 6 m up of the formation's frame origin."""
 
-    def act(proxy: LossyProxy, vehicles: list) -> None:
+    def act(proxy: LossyProxy, vehicles: list, notes: list[str]) -> None:
         addr = proxy.lanes[index].vehicle_addr
         if addr is None:
             return
@@ -100,6 +108,68 @@ def stranger_setpoints(index: int, seconds: float = 2.0) -> Callable[[LossyProxy
                 time.sleep(0.02)
 
     return act
+
+
+def forced_disarm(index: int, tries: int = 3) -> Callable[[LossyProxy, list, list[str]], None]:
+    """A stranger (sysid 254, unsigned, as a pymavlink script would) sends vehicle `index`
+    MAV_CMD_COMPONENT_ARM_DISARM(0, 21196), the forced disarm, addressed to it (target sysid
+    index + 1, component 1), straight to its address, `tries` times 0.3 s apart; notes the
+    COMMAND_ACKs it hears back (none: refused without a word, as a signing vehicle does)."""
+
+    def act(proxy: LossyProxy, vehicles: list, notes: list[str]) -> None:
+        addr = proxy.lanes[index].vehicle_addr
+        if addr is None:
+            notes.append("the stranger found no vehicle address")
+            return
+        mav = new_mavlink(254, 190)
+        acks: list[str] = []
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.settimeout(0.05)
+            start = time.monotonic()
+            sent = 0
+            while time.monotonic() < start + tries * 0.3 + 1.0:  # 1 s more for the answers
+                if sent < tries and time.monotonic() >= start + sent * 0.3:
+                    cmd = mav.command_long_encode(
+                        index + 1, 1, MAV.MAV_CMD_COMPONENT_ARM_DISARM, sent, 0, 21196, 0, 0, 0, 0, 0
+                    )
+                    sock.sendto(cmd.pack(mav), addr)
+                    sent += 1
+                try:
+                    data = sock.recv(4096)
+                except TimeoutError:
+                    continue
+                for msg in mav.parse_buffer(data) or []:
+                    if msg.get_type() == "COMMAND_ACK" and msg.command == MAV.MAV_CMD_COMPONENT_ARM_DISARM:
+                        acks.append(MAV.enums["MAV_RESULT"][msg.result].name)
+        notes.append(
+            f"the stranger sent uav{index + 1} {tries} forced disarms (21196); heard back: "
+            + (", ".join(acks) if acks else "nothing")
+        )
+
+    return act
+
+
+def killed_and_resumed(kill_at_mission_s: float, orphan_s: float) -> Callable[[dict, Path, Scenario], dict]:
+    """The GCS killed (SIGKILL) once the mission time it writes in its run directory reaches
+    `kill_at_mission_s`, the fleet left alone `orphan_s` wall s (its modes heard meanwhile), then
+    `gcs run --attach --resume RUN_DIR` takes it over and finishes."""
+
+    def flight(data: dict, workdir: Path, sc: Scenario) -> dict:
+        report = fly_killed_and_resumed(
+            data, workdir, kill_at_mission_s, orphan_s, loss=sc.loss, delay_s=sc.delay_s, seed=sc.seed
+        )
+        killed = report["_killed_state"]
+        orphans = "; ".join(f"{vid} {' -> '.join(m)}" for vid, m in sorted(report["_orphan_modes"].items()))
+        found = next((ln for ln in report["_output"].splitlines() if "resuming " in ln), "")
+        report["_notes"] = [
+            f"killed at mission time {killed['mission_time_s']:.1f} s (the state it last wrote); "
+            f"modes heard in the {orphan_s:g} s alone: {orphans or 'none'}",
+            f"resumed: mission_time_start_s {report['mission_time_start_s']}, "
+            f"resumed {report['resumed']}; {found.strip()}",
+        ]
+        return report
+
+    return flight
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -125,6 +195,23 @@ SCENARIOS: dict[str, Scenario] = {
         duration_s=15.0,
         on_line=at_formation(stranger_setpoints(0), after_s=2.0),
     ),
+    "killed GCS resumed": Scenario(
+        "the GCS killed (SIGKILL) 5 s into a 20 s formation, the fleet alone 4 s, then "
+        "`gcs run --attach --resume RUN_DIR`",
+        duration_s=20.0,
+        flight=killed_and_resumed(kill_at_mission_s=5.0, orphan_s=4.0),
+    ),
+    "stranger disarm": Scenario(
+        "a stranger (sysid 254, unsigned) sends uav2 a forced disarm (21196) 3 s into the formation",
+        duration_s=15.0,
+        on_line=at_formation(forced_disarm(1), after_s=3.0),
+    ),
+    "stranger disarm, signed": Scenario(
+        "the same forced disarm, the fleet signing (gcs run --signing-key-file, vehicles with the key)",
+        duration_s=15.0,
+        signed=True,
+        on_line=at_formation(forced_disarm(1), after_s=3.0),
+    ),
 }
 
 
@@ -138,14 +225,25 @@ def mission(name: str, duration_s: float) -> dict:
 
 def fly(name: str, sc: Scenario, workdir: Path) -> dict:
     start = time.monotonic()
-    report = fly_through_proxy(
-        mission(name, sc.duration_s),
-        workdir,
-        loss=sc.loss,
-        delay_s=sc.delay_s,
-        seed=sc.seed,
-        on_line=sc.on_line() if sc.on_line else None,
-    )
+    data = mission(name, sc.duration_s)
+    if sc.flight is not None:
+        report = sc.flight(data, workdir, sc)
+    else:
+        key_file = None
+        if sc.signed:
+            key_file = workdir / "fleet.key"
+            key_file.write_text("a fleet passphrase for the fault bench\n")
+        on_line = sc.on_line() if sc.on_line else None
+        report = fly_through_proxy(
+            data,
+            workdir,
+            loss=sc.loss,
+            delay_s=sc.delay_s,
+            seed=sc.seed,
+            on_line=on_line,
+            signing_key_file=key_file,
+        )
+        report["_notes"] = list(getattr(on_line, "notes", []))
     report["_wall_s"] = time.monotonic() - start
     report["_duration_s"] = sc.duration_s
     return report
@@ -185,9 +283,11 @@ def print_row(name: str, report: dict) -> None:
 
 def print_notes(name: str, report: dict) -> None:
     """The error and the warnings of a run, under the table."""
-    notes = ([f"error: {report['error']}"] if report["error"] else []) + [
-        f"warning: {w}" for w in report.get("warnings", [])
-    ]
+    notes = (
+        ([f"error: {report['error']}"] if report["error"] else [])
+        + [f"warning: {w}" for w in report.get("warnings", [])]
+        + report.get("_notes", [])
+    )
     failed = [k for k, c in report["metrics"]["criteria"].items() if not c["held"]]
     if failed:
         notes.append(f"criteria not met: {', '.join(failed)}")
