@@ -74,6 +74,8 @@ def test_a_vehicle_whose_link_is_cut_for_5_s_takes_its_failsafe_and_rejoins_whil
     assert any(e.startswith("rejoined the formation") for e in events), events
     assert not cut_one["out_of_formation"]  # in the formation again at the end
     assert all(not outcomes[v]["history"] for v in ("uav1", "uav2")), "the others never left it"
+    # Its own land target and the rejoin's hold stream are no stranger's (gcs/link/stranger_watch.py).
+    assert report["warnings"] == [], report["warnings"]
     assert_landed_and_complete(report, 30.0)
     assert report["metrics"]["min_separation_m"] > 3.0
     assert report["metrics"]["formation_error_final_m"] < 0.5, report["metrics"]["formation_error_final_m"]
