@@ -223,7 +223,10 @@ def test_a_vehicle_paused_off_the_lockstep_clock_is_taken_back_and_rejoins_the_f
     # uav3 is stopped (SIGSTOP) for 4 wall s when the formation begins: the barrier drops it
     # after 3 s (the fleet goes on), then it reports again and is taken back on the clock
     # (gcs/link/lockstep_master.py _readmit), its link is heard, and it rejoins the formation.
-    data = short_grid("paused", duration_s=30.0)
+    data = short_grid("paused", duration_s=20.0)
+    # Hold, not the default land: a land failsafe that gets through before the rejoin would put
+    # it down (a landed vehicle stays out), and which comes first depends on the wall clock.
+    data["vehicle_failsafe"] = "hold"
 
     def pause(base: int, _log_dir: Path) -> None:
         (victim,) = vehicle_processes_streaming_to(base + 2, 1)
@@ -231,7 +234,9 @@ def test_a_vehicle_paused_off_the_lockstep_clock_is_taken_back_and_rejoins_the_f
         time.sleep(4.0)
         os.kill(victim, signal.SIGCONT)
 
-    report = run_with(data, tmp_path, "phase: formation", pause)
+    # At most 2x: the two others must not finish the 20 s formation before uav3 is back (4 wall s;
+    # uncapped on a quiet machine they would).
+    report = run_with(data, tmp_path, "phase: formation", pause, "--speedup", "2")
     output = report["_output"]
     assert "uav3 dropped from the clock" in output, output
     assert "uav3 reports again; back on the clock" in output, output
@@ -242,6 +247,6 @@ def test_a_vehicle_paused_off_the_lockstep_clock_is_taken_back_and_rejoins_the_f
     assert got["ended"] == "landed and disarmed", got
     for vid in ("uav1", "uav2"):
         assert not outcomes(report)[vid]["history"], f"{vid} never left the formation"
-    assert report["error"] is None and report["sim_duration_s"] == pytest.approx(30.0), output
+    assert report["error"] is None and report["sim_duration_s"] == pytest.approx(20.0), output
     assert all(not v["armed"] for v in report["vehicles"]), "every vehicle landed and disarmed"
     assert report["metrics"]["min_separation_m"] > 3.0
