@@ -115,6 +115,20 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("run_dir", metavar="RUN_DIR")
     rep.add_argument("--out", metavar="FILE", help="write it here instead of RUN_DIR/report.html")
 
+    play = sub.add_parser(
+        "replay", help="serve a finished run's dashboard again from its logs (no vehicle is started)"
+    )
+    play.add_argument("run_dir", metavar="RUN_DIR", help="the run's --log-dir (runs/<mission>-<time>)")
+    play.add_argument("--port", type=int, default=8080, help="dashboard HTTP port (next free one if taken)")
+    play.add_argument(
+        "--dashboard-host",
+        default="127.0.0.1",
+        help="address to listen on (beyond loopback a token is required)",
+    )
+    play.add_argument("--dashboard-token", help="token the URL must carry (default: random beyond loopback)")
+    play.add_argument("--speed", type=_speedup, default=1.0, help="playback speed-up (default 1)")
+    play.add_argument("--paused", action="store_true", help="start paused at the beginning")
+
     cmds = sub.add_parser(
         "fleet-commands", help="print the `python -m sitl` command line of every vehicle of a mission"
     )
@@ -172,6 +186,15 @@ def main(argv: list[str] | None = None) -> int:
         from gcs.report_html import report_main
 
         return report_main(args.run_dir, args.out)
+    if args.command == "replay":
+        from gcs.replay import replay_main
+
+        if args.speed is None:
+            print("gcs replay: --speed takes a number > 0", file=sys.stderr)
+            return 2
+        return replay_main(
+            args.run_dir, args.port, args.dashboard_host, args.dashboard_token, args.speed, args.paused
+        )
     try:
         mission = load_mission(args.mission)
     except MissionError as err:

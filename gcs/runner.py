@@ -52,6 +52,7 @@ from gcs.operator_commands import OperatorCommands
 from gcs.phases import LandingIncomplete, MissionAborted
 from gcs.planners.base import Planner, PlannerStepInfo, SetpointCommand, VehicleObservation
 from gcs.recovery import command_failsafe, rejoin
+from gcs.replay_log import ReplayLogWriter, start_replay_log
 from gcs.report import Trace, compute_metrics, criteria_held, timing_metrics
 from gcs.resume import take_over
 from gcs.run_state import ResumePoint, RunStateWriter
@@ -142,6 +143,7 @@ class MissionRunner:
         self.fleet = Fleet(mission.origin.geo_point(), {vid: k + 1 for k, vid in enumerate(self.ids)})
         self.links: dict[str, VehicleLink] = {}
         self.tlog: TlogWriter | None = None
+        self.replay_log: ReplayLogWriter | None = None  # what a replay needs besides the tlog
         self.status = RunStatus()
         self.trace = Trace(self.ids)
         self.truth_source = "SIM_STATE"
@@ -211,6 +213,8 @@ class MissionRunner:
         stamp = f"[{self.clock.now_s():8.2f}s]"
         self.status.events.append(f"{stamp} {text}")
         print(f"gcs {stamp} {text}", flush=True)
+        if self.replay_log is not None:
+            self.replay_log.log(self.clock.now_s(), text)
 
     # ------------------------------------------------------------------ run
     async def run(self) -> dict:
@@ -298,6 +302,9 @@ class MissionRunner:
                     link.transport.close()
             if self.tlog is not None:
                 self.tlog.close()
+            if self.replay_log is not None:
+                self.replay_log.phase(self.clock.now_s(), "done")
+                self.replay_log.close()
         return self._report(error, flown, time.monotonic() - wall0)
 
     def _notify(self) -> None:
@@ -309,6 +316,8 @@ class MissionRunner:
         self._state_started = True
         self._write_state()
         self._mark_phase(phase)
+        if self.replay_log is not None:
+            self.replay_log.phase(self.clock.now_s(), phase)
         self._log(f"phase: {phase}")
         self._notify()
 
@@ -402,6 +411,7 @@ class MissionRunner:
         self.tlog = TlogWriter(self.options.log_dir / "gcs.tlog", append=resuming)
         for link in self.links.values():
             link.tlog = self.tlog
+        self.replay_log = start_replay_log(self)
 
     async def _refuse_stale_fleet(self) -> None:
         """Before starting vehicles: nobody may be talking on our ports already (a fleet left
@@ -439,6 +449,8 @@ class MissionRunner:
         while True:
             for link in self.links.values():
                 link.send_heartbeat()
+            if self.replay_log is not None:
+                self.replay_log.clock(self.clock.now_s())
             await self.clock.sleep(1.0)
 
     async def _for_all(self, fn) -> None:
@@ -535,6 +547,8 @@ class MissionRunner:
             commands = await self._planner_step(planner, t_mission, obs)
             self.planner_info = planner.last_info
             self.trace.add_planner_step(planner.last_info)
+            if self.replay_log is not None:
+                self.replay_log.step(now, t_mission, self.trace, planner.last_info, self.lost)
             for vid, kind in planner.last_info.fallbacks.items():
                 self._log_fallback(vid, kind)
             if isinstance(self.clock, LockstepClock) and self._latency == "measured":

@@ -614,6 +614,8 @@ class Dashboard:
         self._bodies[v.id].wxyz = quat_ned_frd_to_enu_flu(quat_from_euler(*v.attitude_rpy_rad))
         trail = self._trails[v.id]
         changed = False
+        if trail and v.position_time_s < trail[-1][0]:  # time went back (a replay's scrubber)
+            trail.clear()
         if not trail or v.position_time_s - trail[-1][0] >= TRAIL_SAMPLE_S:
             trail.append((v.position_time_s, position_enu_m))
             changed = True

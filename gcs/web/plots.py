@@ -92,7 +92,10 @@ class LivePlots:
                 title=title,
                 bands=bands,
                 height=CHART_HEIGHT_PX,
-                scales={"x": {"auto": False, "range": (0.0, 1.0)}, "y": {"auto": False, "range": (0.0, 1.0)}},
+                scales={
+                    "x": {"time": False, "auto": False, "range": (0.0, 1.0)},  # seconds, not dates
+                    "y": {"auto": False, "range": (0.0, 1.0)},
+                },
             )
 
         self.slot_chart = chart("slot error (m)", per_vehicle, bands)
@@ -103,6 +106,10 @@ class LivePlots:
     def _consume(self, source) -> None:
         trace = source.trace
         n = len(trace.t_s)
+        if n < self._read:  # the trace got shorter: a replay went back; draw again from its start
+            self._read, self._last_t = 0, -math.inf
+            self.t, self.slot, self.closest, self.solve, self.speed = [], [], [], [], []
+            self._dirty = True
         solve_ms = trace.solve_ms[-1] if trace.solve_ms else math.nan
         for k in range(self._read, n):
             t_s = trace.t_s[k]
@@ -136,7 +143,7 @@ class LivePlots:
         top = float(values.max()) if values.size else 1.0
         low = min(0.0, float(values.min()))
         handle.scales = {
-            "x": {"auto": False, "range": (float(t[0]), float(max(t[-1], t[0] + 1.0)))},
+            "x": {"time": False, "auto": False, "range": (float(t[0]), float(max(t[-1], t[0] + 1.0)))},
             "y": {"auto": False, "range": (low, max(top * 1.1, low + 1e-3))},
         }
         handle.data = (t, *columns)
@@ -148,6 +155,10 @@ class LivePlots:
             return
         self._last_push, self._dirty = now, False
         t = np.array(self.t)
+        if not len(t):  # emptied by a replay going back before the formation
+            for chart in (self.slot_chart, self.pair_chart, self.solve_chart, self.speed_chart):
+                chart.data = tuple(np.zeros(0) for _ in chart.data)
+            return
         self._push(self.slot_chart, t, self._columns(self.slot))
         pair = [np.array(self.closest)]
         lines = [v for v in (self.min_separation_m, self.d_safe_m) if v is not None]
