@@ -115,10 +115,24 @@ async def click(page, locator) -> None:
 
 
 async def fleet_command(page, label: str) -> None:
-    """A fleet button, then the Confirm it asks for."""
-    await click(page, page.get_by_role("button", name=label, exact=True))
+    """A fleet button, then the Confirm it asks for (each pressed again if the page did not take it:
+    on a loaded machine the panel can move between finding a button and the click)."""
+    for _ in range(3):
+        await click(page, page.get_by_role("button", name=label, exact=True))
+        try:
+            await page_shows(page, f"{label} acts on all", 10.0)
+            break
+        except AssertionError:
+            continue
     await page_shows(page, f"{label} acts on all")
-    await click(page, page.get_by_role("button", name="Confirm", exact=True))
+    for _ in range(3):
+        await click(page, page.get_by_role("button", name="Confirm", exact=True))
+        deadline = time.monotonic() + 10.0
+        while f"{label} acts on all" in await panel_text(page) and time.monotonic() < deadline:
+            await asyncio.sleep(0.1)
+        if f"{label} acts on all" not in await panel_text(page):
+            return
+    raise AssertionError(f"{label}'s Confirm was not taken")
 
 
 async def chart_png(page) -> bytes:
