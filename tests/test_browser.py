@@ -151,7 +151,10 @@ async def chart_png(page) -> bytes:
 
 async def main_canvas_png(page) -> bytes:
     canvas = page.locator("canvas").nth(1)  # viser's 3-D view (the first is a 0 x 0 helper)
-    assert await canvas.evaluate("c => [c.width, c.height]") == list(VIEW_PX), "the view fills the page"
+    # Its size on the page (viser lowers the drawing resolution when frames come slowly; the
+    # screenshot is taken at page pixels either way).
+    box = await canvas.evaluate("c => { const r = c.getBoundingClientRect(); return [r.width, r.height]; }")
+    assert box == list(VIEW_PX), f"the view does not fill the page: {box}"
     return await canvas.screenshot()
 
 
