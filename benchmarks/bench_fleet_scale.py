@@ -36,6 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from gcs.mission.generated import grid_mission  # noqa: E402
+from gcs.sim.ports import free_udp_ports  # noqa: E402
 
 TICK = os.sysconf("SC_CLK_TCK")
 WALL_SPEEDUPS = (1, 2, 4, 8, 12, 16, 24, 32)
@@ -71,30 +72,11 @@ def children(pid: int) -> list[int]:
     return [int(x) for x in out]
 
 
-def free_base_port(count: int) -> int:
-    import socket
-
-    for base in range(20000, 60000, 500):
-        socks = []
-        try:
-            for k in list(range(count)) + [1000 + k for k in range(count)]:
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + k))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free block of UDP ports")
-
-
 def fly(mission: Path, n: int, workdir: Path, label: str, *args: str) -> dict:
     """One `gcs run`; the report plus what was measured around the formation phase."""
     report_path = workdir / f"{label}.json"
     cmd = [
-        sys.executable, "-m", "gcs", "run", str(mission), "--headless", "--base-port", str(free_base_port(n)),
+        sys.executable, "-m", "gcs", "run", str(mission), "--headless", "--base-port", str(free_udp_ports(n)),
         "--report", str(report_path), "--log-dir", str(workdir / f"{label}-logs"), *args,
     ]  # fmt: skip
     wall0 = time.monotonic()

@@ -25,15 +25,14 @@ it), is answered at once and not sent.
 from __future__ import annotations
 
 import asyncio
-import math
 import time
 from collections import deque
 from dataclasses import dataclass
 
 from gcs.link.vehicle_link import CommandFailed
 from gcs.planners.base import SetpointCommand
+from gcs.recovery import send_vehicle_action
 from mavproto.codec import MAV
-from mavproto.modes import FlightMode
 
 FLEET_COMMANDS = {
     "arm": "Arm",
@@ -194,17 +193,7 @@ class OperatorCommands:
                 r.degradation.no_rejoin.add(vid)
                 r.degradation.drop(vid, r.clock.now_s(), f"operator: {action}", v.position_ned_m, v.mode)
                 r.degradation.records[vid].failsafe = action
-            link = r.links[vid]
-            if action == "land":
-                await link.command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0)
-            elif action == "return":
-                await link.command(MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH)
-            else:
-                if v.codec is None:
-                    raise CommandFailed(vid, "hold", "no known autopilot in its heartbeat")
-                p2, p3 = v.codec.set_mode_params(FlightMode.HOLD)
-                base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_SAFETY_ARMED
-                await link.command(MAV.MAV_CMD_DO_SET_MODE, base, p2, p3)
+            await send_vehicle_action(r, vid, action)
             self._accepted[vid] = action
             self.answer(label, "accepted")
         except CommandFailed as err:

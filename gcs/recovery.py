@@ -15,20 +15,28 @@ from mavproto.codec import MAV
 from mavproto.modes import FlightMode
 
 
+async def send_vehicle_action(runner, vid: str, action: str) -> None:
+    """hold / land / return to one vehicle, in its dialect; CommandFailed if it refuses or
+    cannot be reached (the failsafes here and the dashboard's vehicle buttons send these)."""
+    link, v = runner.links[vid], runner.fleet[vid]
+    if action == "land":
+        await link.command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0)
+    elif action == "return":
+        await link.command(MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+    elif action == "hold":
+        if v.codec is None:
+            raise CommandFailed(vid, "hold", "no known autopilot in its heartbeat")
+        p2, p3 = v.codec.set_mode_params(FlightMode.HOLD)
+        base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_SAFETY_ARMED
+        await link.command(MAV.MAV_CMD_DO_SET_MODE, base, p2, p3)
+    else:
+        raise ValueError(f"unknown vehicle action {action!r}")
+
+
 async def command_failsafe(runner, vid: str, action: str) -> None:
     """hold / land / return, as far as the vehicle can be reached; the outcome goes in the books."""
-    link, v = runner.links[vid], runner.fleet[vid]
     try:
-        if action == "land":
-            await link.command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0)
-        elif action == "return":
-            await link.command(MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH)
-        else:
-            if v.codec is None:
-                raise CommandFailed(vid, "hold", "no known autopilot in its heartbeat")
-            p2, p3 = v.codec.set_mode_params(FlightMode.HOLD)
-            base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_SAFETY_ARMED
-            await link.command(MAV.MAV_CMD_DO_SET_MODE, base, p2, p3)
+        await send_vehicle_action(runner, vid, action)
         result = "accepted"
     except CommandFailed as err:
         result = f"not accepted: {err.reason}"
