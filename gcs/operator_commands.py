@@ -71,7 +71,6 @@ class OperatorCommands:
         self.fleet_return = False
         self._resume = asyncio.Event()
         self._pending: set[str] = set()  # commands under way ("hold", "uav3 land", ...)
-        self.operator_out: set[str] = set()  # vehicles the operator took out of the formation
         self._accepted: dict[str, str] = {}  # vehicle -> its last accepted command
 
     # ------------------------------------------------------------------ answers
@@ -189,7 +188,6 @@ class OperatorCommands:
         v = r.fleet[vid]
         try:
             if vid not in r.lost and r.status.phase in ("formation", "holding"):
-                self.operator_out.add(vid)
                 r.degradation.no_rejoin.add(vid)
                 r.degradation.drop(vid, r.clock.now_s(), f"operator: {action}", v.position_ned_m, v.mode)
                 r.degradation.records[vid].failsafe = action
